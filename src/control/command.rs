@@ -1,0 +1,106 @@
+//! Attitude command generator (paper §3.2, eqs (25)–(27)) with the command's angular velocity
+//! ω̄ and angular acceleration ω̄̇ obtained **analytically**.
+//!
+//! The integral sliding mode only tracks exactly if ω̄ and ω̄̇ are the true derivatives of the
+//! commanded attitude D̄. They are obtained by pushing the first two time derivatives of the
+//! force command f̄_c through
+//!
+//! ```text
+//! n̄ = f̄/F, F = ‖f̄‖:    Ḟ = n̄·f̄',  n̄' = (f̄' − n̄ Ḟ)/F,
+//!                       F̈ = n̄'·f̄' + n̄·f̄'',  n̄'' = (f̄'' − 2 n̄' Ḟ − n̄ F̈)/F
+//! θ̄ = asin n̄₁ (27):     θ̄' = n̄₁'/cθ̄,  θ̄'' = (n̄₁'' + sθ̄ θ̄'²)/cθ̄
+//! φ̄ = atan2(−n̄₂, n̄₃) (26): φ̄' = (n̄₂n̄₃' − n̄₃n̄₂')/(n̄₂² + n̄₃²), φ̄'' by the quotient rule
+//! ω̄ = W(θ̄, ψ̄) ᾱ' (75),   ω̄̇ = Ẇ ᾱ' + W ᾱ''
+//! ```
+//!
+//! where `W` is eq. (75)'s matrix (with the z-row `ψ̄' + sθ̄ φ̄'`, SPEC §2). The derivatives of f̄_c
+//! themselves come from the position law, see [`super::position`]. Finite differences of the
+//! commanded angles are not used: they lag by half a step and amplify the steps of the
+//! reference's highest derivative.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::math::so3::{Euler123, body_rates_from_euler_rates, body_rates_from_euler_rates_dot};
+
+/// A force command f̄_c [N] and its first two time derivatives, in the reference frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceCommand {
+    /// f̄_c [N].
+    pub f_r: Vector3<f64>,
+    /// d/dt f̄_c [N/s].
+    pub f_dot_r: Vector3<f64>,
+    /// d²/dt² f̄_c [N/s²].
+    pub f_ddot_r: Vector3<f64>,
+}
+
+/// The heading command ψ̄ [rad] and its first two derivatives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadingCommand {
+    /// ψ̄ [rad].
+    pub psi: f64,
+    /// ψ̄' [rad/s].
+    pub psi_dot: f64,
+    /// ψ̄'' [rad/s²].
+    pub psi_ddot: f64,
+}
+
+/// Output of the attitude command generator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AttitudeCommand {
+    /// Commanded total thrust f̄ = ‖f̄_c‖ [N] (eq. 12).
+    pub thrust: f64,
+    /// n̄_r = f̄_c/‖f̄_c‖, the commanded body z axis in the reference frame.
+    pub n_r: Vector3<f64>,
+    /// Commanded Euler angles (φ̄, θ̄, ψ̄) [rad].
+    pub euler: Euler123,
+    /// D̄^{b/r} of eq. (25).
+    pub d_br: Matrix3<f64>,
+    /// ω̄_b^{b/r} [rad/s].
+    pub omega_b: Vector3<f64>,
+    /// d/dt ω̄_b^{b/r} [rad/s²].
+    pub omega_dot_b: Vector3<f64>,
+}
+
+/// Eqs (25)–(27) and (75): the attitude command and its body rates from the force and heading
+/// commands. Requires `‖f̄_c‖ > 0` and |θ̄| < π/2.
+#[must_use]
+pub fn attitude_command(force: &ForceCommand, heading: &HeadingCommand) -> AttitudeCommand {
+    let f = force.f_r;
+    let fd = force.f_dot_r;
+    let fdd = force.f_ddot_r;
+    let big_f = f.norm();
+    let n = f / big_f;
+    let big_f_dot = n.dot(&fd);
+    let n_dot = (fd - n * big_f_dot) / big_f;
+    let big_f_ddot = n_dot.dot(&fd) + n.dot(&fdd);
+    let n_ddot = (fdd - 2.0 * n_dot * big_f_dot - n * big_f_ddot) / big_f;
+
+    // (27) and its derivatives.
+    let theta = n.x.clamp(-1.0, 1.0).asin();
+    let (st, ct) = theta.sin_cos();
+    let theta_dot = n_dot.x / ct;
+    let theta_ddot = (n_ddot.x + st * theta_dot * theta_dot) / ct;
+    // (26) and its derivatives.
+    let phi = (-n.y).atan2(n.z);
+    let den = n.y * n.y + n.z * n.z;
+    let num = n.y * n_dot.z - n.z * n_dot.y;
+    let phi_dot = num / den;
+    let num_dot = n.y * n_ddot.z - n.z * n_ddot.y;
+    let den_dot = 2.0 * (n.y * n_dot.y + n.z * n_dot.z);
+    let phi_ddot = (num_dot - phi_dot * den_dot) / den;
+
+    let psi = heading.psi;
+    let euler = Euler123 { phi, theta, psi };
+    let alpha_dot = Vector3::new(phi_dot, theta_dot, heading.psi_dot);
+    let alpha_ddot = Vector3::new(phi_ddot, theta_ddot, heading.psi_ddot);
+    let w = body_rates_from_euler_rates(theta, psi);
+    let w_dot = body_rates_from_euler_rates_dot(theta, psi, theta_dot, heading.psi_dot);
+    AttitudeCommand {
+        thrust: big_f,
+        n_r: n,
+        euler,
+        d_br: euler.to_dcm(),
+        omega_b: w * alpha_dot,
+        omega_dot_b: w_dot * alpha_dot + w * alpha_ddot,
+    }
+}

@@ -1,0 +1,142 @@
+//! The `ccoguide` command-line tool. JSON goes to stdout, logs to stderr; errors are one line.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use tracing::info;
+
+use ccoguide::model::vehicle::{PRESETS, Vehicle};
+use ccoguide::sim::closed_loop::{SimConfig, run};
+use ccoguide::sim::output::write_run;
+use ccoguide::sim::scenario::ScenarioKind;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "ccoguide",
+    version,
+    about = "Robust CCO guidance and integral sliding-mode control for multirotors",
+    long_about = "Robust Continuous Control Obstacles guidance over an integral sliding-mode \
+                  controller (Ricardo Jr & Santos, Drones 2023). JSON goes to stdout, logs to \
+                  stderr (RUST_LOG sets the level)."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run one closed-loop simulation and write summary.json, timeseries.csv and PNG figures.
+    ///
+    /// Scenarios:
+    ///   track  start hovering at the origin, goal (20, 20, 10) m, desired heading 0°, 50°, 10°,
+    ///          −30° switching at t = 2, 5, 8 s, the paper's disturbances, 20 s, no obstacles;
+    ///          the target velocity is v_pref toward the goal and the target heading ψ̌(t), both
+    ///          through the reference filters. The rotors are not saturated; commands outside F
+    ///          are reported (thrust_constraint_ok).
+    #[command(verbatim_doc_comment)]
+    Sim {
+        /// Scenario to run.
+        #[arg(long, value_enum, default_value = "track")]
+        scenario: ScenarioKind,
+        /// Seed of the run (recorded in the summary; `track` draws nothing).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output directory.
+        #[arg(long, default_value = "out/sim")]
+        out: PathBuf,
+        /// Vehicle: a preset name or a JSON file with a full parameter object
+        /// (see `ccoguide vehicle`).
+        #[arg(long, default_value = "quad-x")]
+        vehicle: String,
+        /// Override the scenario's duration [s].
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Write one CSV row (and plot point) every N control steps (1 = every 1 ms).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+        record_every: u32,
+    },
+    /// Print a vehicle preset as the JSON parameter object that `--vehicle FILE` reads back.
+    Vehicle {
+        /// Preset name.
+        #[arg(default_value = "quad-x", value_parser = clap::builder::PossibleValuesParser::new(PRESETS))]
+        preset: String,
+    },
+}
+
+fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
+    if PRESETS.contains(&spec) {
+        return Vehicle::preset(spec).map_err(|e| e.to_string());
+    }
+    let text = std::fs::read_to_string(spec).map_err(|e| {
+        format!(
+            "--vehicle {spec}: not a preset ({}) and not readable: {e}",
+            PRESETS.join(", ")
+        )
+    })?;
+    serde_json::from_str(&text).map_err(|e| format!("--vehicle {spec}: {e}"))
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let cli = Cli::parse();
+    match execute(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn execute(command: Command) -> Result<(), String> {
+    match command {
+        Command::Sim {
+            scenario,
+            seed,
+            out,
+            vehicle,
+            duration,
+            record_every,
+        } => {
+            let mut config = SimConfig::new(scenario);
+            config.seed = seed;
+            config.vehicle = load_vehicle(&vehicle)?;
+            config.record_every = record_every as usize;
+            if let Some(d) = duration {
+                config.scenario.duration = d;
+            }
+            info!(
+                scenario = scenario.name(),
+                seed,
+                duration_s = config.scenario.duration,
+                "simulating"
+            );
+            let result = run(&config).map_err(|e| e.to_string())?;
+            let files = write_run(&out, &result).map_err(|e| e.to_string())?;
+            for f in &files {
+                info!(file = %f.display(), "wrote");
+            }
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&result.summary).expect("a summary serializes")
+            );
+            Ok(())
+        }
+        Command::Vehicle { preset } => {
+            let v = Vehicle::preset(&preset).map_err(|e| e.to_string())?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&v).expect("a vehicle serializes")
+            );
+            Ok(())
+        }
+    }
+}

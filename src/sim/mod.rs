@@ -1,0 +1,8 @@
+//! Local closed-loop simulation: scenarios, the loop itself, what it records, and its outputs
+//! (JSON summary, CSV time series, PNG figures).
+
+pub mod closed_loop;
+pub mod output;
+pub mod plots;
+pub mod record;
+pub mod scenario;

@@ -1,0 +1,388 @@
+//! PNG figures of a run in the manner of the paper's Figures 6b–c, 7a–d and 8, plus the tracking
+//! errors and the disturbance estimate. Text uses the DejaVu Sans font embedded from `assets/`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use super::closed_loop::RunOutput;
+use super::record::Row;
+use crate::error::SimError;
+
+const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+/// Points kept per series after min/max decimation (keeps the envelope of switching signals).
+const MAX_POINTS: usize = 3000;
+const COMPONENT_COLORS: [RGBColor; 3] = [
+    RGBColor(0, 90, 200),
+    RGBColor(220, 60, 30),
+    RGBColor(240, 160, 0),
+];
+const ROTOR_COLORS: [RGBColor; 8] = [
+    RGBColor(0, 90, 200),
+    RGBColor(220, 60, 30),
+    RGBColor(240, 160, 0),
+    RGBColor(120, 40, 150),
+    RGBColor(60, 160, 60),
+    RGBColor(0, 170, 200),
+    RGBColor(160, 30, 80),
+    RGBColor(90, 90, 90),
+];
+
+/// One line of a panel.
+struct Line {
+    label: String,
+    color: RGBColor,
+    dashed: bool,
+    points: Vec<(f64, f64)>,
+}
+
+/// One chart of a figure.
+struct Panel {
+    y_label: String,
+    lines: Vec<Line>,
+}
+
+fn ensure_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let parsed = register_font("sans-serif", FontStyle::Normal, FONT).is_ok();
+        assert!(parsed, "the embedded DejaVu Sans font parses");
+    });
+}
+
+/// Min/max decimation to at most `MAX_POINTS` points, in time order.
+fn decimate(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    if points.len() <= MAX_POINTS {
+        return points;
+    }
+    let bucket = points.len().div_ceil(MAX_POINTS / 2);
+    points
+        .chunks(bucket)
+        .flat_map(|c| {
+            let lo = c
+                .iter()
+                .copied()
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            let hi = c
+                .iter()
+                .copied()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            if lo.0 <= hi.0 { [lo, hi] } else { [hi, lo] }
+        })
+        .collect()
+}
+
+fn series(rows: &[Row], f: impl Fn(&Row) -> f64) -> Vec<(f64, f64)> {
+    decimate(rows.iter().map(|r| (r.t, f(r))).collect())
+}
+
+fn line(label: impl Into<String>, color: RGBColor, dashed: bool, points: Vec<(f64, f64)>) -> Line {
+    Line {
+        label: label.into(),
+        color,
+        dashed,
+        points,
+    }
+}
+
+fn draw_err(path: &Path) -> impl Fn(String) -> SimError {
+    let path = path.display().to_string();
+    move |reason| SimError::Plot {
+        path: path.clone(),
+        reason,
+    }
+}
+
+/// Draws a figure of stacked panels sharing the time axis.
+fn figure(dir: &Path, file: &str, title: &str, panels: &[Panel]) -> Result<PathBuf, SimError> {
+    ensure_font();
+    let path = dir.join(file);
+    draw_figure(&path, title, panels)?;
+    Ok(path)
+}
+
+fn draw_figure(path: &Path, title: &str, panels: &[Panel]) -> Result<(), SimError> {
+    let err = draw_err(path);
+    let height = (260 * panels.len() as u32 + 60).max(460);
+    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let root = root
+        .titled(title, ("sans-serif", 26))
+        .map_err(|e| err(e.to_string()))?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, panel) in areas.iter().zip(panels) {
+        let (mut t0, mut t1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for l in &panel.lines {
+            for &(t, y) in &l.points {
+                t0 = t0.min(t);
+                t1 = t1.max(t);
+                y0 = y0.min(y);
+                y1 = y1.max(y);
+            }
+        }
+        if t0 > t1 {
+            continue;
+        }
+        let pad = ((y1 - y0) * 0.08).max(1e-9 * y1.abs().max(1.0)).max(1e-12);
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(42)
+            .y_label_area_size(80)
+            .build_cartesian_2d(t0..t1.max(t0 + 1e-9), (y0 - pad)..(y1 + pad))
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(panel.y_label.as_str())
+            .label_style(("sans-serif", 15))
+            .axis_desc_style(("sans-serif", 17))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for l in &panel.lines {
+            let style = ShapeStyle::from(&l.color).stroke_width(if l.dashed { 2 } else { 1 });
+            let color = l.color;
+            let anno = if l.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(l.points.iter().copied(), 8, 5, style))
+                    .map_err(|e| err(e.to_string()))?
+            } else {
+                chart
+                    .draw_series(LineSeries::new(l.points.iter().copied(), style))
+                    .map_err(|e| err(e.to_string()))?
+            };
+            anno.label(l.label.as_str()).legend(move |(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 22, y)],
+                    ShapeStyle::from(&color).stroke_width(2),
+                )
+            });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+    }
+    root.present().map_err(|e| err(e.to_string()))
+}
+
+fn constant(rows: &[Row], value: f64) -> Vec<(f64, f64)> {
+    match (rows.first(), rows.last()) {
+        (Some(a), Some(b)) => vec![(a.t, value), (b.t, value)],
+        _ => Vec::new(),
+    }
+}
+
+/// Three panels, one per component, of a measured vector (solid) and its command (dashed).
+fn components(
+    rows: &[Row],
+    names: [&str; 3],
+    unit: &str,
+    scale: f64,
+    measured: impl Fn(&Row) -> [f64; 3],
+    command: Option<(&str, &dyn Fn(&Row) -> [f64; 3])>,
+) -> Vec<Panel> {
+    (0..3)
+        .map(|i| {
+            let mut lines = vec![line(
+                names[i],
+                COMPONENT_COLORS[i],
+                false,
+                series(rows, |r| measured(r)[i] * scale),
+            )];
+            if let Some((suffix, cmd)) = command {
+                lines.push(line(
+                    format!("{} {suffix}", names[i]),
+                    BLACK,
+                    true,
+                    series(rows, |r| cmd(r)[i] * scale),
+                ));
+            }
+            Panel {
+                y_label: format!("{} [{unit}]", names[i]),
+                lines,
+            }
+        })
+        .collect()
+}
+
+fn v3(v: &nalgebra::Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// Draws every figure into `dir`; returns the files.
+pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
+    let rows = &run.series;
+    if rows.is_empty() {
+        return Ok(Vec::new());
+    }
+    let s = &run.summary;
+    let tag = format!("{} (seed {}, mode {})", s.scenario, s.seed, s.mode);
+    let mut out = Vec::new();
+
+    out.push(figure(
+        dir,
+        "fig6b_speed.png",
+        &format!("Fig. 6b: speed and its bound, {tag}"),
+        &[Panel {
+            y_label: "|v| [m/s]".into(),
+            lines: vec![
+                line(
+                    "|v|",
+                    COMPONENT_COLORS[0],
+                    false,
+                    series(rows, |r| r.v.norm()),
+                ),
+                line("v_max", BLACK, true, constant(rows, run.v_max)),
+            ],
+        }],
+    )?);
+
+    let n_r = rows[0].rotor.len();
+    let mut rotor_lines: Vec<Line> = (0..n_r)
+        .map(|i| {
+            line(
+                format!("f{}", i + 1),
+                ROTOR_COLORS[i % ROTOR_COLORS.len()],
+                false,
+                series(rows, |r| r.rotor[i]),
+            )
+        })
+        .collect();
+    let (lo, hi) = &run.rotor_bounds;
+    let lo_min = lo.iter().copied().fold(f64::MAX, f64::min);
+    let hi_max = hi.iter().copied().fold(f64::MIN, f64::max);
+    rotor_lines.push(line("f_min", BLACK, true, constant(rows, lo_min)));
+    rotor_lines.push(line("f_max", BLACK, true, constant(rows, hi_max)));
+    out.push(figure(
+        dir,
+        "fig6c_rotor_thrusts.png",
+        &format!("Fig. 6c: rotor thrust commands and F, {tag}"),
+        &[Panel {
+            y_label: "rotor thrust [N]".into(),
+            lines: rotor_lines,
+        }],
+    )?);
+
+    out.push(figure(
+        dir,
+        "fig7a_position.png",
+        &format!("Fig. 7a: position r (solid) and its command (dashed), {tag}"),
+        &components(
+            rows,
+            ["x", "y", "z"],
+            "m",
+            1.0,
+            |r| v3(&r.r),
+            Some(("command", &|r: &Row| v3(&r.r_cmd))),
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig7b_attitude.png",
+        &format!("Fig. 7b: attitude (solid) and command (dashed), 1-2-3 Euler angles, {tag}"),
+        &components(
+            rows,
+            ["φ", "θ", "ψ"],
+            "deg",
+            180.0 / std::f64::consts::PI,
+            |r| v3(&r.euler),
+            Some(("command", &|r: &Row| v3(&r.euler_cmd))),
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig7c_force.png",
+        &format!("Fig. 7c: control force command f_c, {tag}"),
+        &components(
+            rows,
+            ["f_c,x", "f_c,y", "f_c,z"],
+            "N",
+            1.0,
+            |r| v3(&r.force_cmd),
+            None,
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig7d_torque.png",
+        &format!("Fig. 7d: control torque command τ_b (body frame), {tag}"),
+        &components(
+            rows,
+            ["τ_x", "τ_y", "τ_z"],
+            "N·m",
+            1.0,
+            |r| v3(&r.torque_cmd_b),
+            None,
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig8_sliding.png",
+        &format!("Fig. 8: norm of the attitude sliding variable s, {tag}"),
+        &[Panel {
+            y_label: "|s| [1/s]".into(),
+            lines: vec![line(
+                "|s|",
+                COMPONENT_COLORS[0],
+                false,
+                series(rows, |r| r.sliding_norm),
+            )],
+        }],
+    )?);
+    out.push(figure(
+        dir,
+        "tracking_errors.png",
+        &format!("Tracking errors, {tag}"),
+        &[
+            Panel {
+                y_label: "|r − r_cmd| [m]".into(),
+                lines: vec![line(
+                    "|r − r_cmd|",
+                    COMPONENT_COLORS[0],
+                    false,
+                    series(rows, |r| (r.r - r.r_cmd).norm()),
+                )],
+            },
+            Panel {
+                y_label: "|v − v_cmd| [m/s]".into(),
+                lines: vec![line(
+                    "|v − v_cmd|",
+                    COMPONENT_COLORS[1],
+                    false,
+                    series(rows, |r| (r.v - r.v_cmd).norm()),
+                )],
+            },
+            Panel {
+                y_label: "attitude error [mrad]".into(),
+                lines: vec![line(
+                    "rotation angle of D·D_cmd^T",
+                    COMPONENT_COLORS[2],
+                    false,
+                    series(rows, |r| r.attitude_error * 1e3),
+                )],
+            },
+        ],
+    )?);
+    out.push(figure(
+        dir,
+        "disturbance_estimate.png",
+        &format!("Disturbance force f_d (dashed) and its observer estimate (solid), {tag}"),
+        &components(
+            rows,
+            ["f_d,x", "f_d,y", "f_d,z"],
+            "N",
+            1.0,
+            |r| v3(&r.fd_hat),
+            Some(("true", &|r: &Row| v3(&r.fd))),
+        ),
+    )?);
+    Ok(out)
+}

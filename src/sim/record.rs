@@ -1,0 +1,186 @@
+//! What a closed-loop run records: a time series (one row per recorded control step) and the
+//! summary of SPEC §5, accumulated over **every** control step whatever the recording stride.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// One recorded control instant. Vectors in the reference frame unless named `_b` (body).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Time [s].
+    pub t: f64,
+    /// Position r [m].
+    pub r: Vector3<f64>,
+    /// Position command r̄ [m].
+    pub r_cmd: Vector3<f64>,
+    /// Velocity v [m/s].
+    pub v: Vector3<f64>,
+    /// Velocity command v̄ [m/s].
+    pub v_cmd: Vector3<f64>,
+    /// Attitude as 1-2-3 Euler angles (φ, θ, ψ) [rad].
+    pub euler: Vector3<f64>,
+    /// Attitude command (φ̄, θ̄, ψ̄) [rad].
+    pub euler_cmd: Vector3<f64>,
+    /// Angular velocity ω_b [rad/s].
+    pub omega_b: Vector3<f64>,
+    /// Angular velocity command ω̄_b [rad/s].
+    pub omega_cmd_b: Vector3<f64>,
+    /// Rotor thrust commands f̄^r [N].
+    pub rotor: Vec<f64>,
+    /// Force command f̄_c [N].
+    pub force_cmd: Vector3<f64>,
+    /// Torque command τ̄_b^c [N·m].
+    pub torque_cmd_b: Vector3<f64>,
+    /// ‖s‖ of (21) [1/s].
+    pub sliding_norm: f64,
+    /// Attitude error: rotation angle of D̃ [rad].
+    pub attitude_error: f64,
+    /// Disturbance force estimate f̂_d [N].
+    pub fd_hat: Vector3<f64>,
+    /// True disturbance force f_d [N].
+    pub fd: Vector3<f64>,
+}
+
+impl Row {
+    /// CSV header, in the order of [`Row::values`]; units in the names.
+    #[must_use]
+    pub fn header(rotors: usize) -> Vec<String> {
+        let mut h = vec!["t_s".to_owned()];
+        let v3 = |h: &mut Vec<String>, name: &str, unit: &str| {
+            for ax in ["x", "y", "z"] {
+                h.push(format!("{name}_{ax}_{unit}"));
+            }
+        };
+        v3(&mut h, "r", "m");
+        v3(&mut h, "r_cmd", "m");
+        v3(&mut h, "v", "mps");
+        v3(&mut h, "v_cmd", "mps");
+        for (name, cols) in [
+            ("euler", ["phi", "theta", "psi"]),
+            ("euler_cmd", ["phi", "theta", "psi"]),
+        ] {
+            for c in cols {
+                h.push(format!("{name}_{c}_rad"));
+            }
+        }
+        v3(&mut h, "omega_b", "radps");
+        v3(&mut h, "omega_cmd_b", "radps");
+        for i in 0..rotors {
+            h.push(format!("rotor{}_n", i + 1));
+        }
+        v3(&mut h, "force_cmd", "n");
+        v3(&mut h, "torque_cmd_b", "nm");
+        h.push("sliding_norm".to_owned());
+        h.push("attitude_error_rad".to_owned());
+        v3(&mut h, "fd_hat", "n");
+        v3(&mut h, "fd", "n");
+        h
+    }
+
+    /// The row's values in the order of [`Row::header`].
+    #[must_use]
+    pub fn values(&self) -> Vec<f64> {
+        let mut v = vec![self.t];
+        for x in [
+            &self.r,
+            &self.r_cmd,
+            &self.v,
+            &self.v_cmd,
+            &self.euler,
+            &self.euler_cmd,
+            &self.omega_b,
+            &self.omega_cmd_b,
+        ] {
+            v.extend(x.iter());
+        }
+        v.extend(&self.rotor);
+        v.extend(self.force_cmd.iter());
+        v.extend(self.torque_cmd_b.iter());
+        v.push(self.sliding_norm);
+        v.push(self.attitude_error);
+        v.extend(self.fd_hat.iter());
+        v.extend(self.fd.iter());
+        v
+    }
+}
+
+/// The run summary of SPEC §5 (`summary.json`), plus a few fields that help read it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed (recorded; `track` draws nothing).
+    pub seed: u64,
+    /// Guidance mode; `track` without guidance reports `none`.
+    pub mode: String,
+    /// Simulated duration [s].
+    pub duration_s: f64,
+    /// Number of collisions (entries into ‖r − r_i‖ ≤ ρ_b + ρ_i).
+    pub collisions: u32,
+    /// Smallest ‖r − r_i‖ − ρ_b − ρ_i [m]; null without obstacles.
+    pub min_clearance_m: Option<f64>,
+    /// max ‖v‖ [m/s].
+    pub max_speed_mps: f64,
+    /// Whether ‖v‖ ≤ v_max at every control step.
+    pub velocity_constraint_ok: bool,
+    /// Whether every rotor thrust command lay in F at every control step.
+    pub thrust_constraint_ok: bool,
+    /// Control steps whose rotor commands left F.
+    pub thrust_violation_steps: u64,
+    /// Smallest and largest rotor thrust command [N].
+    pub rotor_thrust_range_n: [f64; 2],
+    /// max ‖r − r̄‖ [m].
+    pub max_position_error_m: f64,
+    /// max ‖v − v̄‖ [m/s].
+    pub max_velocity_error_mps: f64,
+    /// max rotation angle of D̃ for t > 0 [rad].
+    pub max_attitude_error_rad: f64,
+    /// max ‖s‖ [1/s].
+    pub max_sliding_norm: f64,
+    /// ‖r(T) − ř‖ [m].
+    pub final_distance_m: f64,
+    /// Largest advance past the goal along the start→goal direction [m] (0 = no overshoot).
+    pub goal_overshoot_m: f64,
+    /// Guidance ticks.
+    pub guidance_ticks: u64,
+    /// Median guidance tick time [µs].
+    pub guidance_p50_us: f64,
+    /// 99th-percentile guidance tick time [µs].
+    pub guidance_p99_us: f64,
+    /// Wall-clock time of the run [s].
+    pub wall_s: f64,
+}
+
+/// Running maxima and counts over every control step.
+#[derive(Clone, Debug, Default)]
+pub struct Accumulator {
+    /// max ‖v‖.
+    pub max_speed: f64,
+    /// Steps with ‖v‖ > v_max.
+    pub speed_violations: u64,
+    /// Steps with a rotor command outside F.
+    pub thrust_violations: u64,
+    /// min and max rotor command.
+    pub rotor_range: Option<[f64; 2]>,
+    /// max ‖r − r̄‖.
+    pub max_position_error: f64,
+    /// max ‖v − v̄‖.
+    pub max_velocity_error: f64,
+    /// max attitude error for t > 0.
+    pub max_attitude_error: f64,
+    /// max ‖s‖.
+    pub max_sliding_norm: f64,
+    /// max of (r − ř)·u, u the start→goal direction.
+    pub max_goal_advance: f64,
+}
+
+/// `p`-quantile (0…1) of `samples` by the nearest-rank rule; 0 for an empty list.
+#[must_use]
+pub fn percentile(samples: &mut [f64], p: f64) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    samples.sort_by(f64::total_cmp);
+    let rank = ((p * samples.len() as f64).ceil() as usize).clamp(1, samples.len());
+    samples[rank - 1]
+}
