@@ -9,9 +9,12 @@
 //! ż_n = −Λ_n γ sign(η_n)
 //! ```
 //!
-//! all per axis. `z_k` converges in finite time to `f^(k)`. The differentiator is integrated by
-//! explicit Euler at a fixed step (the control rate); with exact samples its steady accuracy is
-//! `O(dt^{n+1−k})` for `z_k` (Levant 2003).
+//! all per axis. `z_k` converges in finite time to `f^(k)`. The differentiator is integrated at a
+//! fixed step δ (the control rate) by explicit Euler plus the Taylor terms of Livne & Levant
+//! (2014, "Proper discretization of homogeneous differentiators"):
+//! `z_k ← z_k + δ w_k + Σ_{j=2}^{n−k} δ^j/j! z_{k+j}`. Plain Euler makes `z₁` estimate the forward
+//! difference, i.e. `f'(t + δ/2)`, a bias of `f''δ/2` (1.1e-3 for f'' = 2.2 at 1 kHz); with the
+//! Taylor terms the bias is gone (measured 1.9e-5, see `tests/math_differentiator.rs`).
 
 use nalgebra::Vector3;
 
@@ -162,7 +165,15 @@ impl Differentiator {
     /// Advances the state by one explicit-Euler step of `dt` [s] with the last evaluation.
     pub fn advance(&mut self, dt: f64) {
         for k in 0..self.n {
-            self.z[k] += self.w[k] * dt;
+            // Livne–Levant Taylor terms Σ_{j≥2} dt^j/j! z_{k+j} (computed from the state before
+            // this update, since k increases and z_{k+j} with j ≥ 2 is updated later).
+            let mut taylor = Vector3::zeros();
+            let mut c = dt;
+            for j in 2..=self.n - k {
+                c *= dt / j as f64;
+                taylor += self.z[k + j] * c;
+            }
+            self.z[k] += self.w[k] * dt + taylor;
         }
         self.z[self.n] += self.zn_dot * dt;
     }
