@@ -119,7 +119,9 @@ fn convergence_measure_falls_below_alpha() {
 #[test]
 fn gains_are_validated() {
     let bad = DifferentiatorGains::uniform(&[4.0, 3.0, 0.5], 1.5);
-    let e = Differentiator::new(&bad, Vector3::zeros()).unwrap_err().to_string();
+    let e = Differentiator::new(&bad, Vector3::zeros())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("lambda[n]"), "{e}");
     let bad = DifferentiatorGains::uniform(&[4.0, -3.0, 2.0], 1.5);
     assert!(Differentiator::new(&bad, Vector3::zeros()).is_err());

@@ -210,16 +210,14 @@ impl Vehicle {
     /// Parameters of the `quad-x` preset.
     #[must_use]
     pub fn quad_x_params() -> VehicleParams {
-        let arm = 0.25;
-        let rotors: Vec<Rotor> = [45.0_f64, 135.0, 225.0, 315.0]
-            .iter()
-            .zip([1.0, -1.0, 1.0, -1.0])
-            .map(|(deg, s)| {
-                let a = deg.to_radians();
-                Rotor {
-                    position_b: [arm * a.cos(), arm * a.sin()],
-                    yaw_sign: s,
-                }
+        // Rotors at 45°, 135°, 225°, 315° from x_b on an arm of 0.25 m: (±a, ±a) with
+        // a = 0.25/√2, written with exact signs so that equal thrusts give exactly zero torque.
+        let a = 0.25 * std::f64::consts::FRAC_1_SQRT_2;
+        let rotors: Vec<Rotor> = [(a, a, 1.0), (-a, a, -1.0), (-a, -a, 1.0), (a, -a, -1.0)]
+            .into_iter()
+            .map(|(x, y, s)| Rotor {
+                position_b: [x, y],
+                yaw_sign: s,
             })
             .collect();
         let gamma = allocation_from_geometry(&rotors, 0.024);
