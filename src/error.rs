@@ -54,6 +54,19 @@ impl ParamError {
         }
     }
 
+    /// Accepts finite `value` in `(0, hi]`.
+    pub fn check_positive_at_most(name: &str, value: f64, hi: f64) -> Result<(), Self> {
+        if value.is_finite() && value > 0.0 && value <= hi {
+            Ok(())
+        } else {
+            Err(Self::OutOfRange {
+                name: name.to_owned(),
+                value,
+                allowed: format!("(0, {hi}]"),
+            })
+        }
+    }
+
     /// Accepts finite `value > 0`.
     pub fn check_positive(name: &str, value: f64) -> Result<(), Self> {
         if value.is_finite() && value > 0.0 {

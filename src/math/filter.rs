@@ -270,13 +270,15 @@ impl Transition {
         T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
     {
         let n = self.n;
-        for i in 0..n {
-            let row = &self.phi[i * n..(i + 1) * n];
-            let mut acc = u * self.gamma[i];
-            for j in 0..n {
-                acc = acc + state[j] * row[j];
-            }
-            scratch[i] = acc;
+        for ((out, row), &g) in scratch[..n]
+            .iter_mut()
+            .zip(self.phi.chunks_exact(n))
+            .zip(&self.gamma)
+        {
+            *out = row
+                .iter()
+                .zip(&state[..n])
+                .fold(u * g, |acc, (&p, &y)| acc + y * p);
         }
         state[..n].copy_from_slice(&scratch[..n]);
     }

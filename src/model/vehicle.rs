@@ -113,7 +113,7 @@ impl Vehicle {
     /// Γ with 4 rows and 4…16 columns, full row rank (σ_min/σ_max > 1e-9), positive thrust row;
     /// 0 ≤ f_i⁻ < f_i⁺ finite; radius in (0, 100] m.
     pub fn new(p: &VehicleParams) -> Result<Self, ParamError> {
-        ParamError::check_range("mass", p.mass, f64::MIN_POSITIVE, 1000.0)?;
+        ParamError::check_positive_at_most("mass", p.mass, 1000.0)?;
         let inertia_b = match &p.inertia {
             Inertia::Diagonal(d) => Matrix3::from_diagonal(&Vector3::from(*d)),
             Inertia::Matrix(m) => Matrix3::from_fn(|i, j| m[i][j]),
@@ -179,14 +179,15 @@ impl Vehicle {
         let rotor_max = p.rotor_max.expand("rotor_max", n_r)?;
         for i in 0..n_r {
             ParamError::check_range(&format!("rotor_min[{i}]"), rotor_min[i], 0.0, f64::INFINITY)?;
-            ParamError::check_range(
-                &format!("rotor_max[{i}]"),
-                rotor_max[i],
-                rotor_min[i] + f64::EPSILON,
-                f64::INFINITY,
-            )?;
+            if !(rotor_max[i].is_finite() && rotor_max[i] > rotor_min[i]) {
+                return Err(ParamError::OutOfRange {
+                    name: format!("rotor_max[{i}]"),
+                    value: rotor_max[i],
+                    allowed: format!("finite, > rotor_min[{i}] = {}", rotor_min[i]),
+                });
+            }
         }
-        ParamError::check_range("radius", p.radius, f64::MIN_POSITIVE, 100.0)?;
+        ParamError::check_positive_at_most("radius", p.radius, 100.0)?;
         Ok(Self {
             mass: p.mass,
             inertia_b,

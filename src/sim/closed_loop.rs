@@ -138,7 +138,10 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         1.0,
         config.control_rate_hz as f64,
     )?;
-    if config.control_rate_hz % config.guidance_rate_hz != 0 {
+    if !config
+        .control_rate_hz
+        .is_multiple_of(config.guidance_rate_hz)
+    {
         return Err(ParamError::invalid("guidance_rate_hz", "must divide the control rate").into());
     }
     ParamError::check_positive("duration", sc.duration)?;

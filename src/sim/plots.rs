@@ -180,6 +180,9 @@ fn constant(rows: &[Row], value: f64) -> Vec<(f64, f64)> {
     }
 }
 
+/// A vector signal read from a row, with the legend suffix of its dashed line.
+type Overlay<'a> = (&'a str, &'a dyn Fn(&Row) -> [f64; 3]);
+
 /// Three panels, one per component, of a measured vector (solid) and its command (dashed).
 fn components(
     rows: &[Row],
@@ -187,7 +190,7 @@ fn components(
     unit: &str,
     scale: f64,
     measured: impl Fn(&Row) -> [f64; 3],
-    command: Option<(&str, &dyn Fn(&Row) -> [f64; 3])>,
+    command: Option<Overlay<'_>>,
 ) -> Vec<Panel> {
     (0..3)
         .map(|i| {
