@@ -6,9 +6,10 @@
 //! Also the parts of one control step: the controller (position law, command generator,
 //! attitude law, allocation), the plant's RK4 step and the filters' exact step.
 //!
-//! Results log (machine, commit, `cargo bench --bench closed_loop`):
+//! Results log (`cargo bench --bench closed_loop`, medians):
 //! - 2026-12-13, 2-core x86_64 sandbox (this project's CI kind), rustc 1.95, first version:
-//!   see the README's "Performance" section for the figures of the last run.
+//!   track_20s 10.0 ms (2 000× real time), controller 233 ns, plant_rk4 124 ns,
+//!   filters_exact 28 ns.
 
 use std::hint::black_box;
 
