@@ -8,6 +8,17 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ccoguide"))
 }
 
+/// Runs `cmd` and asserts success, showing stderr otherwise.
+fn run_ok(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 fn tmp(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&d);
@@ -18,24 +29,19 @@ fn tmp(name: &str) -> PathBuf {
 #[test]
 fn sim_track_writes_summary_csv_and_figures() {
     let dir = tmp("cli_sim");
-    let out = bin()
-        .args([
-            "sim",
-            "--scenario",
-            "track",
-            "--duration",
-            "3",
-            "--record-every",
-            "5",
-            "--out",
-        ])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_ok(
+        bin()
+            .args([
+                "sim",
+                "--scenario",
+                "track",
+                "--duration",
+                "3",
+                "--record-every",
+                "5",
+                "--out",
+            ])
+            .arg(&dir),
     );
     // stdout is the summary as JSON; the same object is in summary.json.
     let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -102,17 +108,12 @@ fn vehicle_preset_reads_back_through_sim() {
     assert!(out.status.success());
     let file = dir.join("quad-x.json");
     std::fs::write(&file, &out.stdout).unwrap();
-    let out = bin()
-        .args(["sim", "--duration", "0.5", "--out"])
-        .arg(dir.join("run"))
-        .arg("--vehicle")
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        bin()
+            .args(["sim", "--duration", "0.5", "--out"])
+            .arg(dir.join("run"))
+            .arg("--vehicle")
+            .arg(&file),
     );
 }
 

@@ -159,12 +159,8 @@ impl Controller {
             *vehicle.inertia_b(),
             *vehicle.inertia_inv_b(),
         )?;
-        let position = PositionController::new(
-            &params,
-            vehicle.mass(),
-            0.0,
-            x0.v_r - reference0.position[1],
-        )?;
+        let position =
+            PositionController::new(&params, vehicle.mass(), x0.v_r - reference0.position[1])?;
         let rotor = vec![0.0; vehicle.rotor_count()];
         Ok(Self {
             params,

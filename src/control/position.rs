@@ -107,14 +107,9 @@ pub struct PositionOutput {
 }
 
 impl PositionController {
-    /// A position law for mass `mass` [kg] started at `t0` [s] with velocity error `v_err0`
+    /// A position law for mass `mass` [kg] started at t = 0 with velocity error `v_err0`
     /// (β(0) = −m ṽ(0) so σ(0) = 0, eq. 33; z₀(0) = σ(0), z_i(0) = 0).
-    pub fn new(
-        p: &ControlParams,
-        mass: f64,
-        t0: f64,
-        v_err0: Vector3<f64>,
-    ) -> Result<Self, ParamError> {
+    pub fn new(p: &ControlParams, mass: f64, v_err0: Vector3<f64>) -> Result<Self, ParamError> {
         p.validate()?;
         let beta = -mass * v_err0;
         let observer = Differentiator::new(&p.observer, Vector3::zeros())?;
@@ -130,7 +125,7 @@ impl PositionController {
             pending: None,
             last_axis_r: Vector3::z(),
             last_a_ref: Vector3::zeros(),
-            last_t: t0,
+            last_t: 0.0,
         })
     }
 
@@ -140,8 +135,8 @@ impl PositionController {
         self.pending = Some((thrust, self.last_axis_r, self.last_a_ref));
     }
 
-    /// Eq. (32) with its derivatives at time `t` [s] (time since the controller started, for
-    /// (43)), for the measured state `x` and the reference `reference`.
+    /// Eq. (32) with its derivatives at time `t` [s] since the law started (the clock of (43)),
+    /// for the measured state `x` and the reference `reference`.
     pub fn command(
         &mut self,
         t: f64,

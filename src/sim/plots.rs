@@ -161,9 +161,23 @@ fn draw_figure(path: &Path, title: &str, panels: &[Panel]) -> Result<(), SimErro
                 )
             });
         }
+        // Legend in the right-hand corner the data leaves free at the end of the run.
+        let tail: Vec<f64> = panel
+            .lines
+            .iter()
+            .flat_map(|l| l.points.iter())
+            .filter(|(t, _)| *t >= t1 - 0.2 * (t1 - t0))
+            .map(|(_, y)| *y)
+            .collect();
+        let upper_busy = tail.iter().any(|y| *y > y0 + 0.6 * (y1 - y0));
+        let lower_busy = tail.iter().any(|y| *y < y0 + 0.4 * (y1 - y0));
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(if upper_busy && !lower_busy {
+                SeriesLabelPosition::LowerRight
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
             .label_font(("sans-serif", 14))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
