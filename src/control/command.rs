@@ -20,7 +20,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::math::so3::{Euler123, body_rates_from_euler_rates, body_rates_from_euler_rates_dot};
+use crate::math::so3::Euler123;
 
 /// A force command f̄_c [N] and its first two time derivatives, in the reference frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,46 +61,134 @@ pub struct AttitudeCommand {
     pub omega_dot_b: Vector3<f64>,
 }
 
+/// The heading-independent part of an attitude command: the thrust axis and the roll and pitch
+/// commands of (26)–(27) with their first two derivatives, from a force (or specific force)
+/// `f` and its derivatives. Shared by the controller's command generator and the guidance's
+/// thrust test (which feeds it the predicted `â + g e3`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tilt {
+    /// ‖f‖ (same unit as f).
+    pub magnitude: f64,
+    /// n = f/‖f‖.
+    pub n: Vector3<f64>,
+    /// φ of (26) [rad].
+    pub phi: f64,
+    /// θ of (27) [rad].
+    pub theta: f64,
+    /// (φ', θ') [rad/s].
+    pub rates: [f64; 2],
+    /// (φ'', θ'') [rad/s²].
+    pub accels: [f64; 2],
+}
+
+/// The part of (75) and its derivative that does not depend on the heading:
+/// `ω = R3(ψ)·(q, 0) + (0, 0, z + ψ')` with `q = (cθ φ', θ')`, `z = sθ φ'`, and
+/// `ω' = R3(ψ)·(q' + ψ' (q_y, −q_x), 0) + (0, 0, z' + ψ'')` (from `dR3/dt = ψ' R3 S`,
+/// `S = [[0, 1], [−1, 0]]` in the x–y block).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RateParts {
+    /// q = (cθ φ', θ') [rad/s].
+    pub q: [f64; 2],
+    /// q' [rad/s²].
+    pub q_dot: [f64; 2],
+    /// z = sθ φ' [rad/s].
+    pub z: f64,
+    /// z' [rad/s²].
+    pub z_dot: f64,
+}
+
+impl Tilt {
+    /// (26)–(27) and their derivatives from `f`, `f'`, `f''` (module docs). Requires ‖f‖ > 0 and
+    /// |θ| < π/2.
+    #[must_use]
+    #[inline]
+    pub fn from_force(f: &Vector3<f64>, fd: &Vector3<f64>, fdd: &Vector3<f64>) -> Self {
+        let big_f = f.norm();
+        let n = f / big_f;
+        let big_f_dot = n.dot(fd);
+        let n_dot = (fd - n * big_f_dot) / big_f;
+        let big_f_ddot = n_dot.dot(fd) + n.dot(fdd);
+        let n_ddot = (fdd - 2.0 * n_dot * big_f_dot - n * big_f_ddot) / big_f;
+
+        // (27) and its derivatives.
+        let theta = n.x.clamp(-1.0, 1.0).asin();
+        let (st, ct) = theta.sin_cos();
+        let theta_dot = n_dot.x / ct;
+        let theta_ddot = (n_ddot.x + st * theta_dot * theta_dot) / ct;
+        // (26) and its derivatives.
+        let phi = (-n.y).atan2(n.z);
+        let den = n.y * n.y + n.z * n.z;
+        let num = n.y * n_dot.z - n.z * n_dot.y;
+        let phi_dot = num / den;
+        let num_dot = n.y * n_ddot.z - n.z * n_ddot.y;
+        let den_dot = 2.0 * (n.y * n_dot.y + n.z * n_dot.z);
+        let phi_ddot = (num_dot - phi_dot * den_dot) / den;
+        Self {
+            magnitude: big_f,
+            n,
+            phi,
+            theta,
+            rates: [phi_dot, theta_dot],
+            accels: [phi_ddot, theta_ddot],
+        }
+    }
+
+    /// The heading-independent parts of ω and ω' (eq. 75).
+    #[must_use]
+    #[inline]
+    pub fn rate_parts(&self) -> RateParts {
+        let (st, ct) = self.theta.sin_cos();
+        let [phi_dot, theta_dot] = self.rates;
+        let [phi_ddot, theta_ddot] = self.accels;
+        RateParts {
+            q: [ct * phi_dot, theta_dot],
+            q_dot: [-st * theta_dot * phi_dot + ct * phi_ddot, theta_ddot],
+            z: st * phi_dot,
+            z_dot: ct * theta_dot * phi_dot + st * phi_ddot,
+        }
+    }
+}
+
+impl RateParts {
+    /// Eq. (75) and its derivative for heading ψ [rad] with rates ψ', ψ'':
+    /// returns (ω_b [rad/s], ω_b' [rad/s²]).
+    #[must_use]
+    #[inline]
+    pub fn body_rates(
+        &self,
+        psi: f64,
+        psi_dot: f64,
+        psi_ddot: f64,
+    ) -> (Vector3<f64>, Vector3<f64>) {
+        let (sp, cp) = psi.sin_cos();
+        let [qx, qy] = self.q;
+        let omega = Vector3::new(cp * qx + sp * qy, -sp * qx + cp * qy, self.z + psi_dot);
+        let ux = self.q_dot[0] + psi_dot * qy;
+        let uy = self.q_dot[1] - psi_dot * qx;
+        let omega_dot = Vector3::new(cp * ux + sp * uy, -sp * ux + cp * uy, self.z_dot + psi_ddot);
+        (omega, omega_dot)
+    }
+}
+
 /// Eqs (25)–(27) and (75): the attitude command and its body rates from the force and heading
 /// commands. Requires `‖f̄_c‖ > 0` and |θ̄| < π/2.
 #[must_use]
 pub fn attitude_command(force: &ForceCommand, heading: &HeadingCommand) -> AttitudeCommand {
-    let f = force.f_r;
-    let fd = force.f_dot_r;
-    let fdd = force.f_ddot_r;
-    let big_f = f.norm();
-    let n = f / big_f;
-    let big_f_dot = n.dot(&fd);
-    let n_dot = (fd - n * big_f_dot) / big_f;
-    let big_f_ddot = n_dot.dot(&fd) + n.dot(&fdd);
-    let n_ddot = (fdd - 2.0 * n_dot * big_f_dot - n * big_f_ddot) / big_f;
-
-    // (27) and its derivatives.
-    let theta = n.x.clamp(-1.0, 1.0).asin();
-    let (st, ct) = theta.sin_cos();
-    let theta_dot = n_dot.x / ct;
-    let theta_ddot = (n_ddot.x + st * theta_dot * theta_dot) / ct;
-    // (26) and its derivatives.
-    let phi = (-n.y).atan2(n.z);
-    let den = n.y * n.y + n.z * n.z;
-    let num = n.y * n_dot.z - n.z * n_dot.y;
-    let phi_dot = num / den;
-    let num_dot = n.y * n_ddot.z - n.z * n_ddot.y;
-    let den_dot = 2.0 * (n.y * n_dot.y + n.z * n_dot.z);
-    let phi_ddot = (num_dot - phi_dot * den_dot) / den;
-
-    let psi = heading.psi;
-    let euler = Euler123 { phi, theta, psi };
-    let alpha_dot = Vector3::new(phi_dot, theta_dot, heading.psi_dot);
-    let alpha_ddot = Vector3::new(phi_ddot, theta_ddot, heading.psi_ddot);
-    let w = body_rates_from_euler_rates(theta, psi);
-    let w_dot = body_rates_from_euler_rates_dot(theta, psi, theta_dot, heading.psi_dot);
+    let tilt = Tilt::from_force(&force.f_r, &force.f_dot_r, &force.f_ddot_r);
+    let (omega_b, omega_dot_b) =
+        tilt.rate_parts()
+            .body_rates(heading.psi, heading.psi_dot, heading.psi_ddot);
+    let euler = Euler123 {
+        phi: tilt.phi,
+        theta: tilt.theta,
+        psi: heading.psi,
+    };
     AttitudeCommand {
-        thrust: big_f,
-        n_r: n,
+        thrust: tilt.magnitude,
+        n_r: tilt.n,
         euler,
         d_br: euler.to_dcm(),
-        omega_b: w * alpha_dot,
-        omega_dot_b: w_dot * alpha_dot + w * alpha_ddot,
+        omega_b,
+        omega_dot_b,
     }
 }
