@@ -1,5 +1,23 @@
-//! Guidance: what the vehicle is asked to fly. This module holds the parts every guidance mode
-//! shares — the preferred velocity toward the goal and the heading unwrapping — used directly by
-//! the `track` scenario (no obstacles) and, later, by the robust CCO sampler.
+//! The robust CCO guidance of paper §4 (eqs (45)–(77), Algorithm 1) on the CPU: the reference
+//! the GPU sampler is held to.
+//!
+//! - [`params`]: parameters and the three modes of SPEC §3;
+//! - [`prediction`]: the reference filters' closed-form prediction on the time grid;
+//! - [`obstacles`]: obstacle acceleration-bound estimation (56)–(58);
+//! - [`cco`]: CCO membership with a sound time discretization, t_col;
+//! - [`thrust`]: the rotor-thrust test (64)–(72) with the exact tightening;
+//! - [`samples`]: sample sets and their cost order;
+//! - [`solver`]: one tick, Algorithm 1 (early exit) or exhaustive, same selection;
+//! - [`preferred`]: v_pref and heading unwrapping.
 
+pub mod cco;
+pub mod obstacles;
+pub mod params;
+pub mod prediction;
 pub mod preferred;
+pub mod samples;
+pub mod solver;
+pub mod thrust;
+
+pub use params::{GuidanceParams, Mode};
+pub use solver::{Guidance, Outcome, Problem, Solution, Target};

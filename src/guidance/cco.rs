@@ -1,0 +1,153 @@
+//! Continuous control obstacles (paper eqs (59)–(63)) with a **sound** time discretization, and
+//! the time to collision t_col of (77).
+//!
+//! For obstacle i and look-ahead δ, the target velocity v may lead to a collision when (60)
+//!
+//! ```text
+//! ‖g0(δ) v − c_i(δ)‖ ≤ ρ⁺_i(δ),   c_i(δ) = −r̂_free(δ) + r_i + δ v_i,   ρ⁺_i = ρ_bi + ε^r + â_i δ²/2
+//! ```
+//!
+//! i.e. the margin `m(δ) = ‖p(δ)‖ − ρ⁺_i(δ)` with `p = g0 v − c_i = r̂(δ; v) − r_i − δ v_i` is ≤ 0.
+//! v ∈ CCO_b^τ when this holds for some δ ∈ (0, τ] and some i.
+//!
+//! # Soundness bound
+//!
+//! `dm/dδ = p̂·p'/‖p‖ − â_i δ` with `p' = v̂(δ; v) − v_i`, so `|dm/dδ| ≤ ‖v̂(δ) − v_i‖ + â_i δ`.
+//! On the grid interval I_k = [δ_{k−1}, δ_k] (length Δ), with the predicted velocity
+//! `v̂ = v̂_free + g1 v`, `0 ≤ g1 ≤ g1(δ_k)` (the filter's step response rises monotonically,
+//! tested in `tests/math_filter.rs`) and `‖v̂_free'‖ ≤ A` (the bound
+//! [`super::prediction::Prediction::free_accel_sup`]):
+//!
+//! ```text
+//! L_k = max(‖v̂_free(δ_{k−1}) − v_i‖, ‖v̂_free(δ_k) − v_i‖) + A Δ/2 + g1(δ_k) ‖v‖ + â_i δ_k
+//! ```
+//!
+//! bounds |dm/dδ| on I_k. A function with endpoint values m_{k−1}, m_k and slope at most L_k
+//! has `min_{I_k} m ≥ (m_{k−1} + m_k)/2 − L_k Δ/2`; the interval is declared a possible
+//! collision when that lower bound is ≤ 0. No collision can hide between grid points. The
+//! first interval starts at δ_0 = 0 with `m_0 = ‖r̄(t₀) − r_i‖ − ρ_bi − ε^r`.
+//!
+//! t_col(v) is reported as δ_{k−1} of the first flagged interval: a lower bound on the first
+//! instant of membership (the fallback (77) maximizes it).
+
+use nalgebra::Vector3;
+
+use super::prediction::{GridTables, Prediction};
+
+/// An obstacle as the guidance sees it at a tick (reference frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obstacle {
+    /// Position r_i [m].
+    pub position_r: Vector3<f64>,
+    /// Velocity v_i [m/s].
+    pub velocity_r: Vector3<f64>,
+    /// Radius ρ_i [m].
+    pub radius: f64,
+    /// Acceleration bound â_i^max [m/s²] (0 for a constant-velocity prediction).
+    pub accel_bound: f64,
+}
+
+/// Per-obstacle tables on the grid, independent of the velocity sample.
+#[derive(Clone, Debug, Default)]
+pub struct CcoTables {
+    /// Grid step Δ [s].
+    step: f64,
+    /// g0(δ_k) (G1 = g0·I3), k = 0 … K.
+    g0: Vec<f64>,
+    /// g1(δ_k): velocity gain, k = 0 … K.
+    g1: Vec<f64>,
+    /// Per obstacle, per k: d = r̂_free(δ_k) − r_i − δ_k v_i [m] (so p = g0 v + d).
+    offset: Vec<Vec<Vector3<f64>>>,
+    /// Per obstacle, per k: ρ⁺_i(δ_k) [m].
+    radius: Vec<Vec<f64>>,
+    /// Per obstacle, per interval k = 1 … K (index k): L_k without the g1‖v‖ term [m/s].
+    slope: Vec<Vec<f64>>,
+}
+
+impl CcoTables {
+    /// Builds the tables for `obstacles` seen at the tick, vehicle radius `rho_b` [m],
+    /// tracking bound `epsilon_r` [m] (0 when the mode does not tighten), and whether the
+    /// acceleration bounds are used (else â = 0).
+    pub fn build(
+        &mut self,
+        tables: &GridTables,
+        pred: &Prediction,
+        obstacles: &[Obstacle],
+        rho_b: f64,
+        epsilon_r: f64,
+        use_accel: bool,
+    ) {
+        let k1 = tables.delta.len();
+        self.step = tables.step;
+        self.g0.clear();
+        self.g0.extend(pred.position.iter().map(|a| a.gain));
+        self.g1.clear();
+        self.g1.extend(pred.velocity.iter().map(|a| a.gain));
+        self.offset.resize(obstacles.len(), Vec::new());
+        self.radius.resize(obstacles.len(), Vec::new());
+        self.slope.resize(obstacles.len(), Vec::new());
+        self.offset.truncate(obstacles.len());
+        self.radius.truncate(obstacles.len());
+        self.slope.truncate(obstacles.len());
+        for (i, ob) in obstacles.iter().enumerate() {
+            let a = if use_accel { ob.accel_bound } else { 0.0 };
+            let rho = rho_b + ob.radius + epsilon_r;
+            let (off, rad, slope) = (&mut self.offset[i], &mut self.radius[i], &mut self.slope[i]);
+            off.clear();
+            rad.clear();
+            slope.clear();
+            for k in 0..k1 {
+                let d = tables.delta[k];
+                off.push(pred.position[k].free - ob.position_r - d * ob.velocity_r);
+                rad.push(rho + 0.5 * a * d * d);
+                let rel = (pred.velocity[k].free - ob.velocity_r).norm();
+                let prev = if k == 0 {
+                    rel
+                } else {
+                    (pred.velocity[k - 1].free - ob.velocity_r).norm()
+                };
+                slope.push(rel.max(prev) + 0.5 * pred.free_accel_sup * tables.step + a * d);
+            }
+        }
+    }
+
+    /// Number of obstacles.
+    #[must_use]
+    pub fn obstacles(&self) -> usize {
+        self.offset.len()
+    }
+
+    /// The sound membership test for velocity `v` [m/s]: `Some(t_col)` [s] when v ∈ CCO_b^τ
+    /// (t_col the lower bound δ_{k−1} of the first flagged interval), `None` when outside.
+    #[must_use]
+    pub fn time_to_collision(&self, v: &Vector3<f64>) -> Option<f64> {
+        let speed = v.norm();
+        let k1 = self.g0.len();
+        let mut first: Option<usize> = None;
+        for i in 0..self.offset.len() {
+            let (off, rad, slope) = (&self.offset[i], &self.radius[i], &self.slope[i]);
+            let limit = first.unwrap_or(k1);
+            let mut m_prev = (self.g0[0] * v + off[0]).norm() - rad[0];
+            for k in 1..limit {
+                let m = (self.g0[k] * v + off[k]).norm() - rad[k];
+                let lip = slope[k] + self.g1[k] * speed;
+                if 0.5 * (m_prev + m) - 0.5 * lip * self.step <= 0.0 {
+                    first = Some(k);
+                    break;
+                }
+                m_prev = m;
+            }
+        }
+        first.map(|k| (k - 1) as f64 * self.step)
+    }
+
+    /// The plain grid test (membership only at δ_k, k = 1 … K), without the soundness bound;
+    /// for measuring how many extra memberships the sound test declares.
+    #[must_use]
+    pub fn grid_only(&self, v: &Vector3<f64>) -> bool {
+        (0..self.offset.len()).any(|i| {
+            (1..self.g0.len())
+                .any(|k| (self.g0[k] * v + self.offset[i][k]).norm() <= self.radius[i][k])
+        })
+    }
+}

@@ -1,0 +1,204 @@
+//! Guidance parameters (paper Table 1, SPEC §4) and modes (SPEC §3).
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::ControlParams;
+use crate::error::ParamError;
+use crate::math::differentiator::DifferentiatorGains;
+
+/// Guidance modes of SPEC §3.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The paper's method: estimated obstacle accelerations, ε^r tightening, V ⊖ B(0, ε^v),
+    /// thrust test (72).
+    Robust,
+    /// As `robust` without the thrust test.
+    RobustNoThrust,
+    /// Constant-velocity obstacles, no ε^r tightening, samples in V, no thrust test.
+    OriginalCco,
+}
+
+impl Mode {
+    /// All modes, in the order of the paper's comparison.
+    pub const ALL: [Mode; 3] = [Mode::Robust, Mode::RobustNoThrust, Mode::OriginalCco];
+
+    /// The name used in JSON and on the command line.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Robust => "robust",
+            Self::RobustNoThrust => "robust-no-thrust",
+            Self::OriginalCco => "original-cco",
+        }
+    }
+
+    /// Whether obstacle accelerations are bounded by their estimates (else taken as 0).
+    #[must_use]
+    pub fn uses_acceleration_bounds(self) -> bool {
+        !matches!(self, Self::OriginalCco)
+    }
+
+    /// Whether the tracking bounds ε^r, ε^v tighten the sets.
+    #[must_use]
+    pub fn tightens(self) -> bool {
+        !matches!(self, Self::OriginalCco)
+    }
+
+    /// Whether the rotor-thrust test (72) is applied.
+    #[must_use]
+    pub fn checks_thrust(self) -> bool {
+        matches!(self, Self::Robust)
+    }
+
+    /// Whether the plant saturates the rotors in simulations of this mode (SPEC §3: the
+    /// comparison modes get the force they ask for).
+    #[must_use]
+    pub fn saturates_rotors(self) -> bool {
+        matches!(self, Self::Robust)
+    }
+}
+
+/// Guidance parameters. The names are those of the solve request's `params` (SPEC §5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidanceParams {
+    /// Smoothness parameter h (≥ 2).
+    pub h: usize,
+    /// Position filter time constant τ_p [s].
+    pub tau_p: f64,
+    /// Heading filter time constant τ_ψ [s].
+    pub tau_psi: f64,
+    /// Horizon τ [s].
+    pub horizon: f64,
+    /// Position tracking bound ε^r [m] (49).
+    pub epsilon_r: f64,
+    /// Velocity tracking bound ε^v [m/s] (50).
+    pub epsilon_v: f64,
+    /// Speed limit of V [m/s].
+    pub v_max: f64,
+    /// Gravity g [m/s²].
+    pub gravity: f64,
+    /// K1 diagonal of the attitude law [1/s²] (margin 2K1 of (66)).
+    pub k1: [f64; 3],
+    /// K2 diagonal [1/s²] (ΔF of (66)).
+    pub k2: [f64; 3],
+    /// K̄3 diagonal [1/s] (ΔF of (66)).
+    pub k3: [f64; 3],
+    /// f^max of Assumption 4 [N] (ΔF of (66)).
+    pub f_max: [f64; 3],
+    /// Half-widths of the box ΔW̄ of (71) [rad/s²], estimated by `ccoguide calibrate`.
+    pub delta_w: [f64; 3],
+    /// Gain k of v_pref's magnitude min(speed limit, k·distance) [1/s] (SPEC §4).
+    pub k_pref: f64,
+}
+
+/// Half-widths of ΔW̄ shipped as the default [rad/s²]. Provisional round value until the
+/// `calibrate` command's estimate replaces it.
+pub const DEFAULT_DELTA_W: [f64; 3] = [0.5, 0.5, 0.5];
+
+impl Default for GuidanceParams {
+    /// Paper Table 1 and SPEC §4: h = 2, τ_p = 0.15 s, τ_ψ = 0.2 s, τ = 5 s, ε^r = 0.06 m,
+    /// ε^v = 0.1 m/s, v_max = 5 m/s, the controller gains of Table 1, f^max = 0.25·1 N.
+    fn default() -> Self {
+        let c = ControlParams::default();
+        Self {
+            h: c.h,
+            tau_p: 0.15,
+            tau_psi: 0.2,
+            horizon: 5.0,
+            epsilon_r: 0.06,
+            epsilon_v: 0.1,
+            v_max: 5.0,
+            gravity: c.gravity,
+            k1: c.k1,
+            k2: c.k2,
+            k3: c.k3,
+            f_max: [0.25; 3],
+            delta_w: DEFAULT_DELTA_W,
+            k_pref: 0.5,
+        }
+    }
+}
+
+impl GuidanceParams {
+    /// Checks every field. Allowed: h in [2, 8]; τ_p, τ_ψ in (0, 10] s; horizon in (0, 60] s;
+    /// ε^r, ε^v, f_max, delta_w ≥ 0 and finite; v_max > ε^v; gravity, gains, k_pref > 0.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        ParamError::check_range("h", self.h as f64, 2.0, 8.0)?;
+        ParamError::check_positive_at_most("tau_p", self.tau_p, 10.0)?;
+        ParamError::check_positive_at_most("tau_psi", self.tau_psi, 10.0)?;
+        ParamError::check_positive_at_most("horizon", self.horizon, 60.0)?;
+        ParamError::check_range("epsilon_r", self.epsilon_r, 0.0, f64::INFINITY)?;
+        ParamError::check_range("epsilon_v", self.epsilon_v, 0.0, f64::INFINITY)?;
+        ParamError::check_positive("v_max", self.v_max)?;
+        if self.v_max <= self.epsilon_v {
+            return Err(ParamError::OutOfRange {
+                name: "v_max".into(),
+                value: self.v_max,
+                allowed: format!("> epsilon_v = {}", self.epsilon_v),
+            });
+        }
+        ParamError::check_positive("gravity", self.gravity)?;
+        for (name, v) in [("k1", &self.k1), ("k2", &self.k2), ("k3", &self.k3)] {
+            for &x in v {
+                ParamError::check_positive(name, x)?;
+            }
+        }
+        for (name, v) in [("f_max", &self.f_max), ("delta_w", &self.delta_w)] {
+            for &x in v {
+                ParamError::check_range(name, x, 0.0, f64::INFINITY)?;
+            }
+        }
+        ParamError::check_positive("k_pref", self.k_pref)?;
+        Ok(())
+    }
+
+    /// The guidance parameters that match controller `c` (h, gains, gravity) with the other
+    /// fields at their defaults.
+    #[must_use]
+    pub fn matching(c: &ControlParams) -> Self {
+        Self {
+            h: c.h,
+            gravity: c.gravity,
+            k1: c.k1,
+            k2: c.k2,
+            k3: c.k3,
+            ..Self::default()
+        }
+    }
+
+    /// Radius of the velocity sample ball: `v_max − ε^v` when the mode tightens, else `v_max`.
+    #[must_use]
+    pub fn speed_limit(&self, mode: Mode) -> f64 {
+        if mode.tightens() {
+            self.v_max - self.epsilon_v
+        } else {
+            self.v_max
+        }
+    }
+}
+
+/// The obstacle differentiator (56) and its convergence test (58): Table 1's n = 2,
+/// Λ = (4, 3, 2) I, γ = 1.5·1, and the neighbourhood α of (58).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObstacleTracking {
+    /// Gains Λ₀ … Λ_n and γ.
+    pub gains: DifferentiatorGains,
+    /// α of (58) [m/s, m/s², …: the sum mixes the orders' units as the paper does].
+    pub alpha: f64,
+    /// Time the measure (58) must stay below α before the differentiator counts as converged
+    /// [s] (the measure is zero at the initial condition itself, see `math::differentiator`).
+    pub settle_time: f64,
+}
+
+impl Default for ObstacleTracking {
+    fn default() -> Self {
+        Self {
+            gains: DifferentiatorGains::uniform(&[4.0, 3.0, 2.0], 1.5),
+            alpha: 0.05,
+            settle_time: 0.5,
+        }
+    }
+}

@@ -1,0 +1,431 @@
+//! One guidance tick: the bilevel choice (76)–(77) of target velocity and heading by sampling
+//! (Algorithm 1), with the selection semantics of SPEC §2 so that the early-exit sequential
+//! scan and an exhaustive evaluation of every pair pick the same pair:
+//!
+//! - velocity samples in ascending ‖v_pref − v‖, headings in ascending angular distance to the
+//!   desired heading ψ̌, ties by index;
+//! - the answer is the first velocity outside CCO_b^τ that has a feasible heading, with its first
+//!   feasible heading (`collision_free`);
+//! - else the velocity with the largest t_col that has a feasible heading, ties to the lower
+//!   cost (`max_time_to_collision`, (77));
+//! - else no pair is feasible (`no_feasible_sample`) and the answer is the **hold** fallback,
+//!   which asks the least of the rotors: the previous target if one is known, else the current
+//!   reference velocity and heading (a brake to v* = 0 from cruise is itself a thrust-infeasible
+//!   step).
+//!
+//! The chosen heading sample is unwrapped to the representative nearest the current heading
+//! command before it is used (in the thrust test too): the filter is linear in ψ.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::cco::{CcoTables, Obstacle};
+use super::params::{GuidanceParams, Mode};
+use super::prediction::{GridTables, Prediction};
+use super::preferred::{preferred_velocity, unwrap_near};
+use super::samples::{heading_order, velocity_order};
+use super::thrust::{
+    HeadingStep, ThrustTables, VelocityStep, heading_steps, pair_feasible, velocity_steps,
+};
+use crate::error::ParamError;
+use crate::math::filter::ReferenceState;
+use crate::model::vehicle::Vehicle;
+
+/// How a tick ended. Which [`Solution`] fields are meaningful in each:
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// A sample outside the CCO with a feasible heading was found; `time_to_collision` is None.
+    CollisionFree,
+    /// Every sample with a feasible heading is inside the CCO; the target maximizes t_col,
+    /// given in `time_to_collision`.
+    MaxTimeToCollision,
+    /// No (velocity, heading) pair passed the thrust test; the target is the hold fallback.
+    NoFeasibleSample,
+}
+
+impl Outcome {
+    /// The JSON name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CollisionFree => "collision_free",
+            Self::MaxTimeToCollision => "max_time_to_collision",
+            Self::NoFeasibleSample => "no_feasible_sample",
+        }
+    }
+}
+
+/// A target for the reference filters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Target {
+    /// v* [m/s], reference frame.
+    pub velocity_r: Vector3<f64>,
+    /// ψ* [rad] (unwrapped near the heading command).
+    pub heading: f64,
+}
+
+/// One tick's problem.
+#[derive(Clone, Copy, Debug)]
+pub struct Problem<'a> {
+    /// Filter state at the tick: (r̄ … r̄^(h+1)), (ψ̄ … ψ̄^(h−1)).
+    pub reference: &'a ReferenceState,
+    /// Desired position ř [m].
+    pub goal_r: Vector3<f64>,
+    /// Desired heading ψ̌ [rad].
+    pub desired_heading: f64,
+    /// Obstacles seen at the tick.
+    pub obstacles: &'a [Obstacle],
+    /// Velocity samples [m/s] (v_pref is appended by the solver).
+    pub velocity_samples: &'a [Vector3<f64>],
+    /// Heading samples [rad].
+    pub heading_samples: &'a [f64],
+    /// What the hold fallback holds, when known.
+    pub previous_target: Option<Target>,
+}
+
+/// Per-sample results of an exhaustive evaluation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    /// The velocity samples, v_pref last [m/s].
+    pub velocity_samples: Vec<Vector3<f64>>,
+    /// Whether each velocity sample is in CCO_b^τ.
+    pub in_cco: Vec<bool>,
+    /// t_col per velocity sample [s], None when outside.
+    pub t_col: Vec<Option<f64>>,
+    /// First feasible heading (index into the heading samples) in heading cost order.
+    pub first_feasible_heading: Vec<Option<usize>>,
+    /// Number of feasible (velocity, heading) pairs.
+    pub feasible_pairs: usize,
+}
+
+/// Sample counts of a tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Counts {
+    /// Velocity samples, v_pref included.
+    pub velocity_samples: usize,
+    /// Heading samples.
+    pub heading_samples: usize,
+    /// Velocity samples outside the CCO; None when the early-exit scan did not evaluate all.
+    pub outside_cco: Option<usize>,
+    /// Feasible (velocity, heading) pairs; None when the early-exit scan did not evaluate all.
+    pub feasible_pairs: Option<usize>,
+}
+
+/// The answer of a tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solution {
+    /// The target (v*, ψ*).
+    pub target: Target,
+    /// How the tick ended.
+    pub outcome: Outcome,
+    /// t_col of the chosen velocity for `max_time_to_collision` [s].
+    pub time_to_collision: Option<f64>,
+    /// v_pref of (76) [m/s].
+    pub preferred_velocity: Vector3<f64>,
+    /// Index of the chosen velocity sample (v_pref is the last) and heading sample.
+    pub chosen: Option<(usize, usize)>,
+    /// Sample counts.
+    pub counts: Counts,
+    /// Per-sample results when the tick was evaluated exhaustively.
+    pub evaluation: Option<Evaluation>,
+    /// Wall time of the tick [µs].
+    pub elapsed_us: f64,
+}
+
+/// The guidance for one vehicle, mode and parameter set; keeps its tables and scratch space
+/// between ticks.
+#[derive(Clone, Debug)]
+pub struct Guidance {
+    mode: Mode,
+    params: GuidanceParams,
+    rho_b: f64,
+    grid: GridTables,
+    thrust: ThrustTables,
+    pred: Prediction,
+    cco: CcoTables,
+    samples: Vec<Vector3<f64>>,
+    headings_unwrapped: Vec<f64>,
+    heading_tables: Vec<Vec<HeadingStep>>,
+    steps: Vec<VelocityStep>,
+}
+
+impl Guidance {
+    /// A guidance for `vehicle` in `mode` with `params` and grid step `time_step` [s].
+    pub fn new(
+        mode: Mode,
+        params: GuidanceParams,
+        vehicle: &Vehicle,
+        time_step: f64,
+    ) -> Result<Self, ParamError> {
+        let grid = GridTables::new(&params, time_step)?;
+        let thrust = ThrustTables::new(vehicle, &params);
+        Ok(Self {
+            mode,
+            rho_b: vehicle.radius(),
+            grid,
+            thrust,
+            params,
+            pred: Prediction::default(),
+            cco: CcoTables::default(),
+            samples: Vec::new(),
+            headings_unwrapped: Vec::new(),
+            heading_tables: Vec::new(),
+            steps: Vec::new(),
+        })
+    }
+
+    /// The mode.
+    #[must_use]
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &GuidanceParams {
+        &self.params
+    }
+
+    /// The grid tables.
+    #[must_use]
+    pub fn grid(&self) -> &GridTables {
+        &self.grid
+    }
+
+    /// The thrust test's tables.
+    #[must_use]
+    pub fn thrust_tables(&self) -> &ThrustTables {
+        &self.thrust
+    }
+
+    /// The last tick's prediction.
+    #[must_use]
+    pub fn prediction(&self) -> &Prediction {
+        &self.pred
+    }
+
+    /// The last tick's CCO tables.
+    #[must_use]
+    pub fn cco_tables(&self) -> &CcoTables {
+        &self.cco
+    }
+
+    /// The heading-independent thrust prediction for `v` (false: no attitude command exists).
+    pub fn velocity_steps(&self, v: &Vector3<f64>, out: &mut Vec<VelocityStep>) -> bool {
+        velocity_steps(&self.thrust, &self.pred, v, out)
+    }
+
+    /// The last tick's heading table of heading sample `j`.
+    #[must_use]
+    pub fn heading_table(&self, j: usize) -> &[HeadingStep] {
+        &self.heading_tables[j]
+    }
+
+    /// Prepares the tick: prediction, CCO tables, v_pref, samples and heading tables.
+    fn prepare(&mut self, p: &Problem) -> Vector3<f64> {
+        let mode = self.mode;
+        self.pred.compute(&self.grid, p.reference);
+        let eps_r = if mode.tightens() {
+            self.params.epsilon_r
+        } else {
+            0.0
+        };
+        self.cco.build(
+            &self.grid,
+            &self.pred,
+            p.obstacles,
+            self.rho_b,
+            eps_r,
+            mode.uses_acceleration_bounds(),
+        );
+        let v_pref = preferred_velocity(
+            &p.reference.position[0],
+            &p.goal_r,
+            self.params.speed_limit(mode),
+            self.params.k_pref,
+        );
+        self.samples.clear();
+        self.samples.extend_from_slice(p.velocity_samples);
+        self.samples.push(v_pref);
+        let psi_cmd = p.reference.heading[0];
+        self.headings_unwrapped.clear();
+        self.headings_unwrapped
+            .extend(p.heading_samples.iter().map(|&h| unwrap_near(h, psi_cmd)));
+        if mode.checks_thrust() {
+            self.heading_tables
+                .resize_with(p.heading_samples.len(), Vec::new);
+            for (table, &psi) in self.heading_tables.iter_mut().zip(&self.headings_unwrapped) {
+                heading_steps(&self.pred, psi, table);
+            }
+        }
+        v_pref
+    }
+
+    /// First feasible heading (in `order_h`) of velocity sample `v`.
+    fn first_feasible_heading(&mut self, v: &Vector3<f64>, order_h: &[usize]) -> Option<usize> {
+        if !self.mode.checks_thrust() {
+            return order_h.first().copied();
+        }
+        if self.thrust.impossible() || !velocity_steps(&self.thrust, &self.pred, v, &mut self.steps)
+        {
+            return None;
+        }
+        order_h
+            .iter()
+            .copied()
+            .find(|&j| pair_feasible(&self.thrust, &self.steps, &self.heading_tables[j]))
+    }
+
+    /// Solves one tick: Algorithm 1 with early exit, or, with `exhaustive`, every pair evaluated
+    /// (the same selection; the per-sample results are returned in `evaluation`).
+    pub fn solve(&mut self, p: &Problem, exhaustive: bool) -> Solution {
+        let started = Instant::now();
+        let v_pref = self.prepare(p);
+        let order_v = velocity_order(&self.samples, &v_pref);
+        let order_h = heading_order(p.heading_samples, p.desired_heading);
+        let (choice, evaluation) = if exhaustive {
+            let eval = self.evaluate_all(&order_h);
+            (
+                select(&order_v, &eval.t_col, &eval.first_feasible_heading),
+                Some(eval),
+            )
+        } else {
+            (self.scan(&order_v, &order_h), None)
+        };
+        let counts = Counts {
+            velocity_samples: self.samples.len(),
+            heading_samples: p.heading_samples.len(),
+            outside_cco: evaluation
+                .as_ref()
+                .map(|e| e.in_cco.iter().filter(|&&c| !c).count()),
+            feasible_pairs: evaluation.as_ref().map(|e| e.feasible_pairs),
+        };
+        let (target, outcome, time_to_collision, chosen) = match choice {
+            Some((vi, hj, t_col)) => (
+                Target {
+                    velocity_r: self.samples[vi],
+                    heading: self.headings_unwrapped[hj],
+                },
+                if t_col.is_some() {
+                    Outcome::MaxTimeToCollision
+                } else {
+                    Outcome::CollisionFree
+                },
+                t_col,
+                Some((vi, hj)),
+            ),
+            None => (
+                p.previous_target.unwrap_or(Target {
+                    velocity_r: p.reference.position[1],
+                    heading: p.reference.heading[0],
+                }),
+                Outcome::NoFeasibleSample,
+                None,
+                None,
+            ),
+        };
+        Solution {
+            target,
+            outcome,
+            time_to_collision,
+            preferred_velocity: v_pref,
+            chosen,
+            counts,
+            evaluation,
+            elapsed_us: started.elapsed().as_secs_f64() * 1e6,
+        }
+    }
+
+    /// Algorithm 1: the sequential scan with early exit. A sample inside the CCO whose t_col
+    /// cannot beat the best fallback so far is skipped without its thrust scan (a tie goes to
+    /// the lower cost, which was seen first), which leaves the answer unchanged.
+    fn scan(
+        &mut self,
+        order_v: &[usize],
+        order_h: &[usize],
+    ) -> Option<(usize, usize, Option<f64>)> {
+        let mut best: Option<(usize, usize, f64)> = None;
+        for &vi in order_v {
+            let v = self.samples[vi];
+            let t_col = self.cco.time_to_collision(&v);
+            if let (Some(t), Some((_, _, bt))) = (t_col, best)
+                && t <= bt
+            {
+                continue;
+            }
+            let Some(hj) = self.first_feasible_heading(&v, order_h) else {
+                continue;
+            };
+            match t_col {
+                None => return Some((vi, hj, None)),
+                Some(t) => best = Some((vi, hj, t)),
+            }
+        }
+        best.map(|(vi, hj, t)| (vi, hj, Some(t)))
+    }
+
+    /// Every sample's CCO membership and every pair's feasibility.
+    fn evaluate_all(&mut self, order_h: &[usize]) -> Evaluation {
+        let n = self.samples.len();
+        let mut in_cco = Vec::with_capacity(n);
+        let mut t_col = Vec::with_capacity(n);
+        let mut first = Vec::with_capacity(n);
+        let mut feasible_pairs = 0;
+        for vi in 0..n {
+            let v = self.samples[vi];
+            let t = self.cco.time_to_collision(&v);
+            in_cco.push(t.is_some());
+            t_col.push(t);
+            if !self.mode.checks_thrust() {
+                feasible_pairs += order_h.len();
+                first.push(order_h.first().copied());
+                continue;
+            }
+            let ok = !self.thrust.impossible()
+                && velocity_steps(&self.thrust, &self.pred, &v, &mut self.steps);
+            let mut best_rank: Option<usize> = None;
+            for (rank, &j) in order_h.iter().enumerate() {
+                if ok && pair_feasible(&self.thrust, &self.steps, &self.heading_tables[j]) {
+                    feasible_pairs += 1;
+                    best_rank.get_or_insert(rank);
+                }
+            }
+            first.push(best_rank.map(|r| order_h[r]));
+        }
+        Evaluation {
+            velocity_samples: self.samples.clone(),
+            in_cco,
+            t_col,
+            first_feasible_heading: first,
+            feasible_pairs,
+        }
+    }
+}
+
+/// The selection of SPEC §2 from per-sample results (what the GPU path does after evaluating
+/// everything): `(velocity index, heading index, t_col)`.
+#[must_use]
+pub fn select(
+    order_v: &[usize],
+    t_col: &[Option<f64>],
+    first_feasible_heading: &[Option<usize>],
+) -> Option<(usize, usize, Option<f64>)> {
+    let mut best: Option<(usize, usize, f64)> = None;
+    for &vi in order_v {
+        let Some(hj) = first_feasible_heading[vi] else {
+            continue;
+        };
+        match t_col[vi] {
+            None => return Some((vi, hj, None)),
+            Some(t) => {
+                if best.is_none_or(|(_, _, bt)| t > bt) {
+                    best = Some((vi, hj, t));
+                }
+            }
+        }
+    }
+    best.map(|(vi, hj, t)| (vi, hj, Some(t)))
+}

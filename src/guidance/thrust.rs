@@ -1,0 +1,181 @@
+//! Rotor-thrust feasibility of a (target velocity, target heading) pair over the horizon
+//! (paper eqs (64)–(72)), with the exact tightening U ⊖ ΔU of SPEC §2.
+//!
+//! On the grid δ_k, k = 0 … K (δ_0 = 0⁺, where the snap and ψ̈ jump), the predicted command is
+//!
+//! ```text
+//! w(δ) = [ m ‖â(δ) + g e3‖ ;  J ω̂̇ − (J ω̂) × ω̂ ]  = H⁻¹ Û(δ)         (72), H = diag(m⁻¹, J⁻¹)
+//! ```
+//!
+//! with ω̂, ω̂̇ of (75) from n̂ = (â + g e3)/‖·‖ and the predicted heading (74), and the pair is
+//! feasible when `Û(δ_k) ∈ HU ⊖ ΔU` for every k. For n_r = 4, Γ is invertible and
+//! `u ∈ HU ⊖ ΔU ⟺ f_i⁻ + m_i ≤ (Γ⁻¹ H⁻¹ Û)_i ≤ f_i⁺ − m_i` with
+//! `m_i = Σ_j |(Γ⁻¹H⁻¹)_{ij}| Δ_j`, `Δ = (ΔF, 2K1 1 + ΔW̄ half-widths)` and
+//! `ΔF = ‖K2‖ ε^r + ‖K3‖ ε^v + ‖f^max‖/m` (66): exact, since U = ΓF is a parallelepiped and ΔU
+//! a box. For n_r > 4 the controller allocates with the pseudo-inverse Γ⁺ (44), so the rotor
+//! commands it will produce are exactly Γ⁺H⁻¹(Û + ΔÛ): the same test with Γ⁺ keeps them in F.
+//! It is conservative with respect to U ⊖ ΔU (another allocation might fit where Γ⁺'s does not),
+//! and exact for what this controller does.
+//!
+//! The heading enters only through ψ̂ and its rates: n̂, φ̂, θ̂ and their rates are computed once
+//! per (velocity, δ_k) ([`velocity_steps`]) and each heading sample only rotates them
+//! ([`pair_feasible`]); a pair's scan stops at its first violated step.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::params::GuidanceParams;
+use super::prediction::Prediction;
+use crate::control::command::{RateParts, Tilt};
+use crate::model::vehicle::Vehicle;
+
+/// Tightened rotor bounds and the matrices of the test.
+#[derive(Clone, Debug)]
+pub struct ThrustTables {
+    mass: f64,
+    gravity: f64,
+    inertia_b: Matrix3<f64>,
+    /// Γ⁻¹ (or Γ⁺), n_r rows of 4.
+    alloc: Vec<[f64; 4]>,
+    /// f_i⁻ + m_i [N].
+    lower: Vec<f64>,
+    /// f_i⁺ − m_i [N].
+    upper: Vec<f64>,
+}
+
+impl ThrustTables {
+    /// The test for `vehicle` under `params` (ΔF from K2, K3, ε^r, ε^v, f^max; K1; ΔW̄).
+    #[must_use]
+    pub fn new(vehicle: &Vehicle, params: &GuidanceParams) -> Self {
+        let m = vehicle.mass();
+        let j = *vehicle.inertia_b();
+        let max = |v: &[f64; 3]| v.iter().copied().fold(0.0, f64::max);
+        let delta_f = max(&params.k2) * params.epsilon_r
+            + max(&params.k3) * params.epsilon_v
+            + Vector3::from(params.f_max).norm() / m;
+        let delta = [
+            delta_f,
+            2.0 * params.k1[0] + params.delta_w[0],
+            2.0 * params.k1[1] + params.delta_w[1],
+            2.0 * params.k1[2] + params.delta_w[2],
+        ];
+        let gi = vehicle.allocation_inv();
+        let n_r = vehicle.rotor_count();
+        let mut alloc = Vec::with_capacity(n_r);
+        let mut lower = Vec::with_capacity(n_r);
+        let mut upper = Vec::with_capacity(n_r);
+        for i in 0..n_r {
+            let row = [gi[(i, 0)], gi[(i, 1)], gi[(i, 2)], gi[(i, 3)]];
+            // Row i of Γ⁻¹ H⁻¹ = (Γ⁻¹_{i0} m, Γ⁻¹_{i,1..3} J).
+            let torque_row = Vector3::new(row[1], row[2], row[3]).transpose() * j;
+            let margin = (row[0] * m).abs() * delta[0]
+                + (0..3)
+                    .map(|c| torque_row[c].abs() * delta[c + 1])
+                    .sum::<f64>();
+            alloc.push(row);
+            lower.push(vehicle.rotor_min()[i] + margin);
+            upper.push(vehicle.rotor_max()[i] - margin);
+        }
+        Self {
+            mass: m,
+            gravity: params.gravity,
+            inertia_b: j,
+            alloc,
+            lower,
+            upper,
+        }
+    }
+
+    /// Tightened bounds (f_i⁻ + m_i, f_i⁺ − m_i) [N]; empty intervals mean no pair is feasible.
+    #[must_use]
+    pub fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.lower, &self.upper)
+    }
+
+    /// Whether the tightened set is empty for some rotor (then no pair can be feasible).
+    #[must_use]
+    pub fn impossible(&self) -> bool {
+        self.lower.iter().zip(&self.upper).any(|(l, u)| l > u)
+    }
+}
+
+/// The heading-independent predicted command at one grid step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VelocityStep {
+    /// m ‖â + g e3‖ [N].
+    pub thrust: f64,
+    /// Rate parts of (75) from n̂.
+    pub parts: RateParts,
+}
+
+/// The predicted heading and its rates at one grid step for one target heading.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadingStep {
+    /// ψ̂ [rad].
+    pub psi: f64,
+    /// ψ̂' [rad/s].
+    pub rate: f64,
+    /// ψ̂'' [rad/s²].
+    pub accel: f64,
+}
+
+/// Fills `out` with the heading-independent part of the prediction for target velocity `v`
+/// [m/s], k = 0 … K. Returns false when the predicted specific force vanishes or the pitch
+/// reaches ±90° somewhere (no attitude command exists there: infeasible for every heading).
+pub fn velocity_steps(
+    tables: &ThrustTables,
+    pred: &Prediction,
+    v: &Vector3<f64>,
+    out: &mut Vec<VelocityStep>,
+) -> bool {
+    out.clear();
+    let g_e3 = Vector3::new(0.0, 0.0, tables.gravity);
+    for k in 0..pred.accel.len() {
+        let a = pred.accel[k].free + pred.accel[k].gain * v + g_e3;
+        let j = pred.jerk[k].free + pred.jerk[k].gain * v;
+        let s = pred.snap[k].free + pred.snap[k].gain * v;
+        let a_norm = a.norm();
+        if a_norm < 1e-9 * tables.gravity || a.x.abs() >= a_norm * (1.0 - 1e-12) {
+            return false;
+        }
+        let tilt = Tilt::from_force(&a, &j, &s);
+        out.push(VelocityStep {
+            thrust: tables.mass * tilt.magnitude,
+            parts: tilt.rate_parts(),
+        });
+    }
+    true
+}
+
+/// Fills `out` with ψ̂, ψ̂', ψ̂'' on the grid for the (unwrapped) target heading `psi_star`.
+pub fn heading_steps(pred: &Prediction, psi_star: f64, out: &mut Vec<HeadingStep>) {
+    out.clear();
+    out.extend((0..pred.heading.len()).map(|k| HeadingStep {
+        psi: pred.heading[k].free + pred.heading[k].gain * psi_star,
+        rate: pred.heading_rate[k].free + pred.heading_rate[k].gain * psi_star,
+        accel: pred.heading_accel[k].free + pred.heading_accel[k].gain * psi_star,
+    }));
+}
+
+/// Eq. (72) on the grid: whether every predicted rotor thrust lies in the tightened bounds,
+/// stopping at the first violated step.
+#[must_use]
+pub fn pair_feasible(
+    tables: &ThrustTables,
+    steps: &[VelocityStep],
+    heading: &[HeadingStep],
+) -> bool {
+    let j = &tables.inertia_b;
+    steps.iter().zip(heading).all(|(s, h)| {
+        let (omega, omega_dot) = s.parts.body_rates(h.psi, h.rate, h.accel);
+        let h_b = j * omega;
+        let tau = j * omega_dot - h_b.cross(&omega);
+        tables
+            .alloc
+            .iter()
+            .zip(tables.lower.iter().zip(&tables.upper))
+            .all(|(row, (lo, hi))| {
+                let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
+                f >= *lo && f <= *hi
+            })
+    })
+}
