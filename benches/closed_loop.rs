@@ -16,13 +16,13 @@ use std::hint::black_box;
 use ccoguide::control::{Controller, ReferenceSignals, initial_reference};
 use ccoguide::math::filter::ReferenceFilters;
 use ccoguide::model::plant::{Plant, PlantState};
-use ccoguide::sim::closed_loop::{SimConfig, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::scenario::ScenarioKind;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nalgebra::Vector3;
 
 fn track(c: &mut Criterion) {
-    let mut config = SimConfig::new(ScenarioKind::Track);
+    let mut config = SimConfig::new(ScenarioKind::Track, 0, SimMode::Direct);
     config.record_every = 0;
     let steps = (config.scenario.duration * f64::from(config.control_rate_hz)).round() as u64;
     let mut group = c.benchmark_group("closed_loop");
@@ -35,7 +35,7 @@ fn track(c: &mut Criterion) {
 }
 
 fn parts(c: &mut Criterion) {
-    let config = SimConfig::new(ScenarioKind::Track);
+    let config = SimConfig::new(ScenarioKind::Track, 0, SimMode::Direct);
     let vehicle = config.vehicle.clone();
     let p = config.control.clone();
     let dt = 1e-3;

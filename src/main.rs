@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use tracing::info;
 
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
-use ccoguide::sim::closed_loop::{SimConfig, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
 
@@ -29,20 +29,34 @@ struct Cli {
 enum Command {
     /// Run one closed-loop simulation and write summary.json, timeseries.csv and PNG figures.
     ///
-    /// Scenarios:
-    ///   track  start hovering at the origin, goal (20, 20, 10) m, desired heading 0°, 50°, 10°,
-    ///          −30° switching at t = 2, 5, 8 s, the paper's disturbances, 20 s, no obstacles;
-    ///          the target velocity is v_pref toward the goal and the target heading ψ̌(t), both
-    ///          through the reference filters. The rotors are not saturated; commands outside F
-    ///          are reported (thrust_constraint_ok).
+    /// Scenarios (SPEC §4-§5):
+    ///   track     start hovering at the origin, goal (20, 20, 10) m, desired heading 0°, 50°,
+    ///             10°, −30° switching at t = 2, 5, 8 s, the paper's disturbances, 20 s, no
+    ///             obstacles.
+    ///   paper-mc  the same with 5 accelerating obstacles crossing the start-goal segment, drawn
+    ///             from --seed.
+    ///
+    /// Modes: robust (the paper's method; the plant saturates the rotors and every command
+    /// outside F is counted), robust-no-thrust and original-cco (the comparisons; rotors not
+    /// saturated), direct (no guidance: v_pref and the desired heading straight into the
+    /// filters; the controller's test bed).
+    ///
+    /// Each guidance tick calls the library's session directly (the code path the HTTP service
+    /// will serve); --in-process states it explicitly.
     #[command(verbatim_doc_comment)]
     Sim {
         /// Scenario to run.
-        #[arg(long, value_enum, default_value = "track")]
+        #[arg(long, value_enum, default_value = "paper-mc")]
         scenario: ScenarioKind,
-        /// Seed of the run (recorded in the summary; `track` draws nothing).
+        /// Seed of the scenario (paper-mc draws its obstacles from it).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Guidance mode.
+        #[arg(long, value_enum, default_value = "robust")]
+        mode: SimMode,
+        /// Call the guidance in-process (the only transport until the service lands).
+        #[arg(long)]
+        in_process: bool,
         /// Output directory.
         #[arg(long, default_value = "out/sim")]
         out: PathBuf,
@@ -101,13 +115,14 @@ fn execute(command: Command) -> Result<(), String> {
         Command::Sim {
             scenario,
             seed,
+            mode,
+            in_process: _,
             out,
             vehicle,
             duration,
             record_every,
         } => {
-            let mut config = SimConfig::new(scenario);
-            config.seed = seed;
+            let mut config = SimConfig::new(scenario, seed, mode);
             config.vehicle = load_vehicle(&vehicle)?;
             config.record_every = record_every as usize;
             if let Some(d) = duration {

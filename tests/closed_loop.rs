@@ -8,13 +8,13 @@ use std::sync::Arc;
 
 use ccoguide::math::differentiator::DifferentiatorGains;
 use ccoguide::model::disturbance::NoDisturbance;
-use ccoguide::sim::closed_loop::{SimConfig, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::record::Summary;
 use ccoguide::sim::scenario::ScenarioKind;
 use nalgebra::Vector3;
 
 fn track() -> SimConfig {
-    let mut c = SimConfig::new(ScenarioKind::Track);
+    let mut c = SimConfig::new(ScenarioKind::Track, 0, SimMode::Direct);
     c.record_every = 0;
     c
 }
@@ -177,6 +177,7 @@ fn general_h_three_tracks_with_a_smoother_reference() {
     // tracking bounds hold (measured attitude 1.5e-4 rad).
     let mut c = track();
     c.control.h = 3;
+    c.guidance.h = 3;
     c.control.observer = DifferentiatorGains::uniform(&[6.0, 5.0, 3.0, 1.5], 1.0);
     let s = run(&c).unwrap().summary;
     assert_tracks(&s, "h = 3");

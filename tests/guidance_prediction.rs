@@ -6,7 +6,7 @@ mod common;
 use approx::assert_relative_eq;
 use ccoguide::guidance::GuidanceParams;
 use ccoguide::guidance::prediction::{GridTables, Prediction};
-use ccoguide::guidance::thrust::{ThrustTables, heading_steps, velocity_steps};
+use ccoguide::guidance::thrust::{ThrustTables, heading_steps, velocity_step};
 use ccoguide::math::filter::{ChainFilter, ChainKind, ReferenceState};
 use ccoguide::math::so3::Euler123;
 use ccoguide::model::vehicle::Vehicle;
@@ -56,8 +56,10 @@ fn prediction_equals_an_independent_integration_of_the_filters() {
     // every row including the input-driven one (snap, ψ̈). Tolerance 1e-8 relative to the row's
     // scale: RK4 error (h/τ)^4 ~ 2e-11 per unit time constant, accumulated over 5 s.
     for (seed, h) in [(1, 2), (2, 3)] {
-        let mut params = GuidanceParams::default();
-        params.h = h;
+        let params = GuidanceParams {
+            h,
+            ..GuidanceParams::default()
+        };
         let grid = GridTables::new(&params, 0.05).unwrap();
         let y = random_state(seed, h);
         let mut pred = Prediction::default();
@@ -129,8 +131,9 @@ fn predicted_body_rates_equal_finite_differences_of_the_predicted_attitude() {
     let tables = ThrustTables::new(&vehicle, &params);
     let v = Vector3::new(1.5, 0.5, -0.3);
     let psi_star = 0.8;
-    let mut steps = Vec::new();
-    assert!(velocity_steps(&tables, &pred, &v, &mut steps));
+    let steps: Vec<_> = (0..=grid.steps())
+        .map(|k| velocity_step(&tables, &pred, &v, k).unwrap())
+        .collect();
     let mut hs = Vec::new();
     heading_steps(&pred, psi_star, &mut hs);
     let pos = ChainFilter::new(ChainKind::Position, 2, params.tau_p).unwrap();

@@ -8,6 +8,7 @@
 //! - [`thrust`]: the rotor-thrust test (64)–(72) with the exact tightening;
 //! - [`samples`]: sample sets and their cost order;
 //! - [`solver`]: one tick, Algorithm 1 (early exit) or exhaustive, same selection;
+//! - [`session`]: one vehicle's state between ticks (filters, obstacle trackers, samples);
 //! - [`preferred`]: v_pref and heading unwrapping.
 
 pub mod cco;
@@ -16,6 +17,7 @@ pub mod params;
 pub mod prediction;
 pub mod preferred;
 pub mod samples;
+pub mod session;
 pub mod solver;
 pub mod thrust;
 

@@ -26,9 +26,7 @@ use super::params::{GuidanceParams, Mode};
 use super::prediction::{GridTables, Prediction};
 use super::preferred::{preferred_velocity, unwrap_near};
 use super::samples::{heading_order, velocity_order};
-use super::thrust::{
-    HeadingStep, ThrustTables, VelocityStep, heading_steps, pair_feasible, velocity_steps,
-};
+use super::thrust::{HeadingStep, ThrustTables, VelocitySteps, heading_steps, pair_feasible};
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -149,7 +147,7 @@ pub struct Guidance {
     samples: Vec<Vector3<f64>>,
     headings_unwrapped: Vec<f64>,
     heading_tables: Vec<Vec<HeadingStep>>,
-    steps: Vec<VelocityStep>,
+    steps: VelocitySteps,
 }
 
 impl Guidance {
@@ -173,7 +171,7 @@ impl Guidance {
             samples: Vec::new(),
             headings_unwrapped: Vec::new(),
             heading_tables: Vec::new(),
-            steps: Vec::new(),
+            steps: VelocitySteps::default(),
         })
     }
 
@@ -211,11 +209,6 @@ impl Guidance {
     #[must_use]
     pub fn cco_tables(&self) -> &CcoTables {
         &self.cco
-    }
-
-    /// The heading-independent thrust prediction for `v` (false: no attitude command exists).
-    pub fn velocity_steps(&self, v: &Vector3<f64>, out: &mut Vec<VelocityStep>) -> bool {
-        velocity_steps(&self.thrust, &self.pred, v, out)
     }
 
     /// The last tick's heading table of heading sample `j`.
@@ -269,14 +262,18 @@ impl Guidance {
         if !self.mode.checks_thrust() {
             return order_h.first().copied();
         }
-        if self.thrust.impossible() || !velocity_steps(&self.thrust, &self.pred, v, &mut self.steps)
-        {
+        if self.thrust.impossible() {
             return None;
         }
-        order_h
-            .iter()
-            .copied()
-            .find(|&j| pair_feasible(&self.thrust, &self.steps, &self.heading_tables[j]))
+        self.steps.reset(v);
+        order_h.iter().copied().find(|&j| {
+            pair_feasible(
+                &self.thrust,
+                &self.pred,
+                &mut self.steps,
+                &self.heading_tables[j],
+            )
+        })
     }
 
     /// Solves one tick: Algorithm 1 with early exit, or, with `exhaustive`, every pair evaluated
@@ -384,11 +381,18 @@ impl Guidance {
                 first.push(order_h.first().copied());
                 continue;
             }
-            let ok = !self.thrust.impossible()
-                && velocity_steps(&self.thrust, &self.pred, &v, &mut self.steps);
+            let possible = !self.thrust.impossible();
+            self.steps.reset(&v);
             let mut best_rank: Option<usize> = None;
             for (rank, &j) in order_h.iter().enumerate() {
-                if ok && pair_feasible(&self.thrust, &self.steps, &self.heading_tables[j]) {
+                if possible
+                    && pair_feasible(
+                        &self.thrust,
+                        &self.pred,
+                        &mut self.steps,
+                        &self.heading_tables[j],
+                    )
+                {
                     feasible_pairs += 1;
                     best_rank.get_or_insert(rank);
                 }

@@ -18,8 +18,9 @@
 //! and exact for what this controller does.
 //!
 //! The heading enters only through ψ̂ and its rates: n̂, φ̂, θ̂ and their rates are computed once
-//! per (velocity, δ_k) ([`velocity_steps`]) and each heading sample only rotates them
-//! ([`pair_feasible`]); a pair's scan stops at its first violated step.
+//! per (velocity, δ_k) ([`VelocitySteps`], lazily: most pairs fail within the first steps) and
+//! each heading sample only rotates them ([`pair_feasible`]); a pair's scan stops at its first
+//! violated step.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -118,32 +119,70 @@ pub struct HeadingStep {
     pub accel: f64,
 }
 
-/// Fills `out` with the heading-independent part of the prediction for target velocity `v`
-/// [m/s], k = 0 … K. Returns false when the predicted specific force vanishes or the pitch
-/// reaches ±90° somewhere (no attitude command exists there: infeasible for every heading).
-pub fn velocity_steps(
+/// The heading-independent part of the prediction for one target velocity, computed lazily
+/// step by step (most pairs fail within the first steps, where the snap and ψ̈ jump).
+#[derive(Clone, Debug, Default)]
+pub struct VelocitySteps {
+    v: Vector3<f64>,
+    steps: Vec<VelocityStep>,
+    /// First step with no attitude command (vanishing specific force or pitch ±90°).
+    singular_at: Option<usize>,
+}
+
+impl VelocitySteps {
+    /// Starts the steps of target velocity `v` [m/s] (reusing the allocation).
+    pub fn reset(&mut self, v: &Vector3<f64>) {
+        self.v = *v;
+        self.steps.clear();
+        self.singular_at = None;
+    }
+
+    /// Step `k` (computing the steps up to it), or None where no attitude command exists
+    /// (infeasible for every heading).
+    pub fn get(
+        &mut self,
+        tables: &ThrustTables,
+        pred: &Prediction,
+        k: usize,
+    ) -> Option<VelocityStep> {
+        while self.steps.len() <= k {
+            let i = self.steps.len();
+            if self.singular_at.is_some_and(|s| s <= i) {
+                return None;
+            }
+            match velocity_step(tables, pred, &self.v, i) {
+                Some(step) => self.steps.push(step),
+                None => {
+                    self.singular_at = Some(i);
+                    return None;
+                }
+            }
+        }
+        Some(self.steps[k])
+    }
+}
+
+/// The heading-independent predicted command of target velocity `v` at grid step `k`; None when
+/// the predicted specific force vanishes or the pitch reaches ±90° (no attitude command).
+#[must_use]
+pub fn velocity_step(
     tables: &ThrustTables,
     pred: &Prediction,
     v: &Vector3<f64>,
-    out: &mut Vec<VelocityStep>,
-) -> bool {
-    out.clear();
-    let g_e3 = Vector3::new(0.0, 0.0, tables.gravity);
-    for k in 0..pred.accel.len() {
-        let a = pred.accel[k].free + pred.accel[k].gain * v + g_e3;
-        let j = pred.jerk[k].free + pred.jerk[k].gain * v;
-        let s = pred.snap[k].free + pred.snap[k].gain * v;
-        let a_norm = a.norm();
-        if a_norm < 1e-9 * tables.gravity || a.x.abs() >= a_norm * (1.0 - 1e-12) {
-            return false;
-        }
-        let tilt = Tilt::from_force(&a, &j, &s);
-        out.push(VelocityStep {
-            thrust: tables.mass * tilt.magnitude,
-            parts: tilt.rate_parts(),
-        });
+    k: usize,
+) -> Option<VelocityStep> {
+    let a = pred.accel[k].free + pred.accel[k].gain * v + Vector3::new(0.0, 0.0, tables.gravity);
+    let j = pred.jerk[k].free + pred.jerk[k].gain * v;
+    let s = pred.snap[k].free + pred.snap[k].gain * v;
+    let a_norm = a.norm();
+    if a_norm < 1e-9 * tables.gravity || a.x.abs() >= a_norm * (1.0 - 1e-12) {
+        return None;
     }
-    true
+    let tilt = Tilt::from_force(&a, &j, &s);
+    Some(VelocityStep {
+        thrust: tables.mass * tilt.magnitude,
+        parts: tilt.rate_parts(),
+    })
 }
 
 /// Fills `out` with ψ̂, ψ̂', ψ̂'' on the grid for the (unwrapped) target heading `psi_star`.
@@ -156,26 +195,35 @@ pub fn heading_steps(pred: &Prediction, psi_star: f64, out: &mut Vec<HeadingStep
     }));
 }
 
-/// Eq. (72) on the grid: whether every predicted rotor thrust lies in the tightened bounds,
-/// stopping at the first violated step.
+/// Eq. (72) at one grid step: whether every predicted rotor thrust lies in the tightened
+/// bounds.
 #[must_use]
+#[inline]
+pub fn step_feasible(tables: &ThrustTables, s: &VelocityStep, h: &HeadingStep) -> bool {
+    let j = &tables.inertia_b;
+    let (omega, omega_dot) = s.parts.body_rates(h.psi, h.rate, h.accel);
+    let h_b = j * omega;
+    let tau = j * omega_dot - h_b.cross(&omega);
+    tables
+        .alloc
+        .iter()
+        .zip(tables.lower.iter().zip(&tables.upper))
+        .all(|(row, (lo, hi))| {
+            let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
+            f >= *lo && f <= *hi
+        })
+}
+
+/// Eq. (72) over the grid for one pair, stopping at the first violated step.
 pub fn pair_feasible(
     tables: &ThrustTables,
-    steps: &[VelocityStep],
+    pred: &Prediction,
+    steps: &mut VelocitySteps,
     heading: &[HeadingStep],
 ) -> bool {
-    let j = &tables.inertia_b;
-    steps.iter().zip(heading).all(|(s, h)| {
-        let (omega, omega_dot) = s.parts.body_rates(h.psi, h.rate, h.accel);
-        let h_b = j * omega;
-        let tau = j * omega_dot - h_b.cross(&omega);
-        tables
-            .alloc
-            .iter()
-            .zip(tables.lower.iter().zip(&tables.upper))
-            .all(|(row, (lo, hi))| {
-                let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
-                f >= *lo && f <= *hi
-            })
+    heading.iter().enumerate().all(|(k, h)| {
+        steps
+            .get(tables, pred, k)
+            .is_some_and(|s| step_feasible(tables, &s, h))
     })
 }

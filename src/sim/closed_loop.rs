@@ -1,52 +1,77 @@
-//! The closed loop: target source (guidance stage) → reference filters → controller →
-//! allocation → plant, at the rates of SPEC §4 (control and plant 1 kHz, RK4 with zero-order
-//! hold; guidance 50 Hz, its targets held between ticks).
+//! The closed loop: guidance → reference filters → controller → allocation → plant, at the
+//! rates of SPEC §4 (control and plant 1 kHz, RK4 with zero-order hold; guidance 50 Hz, its
+//! targets held between ticks).
 //!
 //! Order within control step k (t_k = k/f_control):
-//! 1. on a guidance tick, the target source sets the filter inputs (v*, ψ*) from the state at t_k;
+//! 1. on a guidance tick, the guidance sets the filter inputs (v*, ψ*) from what is observed at
+//!    t_k (a [`Session`] tick in a guided mode; v_pref and ψ̌(t) in [`SimMode::Direct`]);
 //! 2. the controller reads the plant state and the filter state at t_k and commands rotor thrusts;
 //! 3. the plant integrates [t_k, t_k+1] with those thrusts held; the controller is told the
 //!    thrust actually produced; the filters advance exactly over the step with (v*, ψ*) held.
+//!
+//! Collisions are checked at every control step: an entry into ‖r − r_i‖ ≤ ρ_b + ρ_i counts
+//! once; its depth is the largest penetration before it ends.
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
+use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
-use crate::math::filter::{ReferenceFilters, ReferenceState};
+use crate::guidance::session::{ObservedObstacle, SampleSpec, Session};
+use crate::guidance::{GuidanceParams, Mode, Outcome};
+use crate::math::filter::ReferenceFilters;
 use crate::math::so3::{Euler123, rotation_angle};
 use crate::model::disturbance::{Disturbance, Sinusoidal};
 use crate::model::plant::{Plant, PlantState};
 use crate::model::vehicle::Vehicle;
 
-/// Reference-filter and preferred-velocity parameters (paper Table 1, SPEC §4).
-#[derive(Clone, Debug, PartialEq)]
-pub struct ReferenceParams {
-    /// Position filter time constant τ_p [s].
-    pub tau_p: f64,
-    /// Heading filter time constant τ_ψ [s].
-    pub tau_psi: f64,
-    /// Speed limit v_max of V [m/s].
-    pub v_max: f64,
-    /// Velocity tracking bound ε^v [m/s] (V ⊖ B(0, ε^v)).
-    pub epsilon_v: f64,
-    /// Gain k of v_pref's magnitude min(v_max − ε^v, k·distance) [1/s].
-    pub k_pref: f64,
+/// What chooses the filter inputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum SimMode {
+    /// The paper's robust CCO guidance (rotors saturate in the plant).
+    Robust,
+    /// Robust CCO without the thrust test (rotors do not saturate).
+    RobustNoThrust,
+    /// Constant-velocity CCO without tightening (rotors do not saturate).
+    OriginalCco,
+    /// No guidance: v_pref toward the goal and ψ̌(t) straight into the filters, obstacles
+    /// ignored, rotors not saturated (the controller's own test bed).
+    Direct,
 }
 
-impl Default for ReferenceParams {
-    fn default() -> Self {
-        Self {
-            tau_p: 0.15,
-            tau_psi: 0.2,
-            v_max: 5.0,
-            epsilon_v: 0.1,
-            k_pref: 0.5,
+impl SimMode {
+    /// The guidance mode, None for `direct`.
+    #[must_use]
+    pub fn guidance(self) -> Option<Mode> {
+        match self {
+            Self::Robust => Some(Mode::Robust),
+            Self::RobustNoThrust => Some(Mode::RobustNoThrust),
+            Self::OriginalCco => Some(Mode::OriginalCco),
+            Self::Direct => None,
+        }
+    }
+
+    /// The name in `summary.json`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        self.guidance().map_or("direct", Mode::name)
+    }
+}
+
+impl From<Mode> for SimMode {
+    fn from(m: Mode) -> Self {
+        match m {
+            Mode::Robust => Self::Robust,
+            Mode::RobustNoThrust => Self::RobustNoThrust,
+            Mode::OriginalCco => Self::OriginalCco,
         }
     }
 }
@@ -54,16 +79,22 @@ impl Default for ReferenceParams {
 /// Everything one closed-loop run needs.
 #[derive(Debug)]
 pub struct SimConfig {
-    /// Scenario set-up.
+    /// Scenario set-up (obstacles included).
     pub scenario: Scenario,
-    /// Seed (recorded in the summary; scenarios that draw use it).
+    /// Seed (the scenario was drawn from it).
     pub seed: u64,
+    /// What chooses the filter inputs.
+    pub mode: SimMode,
     /// Vehicle model.
     pub vehicle: Vehicle,
     /// Controller gains.
     pub control: ControlParams,
-    /// Reference filters and v_pref.
-    pub reference: ReferenceParams,
+    /// Guidance parameters (filters, bounds, v_pref; shared by `direct`).
+    pub guidance: GuidanceParams,
+    /// Guidance samples.
+    pub samples: SampleSpec,
+    /// Obstacle differentiators.
+    pub tracking: ObstacleTracking,
     /// Disturbance acting on the plant.
     pub disturbance: Arc<dyn Disturbance>,
     /// Plant and controller rate [Hz].
@@ -77,20 +108,25 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// The SPEC defaults for `kind` on vehicle `quad-x`: the paper's disturbances, 1 kHz control,
-    /// 50 Hz guidance; `track` does not saturate the rotors; every step recorded.
+    /// The SPEC defaults for scenario `kind` drawn from `seed`, flown in `mode` on vehicle
+    /// `quad-x`: the paper's disturbances, 1 kHz control, 50 Hz guidance, rotor saturation as
+    /// SPEC §3 says (robust only), every step recorded.
     #[must_use]
-    pub fn new(kind: ScenarioKind) -> Self {
+    pub fn new(kind: ScenarioKind, seed: u64, mode: SimMode) -> Self {
+        let control = ControlParams::default();
         Self {
-            scenario: Scenario::new(kind),
-            seed: 0,
+            scenario: Scenario::new(kind, seed),
+            seed,
+            mode,
             vehicle: Vehicle::quad_x(),
-            control: ControlParams::default(),
-            reference: ReferenceParams::default(),
+            guidance: GuidanceParams::matching(&control),
+            control,
+            samples: SampleSpec::default(),
+            tracking: ObstacleTracking::default(),
             disturbance: Arc::new(Sinusoidal::paper()),
             control_rate_hz: 1000,
             guidance_rate_hz: 50,
-            saturate_rotors: false,
+            saturate_rotors: mode.guidance().is_some_and(Mode::saturates_rotors),
             record_every: 1,
         }
     }
@@ -107,24 +143,14 @@ pub struct RunOutput {
     pub rotor_bounds: (Vec<f64>, Vec<f64>),
     /// Speed limit [m/s] (for plots).
     pub v_max: f64,
+    /// Sum of the vehicle's and each obstacle's radius [m] (for plots).
+    pub collision_distance: Vec<f64>,
 }
 
-/// The `track` target source: v* = v_pref from r̄ toward the goal, ψ* = ψ̌(t) unwrapped to the
-/// representative nearest the heading command.
-fn track_targets(
-    scenario: &Scenario,
-    reference: &ReferenceParams,
-    state: &ReferenceState,
-    t: f64,
-) -> (Vector3<f64>, f64) {
-    let v_star = preferred_velocity(
-        &state.position[0],
-        &scenario.goal_r,
-        reference.v_max - reference.epsilon_v,
-        reference.k_pref,
-    );
-    let psi_star = unwrap_near(scenario.desired_heading(t), state.heading[0]);
-    (v_star, psi_star)
+/// The guidance stage of the loop.
+enum Stage {
+    Direct,
+    Guided(Box<Session>),
 }
 
 /// Runs one closed loop to the scenario's end.
@@ -145,17 +171,20 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         return Err(ParamError::invalid("guidance_rate_hz", "must divide the control rate").into());
     }
     ParamError::check_positive("duration", sc.duration)?;
+    if config.guidance.h != config.control.h {
+        return Err(ParamError::invalid("guidance.h", "must equal the controller's h").into());
+    }
     let rate = f64::from(config.control_rate_hz);
     let dt = 1.0 / rate;
-    let steps_per_tick = (config.control_rate_hz / config.guidance_rate_hz) as u64;
+    let steps_per_tick = u64::from(config.control_rate_hz / config.guidance_rate_hz);
     let n_steps = (sc.duration * rate).round() as u64;
 
     let vehicle = config.vehicle.clone();
     let mass = vehicle.mass();
     let gravity = config.control.gravity;
+    let gp = &config.guidance;
     let h = config.control.h;
-    let mut filters =
-        ReferenceFilters::new(h, config.reference.tau_p, config.reference.tau_psi, dt)?;
+    let mut filters = ReferenceFilters::new(h, gp.tau_p, gp.tau_psi, dt)?;
     let mut x = PlantState::at_rest(sc.start_r, sc.start_psi);
     // Hovering: the initial total thrust is m g.
     let mut reference = initial_reference(h, &x, mass, gravity, mass * gravity);
@@ -173,12 +202,35 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         Arc::clone(&config.disturbance),
         config.saturate_rotors,
     );
+    let mut stage = match config.mode.guidance() {
+        None => Stage::Direct,
+        Some(mode) => Stage::Guided(Box::new(Session::new(
+            mode,
+            gp.clone(),
+            &vehicle,
+            &config.samples,
+            config.tracking.clone(),
+            dt,
+            0.0,
+            &x,
+            sc.goal_r,
+            sc.desired_heading(0.0),
+        )?)),
+    };
+    let collision_distance: Vec<f64> = sc
+        .obstacles
+        .iter()
+        .map(|o| vehicle.radius() + o.radius)
+        .collect();
 
     let goal_dir = (sc.goal_r - sc.start_r).normalize();
     let mut acc = Accumulator::default();
     let mut series = Vec::new();
     let mut tick_us = Vec::with_capacity((n_steps / steps_per_tick + 1) as usize);
     let mut scratch = Vec::with_capacity(vehicle.rotor_count());
+    let mut observed = Vec::with_capacity(sc.obstacles.len());
+    let mut inside = vec![false; sc.obstacles.len()];
+    let mut depth = vec![0.0_f64; sc.obstacles.len()];
     let mut v_star = reference.position[1];
     let mut psi_star = reference.heading[0];
 
@@ -186,12 +238,46 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         let t = k as f64 / rate;
         if k % steps_per_tick == 0 {
             let t0 = Instant::now();
-            (v_star, psi_star) = track_targets(sc, &config.reference, &reference, t);
+            match &mut stage {
+                Stage::Direct => {
+                    v_star = preferred_velocity(
+                        &reference.position[0],
+                        &sc.goal_r,
+                        gp.v_max - gp.epsilon_v,
+                        gp.k_pref,
+                    );
+                    psi_star = unwrap_near(sc.desired_heading(t), reference.heading[0]);
+                }
+                Stage::Guided(session) => {
+                    observed.clear();
+                    observed.extend(sc.obstacles.iter().enumerate().map(|(i, o)| {
+                        ObservedObstacle {
+                            id: format!("o{i}"),
+                            position_r: o.position(t),
+                            velocity_r: o.velocity(t),
+                            radius: o.radius,
+                        }
+                    }));
+                    session.set_desired(None, Some(sc.desired_heading(t)));
+                    let out = session.tick(t, &observed)?;
+                    // The session is the source of truth for the reference (it advanced it
+                    // exactly over the tick; the local copy agrees to roundoff).
+                    reference = out.reference;
+                    v_star = out.solution.target.velocity_r;
+                    psi_star = out.solution.target.heading;
+                    match out.solution.outcome {
+                        Outcome::CollisionFree => acc.outcomes[0] += 1,
+                        Outcome::MaxTimeToCollision => acc.outcomes[1] += 1,
+                        Outcome::NoFeasibleSample => acc.outcomes[2] += 1,
+                    }
+                }
+            }
             tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
         }
         let signals = ReferenceSignals::from_state(&filters, &reference, v_star, psi_star);
         let out = controller.command(t, &x, &signals);
         let rotor = controller.rotor_commands();
+        // The 1-2-3 command generator is singular at a pitch command of ±90°; stop well before.
         if !out.command.thrust.is_finite() || !x.is_finite() || out.command.euler.theta.abs() > 1.5
         {
             return Err(SimError::Diverged {
@@ -208,7 +294,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         let att_err = rotation_angle(&(d_br * out.command.d_br.transpose()));
         let speed = x.v_r.norm();
         acc.max_speed = acc.max_speed.max(speed);
-        if speed > config.reference.v_max {
+        if speed > gp.v_max {
             acc.speed_violations += 1;
         }
         if !vehicle.thrusts_in_bounds(rotor) {
@@ -226,6 +312,28 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         }
         acc.max_sliding_norm = acc.max_sliding_norm.max(out.attitude.s.norm());
         acc.max_goal_advance = acc.max_goal_advance.max((x.r_r - sc.goal_r).dot(&goal_dir));
+        let mut clearances = Vec::new();
+        for (i, ob) in sc.obstacles.iter().enumerate() {
+            let clearance = (x.r_r - ob.position(t)).norm() - collision_distance[i];
+            acc.min_clearance = Some(
+                acc.min_clearance
+                    .map_or(clearance, |c: f64| c.min(clearance)),
+            );
+            if clearance <= 0.0 {
+                if !inside[i] {
+                    inside[i] = true;
+                    acc.collisions += 1;
+                    depth[i] = 0.0;
+                }
+                depth[i] = depth[i].max(-clearance);
+            } else if inside[i] {
+                inside[i] = false;
+                acc.collision_depths.push(depth[i]);
+            }
+            if config.record_every > 0 {
+                clearances.push(clearance);
+            }
+        }
 
         if config.record_every > 0 && k % config.record_every as u64 == 0 {
             let e = Euler123::from_dcm(&d_br);
@@ -247,6 +355,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
                 attitude_error: att_err,
                 fd_hat: out.position.fd_hat_r,
                 fd: plant.disturbance().force_r(t, &x),
+                clearance: clearances,
             });
         }
         if k == n_steps {
@@ -257,14 +366,20 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         filters.step(&mut reference, v_star, psi_star);
         x = next;
     }
+    for (i, &ins) in inside.iter().enumerate() {
+        if ins {
+            acc.collision_depths.push(depth[i]);
+        }
+    }
 
     let summary = Summary {
         scenario: sc.kind.name().to_owned(),
         seed: config.seed,
-        mode: "none".to_owned(),
+        mode: config.mode.name().to_owned(),
         duration_s: sc.duration,
-        collisions: 0,
-        min_clearance_m: None,
+        collisions: acc.collisions,
+        collisions_5cm: acc.collision_depths.iter().filter(|&&d| d > 0.05).count() as u32,
+        min_clearance_m: acc.min_clearance,
         max_speed_mps: acc.max_speed,
         velocity_constraint_ok: acc.speed_violations == 0,
         thrust_constraint_ok: acc.thrust_violations == 0,
@@ -277,6 +392,11 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         final_distance_m: (x.r_r - sc.goal_r).norm(),
         goal_overshoot_m: acc.max_goal_advance.max(0.0),
         guidance_ticks: tick_us.len() as u64,
+        outcomes: super::record::OutcomeCounts {
+            collision_free: acc.outcomes[0],
+            max_time_to_collision: acc.outcomes[1],
+            no_feasible_sample: acc.outcomes[2],
+        },
         guidance_p50_us: percentile(&mut tick_us.clone(), 0.5),
         guidance_p99_us: percentile(&mut tick_us, 0.99),
         wall_s: started.elapsed().as_secs_f64(),
@@ -285,6 +405,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         summary,
         series,
         rotor_bounds: (vehicle.rotor_min().to_vec(), vehicle.rotor_max().to_vec()),
-        v_max: config.reference.v_max,
+        v_max: gp.v_max,
+        collision_distance,
     })
 }

@@ -42,7 +42,9 @@ pub fn write_csv(path: &Path, rows: &[Row]) -> Result<(), SimError> {
     };
     let mut w = csv::Writer::from_path(path).map_err(to_err)?;
     let rotors = rows.first().map_or(0, |r| r.rotor.len());
-    w.write_record(Row::header(rotors)).map_err(to_err)?;
+    let obstacles = rows.first().map_or(0, |r| r.clearance.len());
+    w.write_record(Row::header(rotors, obstacles))
+        .map_err(to_err)?;
     for row in rows {
         // Display of f64 is the shortest representation that reads back exactly.
         w.write_record(row.values().iter().map(f64::to_string))

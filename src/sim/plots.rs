@@ -244,6 +244,37 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
     let tag = format!("{} (seed {}, mode {})", s.scenario, s.seed, s.mode);
     let mut out = Vec::new();
 
+    if !run.collision_distance.is_empty() {
+        let mut lines: Vec<Line> = run
+            .collision_distance
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                line(
+                    format!("obstacle {}", i + 1),
+                    ROTOR_COLORS[i % ROTOR_COLORS.len()],
+                    false,
+                    series(rows, |r| r.clearance[i] + d),
+                )
+            })
+            .collect();
+        lines.push(line(
+            "ρ_b + ρ_i",
+            BLACK,
+            true,
+            constant(rows, run.collision_distance[0]),
+        ));
+        out.push(figure(
+            dir,
+            "fig6a_obstacle_distance.png",
+            &format!("Fig. 6a: distance to the obstacles, {tag}"),
+            &[Panel {
+                y_label: "|r − r_i| [m]".into(),
+                lines,
+            }],
+        )?);
+    }
+
     out.push(figure(
         dir,
         "fig6b_speed.png",

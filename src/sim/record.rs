@@ -39,12 +39,14 @@ pub struct Row {
     pub fd_hat: Vector3<f64>,
     /// True disturbance force f_d [N].
     pub fd: Vector3<f64>,
+    /// Clearance ‖r − r_i‖ − ρ_b − ρ_i to each obstacle [m].
+    pub clearance: Vec<f64>,
 }
 
 impl Row {
     /// CSV header, in the order of [`Row::values`]; units in the names.
     #[must_use]
-    pub fn header(rotors: usize) -> Vec<String> {
+    pub fn header(rotors: usize, obstacles: usize) -> Vec<String> {
         let mut h = vec!["t_s".to_owned()];
         let v3 = |h: &mut Vec<String>, name: &str, unit: &str| {
             for ax in ["x", "y", "z"] {
@@ -74,6 +76,9 @@ impl Row {
         h.push("attitude_error_rad".to_owned());
         v3(&mut h, "fd_hat", "n");
         v3(&mut h, "fd", "n");
+        for i in 0..obstacles {
+            h.push(format!("clearance{}_m", i + 1));
+        }
         h
     }
 
@@ -100,6 +105,7 @@ impl Row {
         v.push(self.attitude_error);
         v.extend(self.fd_hat.iter());
         v.extend(self.fd.iter());
+        v.extend(&self.clearance);
         v
     }
 }
@@ -111,12 +117,14 @@ pub struct Summary {
     pub scenario: String,
     /// Seed (recorded; `track` draws nothing).
     pub seed: u64,
-    /// Guidance mode; `track` without guidance reports `none`.
+    /// Guidance mode (`direct`: no guidance).
     pub mode: String,
     /// Simulated duration [s].
     pub duration_s: f64,
     /// Number of collisions (entries into ‖r − r_i‖ ≤ ρ_b + ρ_i).
     pub collisions: u32,
+    /// Collisions whose deepest penetration exceeded 5 cm.
+    pub collisions_5cm: u32,
     /// Smallest ‖r − r_i‖ − ρ_b − ρ_i [m]; null without obstacles.
     pub min_clearance_m: Option<f64>,
     /// max ‖v‖ [m/s].
@@ -143,12 +151,25 @@ pub struct Summary {
     pub goal_overshoot_m: f64,
     /// Guidance ticks.
     pub guidance_ticks: u64,
+    /// How the guidance ticks ended (all zero in `direct`).
+    pub outcomes: OutcomeCounts,
     /// Median guidance tick time [µs].
     pub guidance_p50_us: f64,
     /// 99th-percentile guidance tick time [µs].
     pub guidance_p99_us: f64,
     /// Wall-clock time of the run [s].
     pub wall_s: f64,
+}
+
+/// Guidance ticks per outcome.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct OutcomeCounts {
+    /// `collision_free` ticks.
+    pub collision_free: u64,
+    /// `max_time_to_collision` ticks.
+    pub max_time_to_collision: u64,
+    /// `no_feasible_sample` ticks.
+    pub no_feasible_sample: u64,
 }
 
 /// Running maxima and counts over every control step.
@@ -172,6 +193,14 @@ pub struct Accumulator {
     pub max_sliding_norm: f64,
     /// max of (r − ř)·u, u the start→goal direction.
     pub max_goal_advance: f64,
+    /// Smallest clearance to any obstacle.
+    pub min_clearance: Option<f64>,
+    /// Collisions counted.
+    pub collisions: u32,
+    /// Deepest penetration of each finished collision.
+    pub collision_depths: Vec<f64>,
+    /// Ticks per outcome (collision_free, max_time_to_collision, no_feasible_sample).
+    pub outcomes: [u64; 3],
 }
 
 /// `p`-quantile (0…1) of `samples` by the nearest-rank rule; 0 for an empty list.

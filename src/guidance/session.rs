@@ -1,0 +1,347 @@
+//! A guidance session for one vehicle (the state the service keeps between ticks, SPEC §5): the
+//! reference filters, the held target, one obstacle tracker per obstacle id, the sample sets
+//! and the solver's tables.
+//!
+//! Each tick: the filters advance exactly from the last tick to `t` with the held target (eq.
+//! 53 over the elapsed time); each obstacle's differentiator is integrated at the control step
+//! up to `t` with its last observation held, then takes the new one ((56)–(58)); the solver
+//! picks the new target, which holds until the next tick.
+
+use std::collections::HashMap;
+
+use nalgebra::Vector3;
+
+use super::cco::Obstacle;
+use super::obstacles::ObstacleTracker;
+use super::params::{GuidanceParams, Mode, ObstacleTracking};
+use super::samples::{MAX_HEADING_SAMPLES, MAX_VELOCITY_SAMPLES, headings, velocity_ball};
+use super::solver::{Guidance, Problem, Solution, Target};
+use crate::control::initial_reference;
+use crate::error::ParamError;
+use crate::math::filter::{ChainFilter, ChainKind, ReferenceState};
+use crate::model::plant::PlantState;
+use crate::model::vehicle::Vehicle;
+
+/// A sample set given by a count or an explicit list.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SampleSet<T> {
+    /// This many samples (velocity: uniform in the ball, seeded; heading: equally spaced).
+    Count(usize),
+    /// Exactly these samples.
+    List(Vec<T>),
+}
+
+/// The sampling configuration (SPEC §4: 800 velocities, 50 headings, seed, Δ = 0.05 s).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleSpec {
+    /// Velocity samples (v_pref is always added).
+    pub velocity: SampleSet<Vector3<f64>>,
+    /// Heading samples.
+    pub heading: SampleSet<f64>,
+    /// Seed of the velocity samples.
+    pub seed: u64,
+    /// Guidance grid step Δ [s].
+    pub time_step: f64,
+}
+
+impl Default for SampleSpec {
+    fn default() -> Self {
+        Self {
+            velocity: SampleSet::Count(800),
+            heading: SampleSet::Count(50),
+            seed: 7,
+            time_step: 0.05,
+        }
+    }
+}
+
+/// The seed of tick `tick`'s velocity samples: SplitMix64 of (seed, tick), so that every tick
+/// of a session draws a fresh set (Algorithm 1 draws its samples each time it runs) and any tick
+/// replays alone. Tick 0 uses `seed` itself, so a one-tick solve and a session's first tick
+/// agree.
+#[must_use]
+pub fn tick_seed(seed: u64, tick: u64) -> u64 {
+    if tick == 0 {
+        return seed;
+    }
+    let mut z = seed ^ tick.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl SampleSpec {
+    /// The velocity and heading samples of tick `tick` for speed limit `radius` [m/s]
+    /// (counted velocity samples are drawn from [`tick_seed`]; lists are used as given).
+    pub fn build(
+        &self,
+        radius: f64,
+        tick: u64,
+    ) -> Result<(Vec<Vector3<f64>>, Vec<f64>), ParamError> {
+        let velocity = match &self.velocity {
+            SampleSet::Count(n) => {
+                ParamError::check_range(
+                    "samples.velocity",
+                    *n as f64,
+                    0.0,
+                    MAX_VELOCITY_SAMPLES as f64,
+                )?;
+                velocity_ball(*n, radius, tick_seed(self.seed, tick))
+            }
+            SampleSet::List(v) => {
+                ParamError::check_range(
+                    "samples.velocity",
+                    v.len() as f64,
+                    0.0,
+                    MAX_VELOCITY_SAMPLES as f64,
+                )?;
+                v.clone()
+            }
+        };
+        let heading = match &self.heading {
+            SampleSet::Count(n) => {
+                ParamError::check_range(
+                    "samples.heading",
+                    *n as f64,
+                    1.0,
+                    MAX_HEADING_SAMPLES as f64,
+                )?;
+                headings(*n)
+            }
+            SampleSet::List(h) => {
+                ParamError::check_range(
+                    "samples.heading",
+                    h.len() as f64,
+                    1.0,
+                    MAX_HEADING_SAMPLES as f64,
+                )?;
+                h.clone()
+            }
+        };
+        Ok((velocity, heading))
+    }
+}
+
+/// An obstacle observation at a tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObservedObstacle {
+    /// Identifier that ties observations of one obstacle together.
+    pub id: String,
+    /// Position [m].
+    pub position_r: Vector3<f64>,
+    /// Velocity [m/s].
+    pub velocity_r: Vector3<f64>,
+    /// Radius [m].
+    pub radius: f64,
+}
+
+/// An obstacle's tracking state after a tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackedObstacle {
+    /// Identifier.
+    pub id: String,
+    /// â_max of (57) [m/s²].
+    pub accel_bound: f64,
+    /// Whether (58) has held for the settle time.
+    pub converged: bool,
+}
+
+/// What a tick returns.
+#[derive(Clone, Debug)]
+pub struct TickOutput {
+    /// The solver's answer.
+    pub solution: Solution,
+    /// The filter state at the tick, from which the new target applies.
+    pub reference: ReferenceState,
+    /// Tracking state of every obstacle seen at this tick.
+    pub obstacles: Vec<TrackedObstacle>,
+}
+
+/// One vehicle's guidance session.
+#[derive(Debug)]
+pub struct Session {
+    guidance: Guidance,
+    tracking: ObstacleTracking,
+    control_dt: f64,
+    position: ChainFilter,
+    heading: ChainFilter,
+    reference: ReferenceState,
+    t: f64,
+    target: Target,
+    goal_r: Vector3<f64>,
+    desired_heading: f64,
+    trackers: HashMap<String, ObstacleTracker>,
+    samples: SampleSpec,
+    speed_limit: f64,
+    ticks: u64,
+    velocity_samples: Vec<Vector3<f64>>,
+    heading_samples: Vec<f64>,
+    scratch: Vec<f64>,
+    scratch3: Vec<Vector3<f64>>,
+    obstacles: Vec<Obstacle>,
+}
+
+impl Session {
+    /// Starts a session at time `t0` [s] for a vehicle in state `x0`, hovering (initial thrust
+    /// m g; the filters start by (46), (48), (38) and the corrected (42)), heading for `goal_r`
+    /// [m] with desired heading `desired_heading` [rad]. Obstacle differentiators are integrated
+    /// every `control_dt` [s] between ticks.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a session is defined by all of these"
+    )]
+    pub fn new(
+        mode: Mode,
+        params: GuidanceParams,
+        vehicle: &Vehicle,
+        samples: &SampleSpec,
+        tracking: ObstacleTracking,
+        control_dt: f64,
+        t0: f64,
+        x0: &PlantState,
+        goal_r: Vector3<f64>,
+        desired_heading: f64,
+    ) -> Result<Self, ParamError> {
+        ParamError::check_positive("control_dt", control_dt)?;
+        let (velocity_samples, heading_samples) = samples.build(params.speed_limit(mode), 0)?;
+        let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
+        let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
+        let mass = vehicle.mass();
+        let reference =
+            initial_reference(params.h, x0, mass, params.gravity, mass * params.gravity);
+        let target = Target {
+            velocity_r: reference.position[1],
+            heading: reference.heading[0],
+        };
+        let params_speed = params.speed_limit(mode);
+        let guidance = Guidance::new(mode, params, vehicle, samples.time_step)?;
+        Ok(Self {
+            guidance,
+            tracking,
+            control_dt,
+            position,
+            heading,
+            reference,
+            t: t0,
+            target,
+            goal_r,
+            desired_heading,
+            trackers: HashMap::new(),
+            samples: samples.clone(),
+            speed_limit: params_speed,
+            ticks: 0,
+            velocity_samples,
+            heading_samples,
+            scratch: Vec::new(),
+            scratch3: Vec::new(),
+            obstacles: Vec::new(),
+        })
+    }
+
+    /// The guidance mode.
+    #[must_use]
+    pub fn mode(&self) -> Mode {
+        self.guidance.mode()
+    }
+
+    /// The filter state at the last tick.
+    #[must_use]
+    pub fn reference(&self) -> &ReferenceState {
+        &self.reference
+    }
+
+    /// The held target.
+    #[must_use]
+    pub fn target(&self) -> Target {
+        self.target
+    }
+
+    /// Changes the goal and desired heading from the next tick on.
+    pub fn set_desired(&mut self, goal_r: Option<Vector3<f64>>, heading: Option<f64>) {
+        if let Some(g) = goal_r {
+            self.goal_r = g;
+        }
+        if let Some(h) = heading {
+            self.desired_heading = h;
+        }
+    }
+
+    /// One tick at time `t` [s] ≥ the last tick's, with the obstacles observed now.
+    pub fn tick(
+        &mut self,
+        t: f64,
+        obstacles: &[ObservedObstacle],
+    ) -> Result<TickOutput, ParamError> {
+        if !(t.is_finite() && t >= self.t) {
+            return Err(ParamError::OutOfRange {
+                name: "t".into(),
+                value: t,
+                allowed: format!(">= the last tick's time {}", self.t),
+            });
+        }
+        let dt = t - self.t;
+        if dt > 0.0 {
+            let tp = self.position.transition(dt);
+            self.scratch3.resize(tp.n, Vector3::zeros());
+            tp.apply(
+                &mut self.reference.position,
+                self.target.velocity_r,
+                &mut self.scratch3,
+            );
+            let th = self.heading.transition(dt);
+            self.scratch.resize(th.n, 0.0);
+            th.apply(
+                &mut self.reference.heading,
+                self.target.heading,
+                &mut self.scratch,
+            );
+        }
+        self.t = t;
+        if self.ticks > 0 && matches!(self.samples.velocity, SampleSet::Count(_)) {
+            self.velocity_samples = self.samples.build(self.speed_limit, self.ticks)?.0;
+        }
+        self.ticks += 1;
+
+        self.obstacles.clear();
+        let mut tracked = Vec::with_capacity(obstacles.len());
+        for o in obstacles {
+            let tracker = match self.trackers.get_mut(&o.id) {
+                Some(tr) => {
+                    tr.observe(t, o.velocity_r, self.control_dt);
+                    tr
+                }
+                None => self
+                    .trackers
+                    .entry(o.id.clone())
+                    .or_insert(ObstacleTracker::new(&self.tracking, t, o.velocity_r)?),
+            };
+            self.obstacles.push(Obstacle {
+                position_r: o.position_r,
+                velocity_r: o.velocity_r,
+                radius: o.radius,
+                accel_bound: tracker.accel_bound(),
+            });
+            tracked.push(TrackedObstacle {
+                id: o.id.clone(),
+                accel_bound: tracker.accel_bound(),
+                converged: tracker.converged(),
+            });
+        }
+        let problem = Problem {
+            reference: &self.reference,
+            goal_r: self.goal_r,
+            desired_heading: self.desired_heading,
+            obstacles: &self.obstacles,
+            velocity_samples: &self.velocity_samples,
+            heading_samples: &self.heading_samples,
+            previous_target: Some(self.target),
+        };
+        let solution = self.guidance.solve(&problem, false);
+        self.target = solution.target;
+        Ok(TickOutput {
+            solution,
+            reference: self.reference.clone(),
+            obstacles: tracked,
+        })
+    }
+}
