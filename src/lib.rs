@@ -11,7 +11,9 @@
 //! - [`model`]: vehicle parameters and presets, the 6-DOF plant, disturbances;
 //! - [`control`]: position law with disturbance observer → attitude command generator →
 //!   integral sliding-mode attitude law → allocation;
-//! - [`guidance`]: what the vehicle is asked to fly (preferred velocity, heading unwrapping);
+//! - [`guidance`]: the robust CCO guidance (prediction, obstacles, CCO, thrust test, Algorithm 1,
+//!   sessions);
+//! - [`service`]: the JSON interface (solve request/response and their validation);
 //! - [`sim`]: scenarios, the closed loop, its records and plots.
 //!
 //! Units are SI throughout; frames are explicit in names (`_r` reference frame, `_b` body frame,
@@ -24,4 +26,5 @@ pub mod error;
 pub mod guidance;
 pub mod math;
 pub mod model;
+pub mod service;
 pub mod sim;

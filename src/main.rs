@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 use tracing::info;
 
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
+use ccoguide::service::dto::{BackendChoice, parse_request};
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
@@ -71,12 +72,30 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         record_every: u32,
     },
+    /// Solve one guidance tick: reads a solve request (JSON) on stdin, writes the response.
+    ///
+    /// Exit status 0 on success, 2 on a bad request (one line on stderr that names the field).
+    /// Limits: 65 536 velocity samples, 1 024 heading samples, 1 024 obstacles, 4 000 grid steps.
+    /// Without "diagnostics" the early-exit Algorithm 1 runs and counts.outside_cco and
+    /// counts.feasible_pairs are null; with it every pair is evaluated.
+    Solve {
+        /// Evaluator (overrides the request's "backend").
+        #[arg(long, value_enum)]
+        backend: Option<Backend>,
+    },
     /// Print a vehicle preset as the JSON parameter object that `--vehicle FILE` reads back.
     Vehicle {
         /// Preset name.
         #[arg(default_value = "quad-x", value_parser = clap::builder::PossibleValuesParser::new(PRESETS))]
         preset: String,
     },
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum Backend {
+    Auto,
+    Cpu,
+    Gpu,
 }
 
 fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
@@ -101,11 +120,46 @@ fn main() -> ExitCode {
         )
         .init();
     let cli = Cli::parse();
+    if let Command::Solve { backend } = cli.command {
+        return solve(backend);
+    }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(msg) => {
             eprintln!("error: {msg}");
             ExitCode::from(1)
+        }
+    }
+}
+
+/// `ccoguide solve`: exit 2 with one line naming the field on a bad request.
+fn solve(backend: Option<Backend>) -> ExitCode {
+    let mut text = String::new();
+    if let Err(e) = std::io::Read::read_to_string(&mut std::io::stdin(), &mut text) {
+        eprintln!("error: cannot read stdin: {e}");
+        return ExitCode::from(1);
+    }
+    let result = parse_request(&text).and_then(|mut req| {
+        if let Some(b) = backend {
+            req.backend = match b {
+                Backend::Auto => BackendChoice::Auto,
+                Backend::Cpu => BackendChoice::Cpu,
+                Backend::Gpu => BackendChoice::Gpu,
+            };
+        }
+        req.prepare()?.solve()
+    });
+    match result {
+        Ok(resp) => {
+            println!(
+                "{}",
+                serde_json::to_string(&resp).expect("a response serializes")
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: bad request: {e}");
+            ExitCode::from(2)
         }
     }
 }
@@ -145,6 +199,7 @@ fn execute(command: Command) -> Result<(), String> {
             );
             Ok(())
         }
+        Command::Solve { .. } => unreachable!("handled in main"),
         Command::Vehicle { preset } => {
             let v = Vehicle::preset(&preset).map_err(|e| e.to_string())?;
             println!(
