@@ -75,7 +75,7 @@ enum Command {
     /// Solve one guidance tick: reads a solve request (JSON) on stdin, writes the response.
     ///
     /// Exit status 0 on success, 2 on a bad request (one line on stderr that names the field).
-    /// Limits: 65 536 velocity samples, 1 024 heading samples, 1 024 obstacles, 4 000 grid steps.
+    /// Limits: 65 536 velocity samples, 1 024 heading samples, 1 024 obstacles, 10 000 grid steps.
     /// Without "diagnostics" the early-exit Algorithm 1 runs and counts.outside_cco and
     /// counts.feasible_pairs are null; with it every pair is evaluated.
     Solve {

@@ -21,7 +21,7 @@ use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState, Transition};
 
 /// Most grid steps K a horizon may have.
-pub const MAX_GRID_STEPS: usize = 4000;
+pub const MAX_GRID_STEPS: usize = 10_000;
 
 /// A quantity affine in the target: `free + gain · target`.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,0 +1,436 @@
+//! Selection (Algorithm 1, SPEC §2) and CCO soundness on seeded random problems, and the
+//! hand-made cases of the guidance issue.
+
+mod common;
+
+use ccoguide::guidance::cco::Obstacle;
+use ccoguide::guidance::samples::{heading_order, headings, velocity_ball, velocity_order};
+use ccoguide::guidance::thrust::{VelocitySteps, pair_feasible};
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Problem, Solution, Target};
+use ccoguide::math::filter::ReferenceState;
+use ccoguide::model::vehicle::Vehicle;
+use nalgebra::Vector3;
+use rand_chacha::ChaCha8Rng;
+
+/// A random problem: a reference cruising somewhere, 0–8 obstacles around the path, a goal.
+struct RandomProblem {
+    reference: ReferenceState,
+    goal: Vector3<f64>,
+    desired_heading: f64,
+    obstacles: Vec<Obstacle>,
+    velocities: Vec<Vector3<f64>>,
+    headings: Vec<f64>,
+}
+
+fn random_problem(rng: &mut ChaCha8Rng, mode: Mode) -> RandomProblem {
+    let params = GuidanceParams::default();
+    let pos = common::vector(rng, 10.0);
+    let cruise = common::vector(rng, 2.0);
+    let mut reference =
+        ReferenceState::initial(2, pos, cruise, common::uniform(rng, -3.0, 3.0), 0.0);
+    // Small accelerations and jerks, as in flight.
+    reference.position[2] = common::vector(rng, 0.5);
+    reference.position[3] = common::vector(rng, 1.0);
+    let goal = pos + common::vector(rng, 20.0);
+    let n_obs = (common::uniform(rng, 0.0, 9.0)) as usize;
+    let obstacles = (0..n_obs)
+        .map(|_| Obstacle {
+            position_r: pos + common::vector(rng, 12.0),
+            velocity_r: common::vector(rng, 3.0),
+            radius: common::uniform(rng, 0.3, 1.0),
+            accel_bound: common::uniform(rng, 0.0, 2.0),
+        })
+        .collect();
+    let nv = common::uniform(rng, 20.0, 200.0) as usize;
+    let nh = common::uniform(rng, 4.0, 40.0) as usize;
+    RandomProblem {
+        reference,
+        goal,
+        desired_heading: common::uniform(rng, -3.1, 3.1),
+        obstacles,
+        velocities: velocity_ball(
+            nv,
+            params.speed_limit(mode),
+            common::uniform(rng, 0.0, 1e6) as u64,
+        ),
+        headings: headings(nh),
+    }
+}
+
+fn problem(p: &RandomProblem) -> Problem<'_> {
+    Problem {
+        reference: &p.reference,
+        goal_r: p.goal,
+        desired_heading: p.desired_heading,
+        obstacles: &p.obstacles,
+        velocity_samples: &p.velocities,
+        heading_samples: &p.headings,
+        previous_target: None,
+    }
+}
+
+/// Algorithm 1 exactly as the paper writes it, sequentially, on the solver's own primitives
+/// (CCO membership and the pair test), after the solver prepared the tick.
+fn plain_algorithm_1(
+    g: &mut Guidance,
+    p: &RandomProblem,
+    v_pref: Vector3<f64>,
+) -> Option<(usize, usize, Option<f64>)> {
+    let mut samples = p.velocities.clone();
+    samples.push(v_pref);
+    let order_v = velocity_order(&samples, &v_pref);
+    let order_h = heading_order(&p.headings, p.desired_heading);
+    let mut stored: Vec<(usize, usize, f64)> = Vec::new();
+    let mut steps = VelocitySteps::default();
+    for &vi in &order_v {
+        let v = samples[vi];
+        let t_col = g.cco_tables().time_to_collision(&v);
+        steps.reset(&v);
+        let mut feasible = |j: usize| -> bool {
+            if !g.mode().checks_thrust() {
+                return true;
+            }
+            if g.thrust_tables().impossible() {
+                return false;
+            }
+            pair_feasible(
+                g.thrust_tables(),
+                g.prediction(),
+                &mut steps,
+                g.heading_table(j),
+            )
+        };
+        match t_col {
+            None => {
+                for &j in &order_h {
+                    if feasible(j) {
+                        return Some((vi, j, None));
+                    }
+                }
+            }
+            Some(t) => {
+                for &j in &order_h {
+                    if feasible(j) {
+                        stored.push((vi, j, t));
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    // The pair with the largest t_col; the first stored (lower cost) wins ties.
+    let mut best: Option<(usize, usize, f64)> = None;
+    for s in stored {
+        if best.is_none_or(|b| s.2 > b.2) {
+            best = Some(s);
+        }
+    }
+    best.map(|(v, h, t)| (v, h, Some(t)))
+}
+
+fn chosen(s: &Solution) -> Option<(usize, usize, Option<f64>)> {
+    s.chosen.map(|(v, h)| (v, h, s.time_to_collision))
+}
+
+#[test]
+fn selection_equals_a_plain_sequential_algorithm_1_in_every_mode() {
+    // Given 300 random problems per mode, the early-exit solver, the exhaustive solver and a
+    // plain transcription of Algorithm 1 choose the same pair (exact equality: all three read
+    // the same f64 primitives in the same order).
+    let vehicle = Vehicle::quad_x();
+    let mut outcomes = [0usize; 3];
+    for mode in Mode::ALL {
+        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut rng = common::rng(100 + mode as u64);
+        for case in 0..300 {
+            let p = random_problem(&mut rng, mode);
+            let early = g.solve(&problem(&p), false);
+            let plain = plain_algorithm_1(&mut g, &p, early.preferred_velocity);
+            let all = g.solve(&problem(&p), true);
+            assert_eq!(
+                chosen(&early),
+                plain,
+                "{mode:?} case {case}: early vs plain"
+            );
+            assert_eq!(
+                chosen(&all),
+                plain,
+                "{mode:?} case {case}: exhaustive vs plain"
+            );
+            assert_eq!(early.target, all.target);
+            assert_eq!(early.outcome, all.outcome);
+            outcomes[early.outcome as usize] += 1;
+        }
+    }
+    eprintln!("outcomes (collision_free, max_time_to_collision, no_feasible_sample): {outcomes:?}");
+    // The random problems exercise every outcome.
+    assert!(outcomes.iter().all(|&n| n > 0), "{outcomes:?}");
+}
+
+#[test]
+fn sound_grid_never_misses_a_membership_that_a_50x_finer_grid_finds() {
+    // Given random problems, the default grid (Δ = 0.05 s) with the soundness bound declares
+    // membership wherever a grid 50× finer (Δ = 1 ms, plain point test) finds it; the sound
+    // test's extra memberships (flagged only by the bound) are counted and reported.
+    let vehicle = Vehicle::quad_x();
+    let mut rng = common::rng(7);
+    let (mut total, mut extra, mut fine_members) = (0usize, 0usize, 0usize);
+    for mode in Mode::ALL {
+        let mut coarse = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut fine = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.001).unwrap();
+        for _ in 0..60 {
+            let p = random_problem(&mut rng, mode);
+            coarse.solve(&problem(&p), false);
+            fine.solve(&problem(&p), false);
+            for v in &p.velocities {
+                let sound = coarse.cco_tables().time_to_collision(v);
+                let f = fine.cco_tables().grid_only(v);
+                assert!(
+                    !f || sound.is_some(),
+                    "the fine grid found a membership the sound grid missed at v = {v:?}"
+                );
+                total += 1;
+                fine_members += usize::from(f);
+                extra += usize::from(sound.is_some() && !f);
+            }
+        }
+    }
+    let fraction = extra as f64 / total as f64;
+    eprintln!(
+        "sound test: {fine_members} of {total} samples in the CCO on the fine grid; {extra} extra ({:.2}%)",
+        100.0 * fraction
+    );
+    assert!(
+        fine_members > total / 10,
+        "the problems must put samples in the CCO"
+    );
+    assert!(fraction < 0.05, "extra memberships {fraction}");
+}
+
+fn at_rest() -> ReferenceState {
+    ReferenceState::initial(2, Vector3::zeros(), Vector3::zeros(), 0.0, 0.0)
+}
+
+fn solve(
+    mode: Mode,
+    params: GuidanceParams,
+    reference: &ReferenceState,
+    obstacles: &[Obstacle],
+    desired: f64,
+    previous: Option<Target>,
+) -> (Solution, Vec<Vector3<f64>>) {
+    let vehicle = Vehicle::quad_x();
+    let mut g = Guidance::new(mode, params.clone(), &vehicle, 0.05).unwrap();
+    let vs = velocity_ball(800, params.speed_limit(mode), 7);
+    let hs = headings(50);
+    let p = Problem {
+        reference,
+        goal_r: Vector3::new(20.0, 20.0, 10.0),
+        desired_heading: desired,
+        obstacles,
+        velocity_samples: &vs,
+        heading_samples: &hs,
+        previous_target: previous,
+    };
+    (g.solve(&p, true), vs)
+}
+
+#[test]
+fn no_obstacles_while_cruising_at_v_pref_targets_v_pref_exactly() {
+    // Given the reference already cruising at v_pref (4.9 m/s toward the goal, no acceleration)
+    // and no obstacles, then in every mode the target is v_pref itself (zero cost) and the
+    // outcome collision_free.
+    let dir = Vector3::new(20.0, 20.0, 10.0).normalize();
+    for mode in Mode::ALL {
+        let speed = GuidanceParams::default().speed_limit(mode);
+        let reference = ReferenceState::initial(2, Vector3::zeros(), dir * speed, 0.0, 0.0);
+        let (s, _) = solve(mode, GuidanceParams::default(), &reference, &[], 0.0, None);
+        assert_eq!(s.outcome, Outcome::CollisionFree, "{mode:?}");
+        assert_eq!(s.target.velocity_r, s.preferred_velocity, "{mode:?}");
+        assert_eq!(s.target.heading, 0.0);
+    }
+    // From rest without the thrust test, v_pref is chosen too.
+    let (s, _) = solve(
+        Mode::RobustNoThrust,
+        GuidanceParams::default(),
+        &at_rest(),
+        &[],
+        0.0,
+        None,
+    );
+    assert_eq!(s.target.velocity_r, s.preferred_velocity);
+}
+
+#[test]
+fn from_rest_in_robust_mode_the_target_is_the_cheapest_feasible_sample() {
+    // Given hover at rest, the 4.9 m/s step to v_pref needs a snap of 4.9/τ_p³ at δ = 0⁺ that
+    // the rotors cannot give: v_pref is infeasible, and the target is the feasible sample of
+    // least cost (checked against every pair's result).
+    let (s, _) = solve(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &at_rest(),
+        &[],
+        0.0,
+        None,
+    );
+    let e = s.evaluation.as_ref().unwrap();
+    let n = e.velocity_samples.len();
+    assert_eq!(
+        e.first_feasible_heading[n - 1],
+        None,
+        "v_pref is thrust-infeasible from rest"
+    );
+    assert_eq!(s.outcome, Outcome::CollisionFree);
+    let (vi, _) = s.chosen.unwrap();
+    let cost = |i: usize| (s.preferred_velocity - e.velocity_samples[i]).norm();
+    for i in 0..n {
+        if e.first_feasible_heading[i].is_some() {
+            assert!(cost(vi) <= cost(i));
+        }
+    }
+    assert!(
+        s.target.velocity_r.norm() < 2.0,
+        "a small first step: {}",
+        s.target.velocity_r.norm()
+    );
+}
+
+#[test]
+fn head_on_obstacle_puts_v_pref_in_the_cco_and_the_choice_leaves_it() {
+    // Given the reference cruising at v_pref and an obstacle 10 m ahead on the path, coming
+    // head-on, v_pref is in the CCO. Without the thrust test the chosen velocity is outside it;
+    // with it, from cruise only nearby velocities are feasible, and the choice at least delays
+    // the predicted collision (its t_col exceeds v_pref's, or it is outside).
+    let dir = Vector3::new(20.0, 20.0, 10.0).normalize();
+    let ob = Obstacle {
+        position_r: dir * 10.0,
+        velocity_r: -dir * 1.0,
+        radius: 0.7,
+        accel_bound: 0.5,
+    };
+    for mode in [Mode::RobustNoThrust, Mode::OriginalCco, Mode::Robust] {
+        let speed = GuidanceParams::default().speed_limit(mode);
+        let reference = ReferenceState::initial(2, Vector3::zeros(), dir * speed, 0.0, 0.0);
+        let (s, _) = solve(
+            mode,
+            GuidanceParams::default(),
+            &reference,
+            &[ob],
+            0.0,
+            None,
+        );
+        let e = s.evaluation.as_ref().unwrap();
+        assert!(*e.in_cco.last().unwrap(), "{mode:?}: v_pref is in the CCO");
+        assert_ne!(s.target.velocity_r, s.preferred_velocity);
+        let (vi, _) = s.chosen.unwrap();
+        if mode.checks_thrust() {
+            let pref_t = e.t_col.last().unwrap().unwrap();
+            assert!(
+                e.t_col[vi].is_none_or(|t| t > pref_t),
+                "{mode:?}: {:?} vs {pref_t}",
+                e.t_col[vi]
+            );
+        } else {
+            assert_eq!(s.outcome, Outcome::CollisionFree, "{mode:?}");
+            assert!(!e.in_cco[vi]);
+        }
+    }
+}
+
+#[test]
+fn obstacles_all_around_give_the_largest_time_to_collision() {
+    // Given 14 obstacles closing in from every side, every sample is in the CCO: the outcome is
+    // max_time_to_collision with the largest t_col among samples with a feasible heading.
+    let mut obstacles = Vec::new();
+    for d in [
+        Vector3::x(),
+        -Vector3::x(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::z(),
+        Vector3::new(1.0, 1.0, 1.0),
+        Vector3::new(-1.0, 1.0, 1.0),
+        Vector3::new(1.0, -1.0, 1.0),
+        Vector3::new(1.0, 1.0, -1.0),
+        Vector3::new(-1.0, -1.0, 1.0),
+        Vector3::new(-1.0, 1.0, -1.0),
+        Vector3::new(1.0, -1.0, -1.0),
+        Vector3::new(-1.0, -1.0, -1.0),
+    ] {
+        let d = d.normalize();
+        obstacles.push(Obstacle {
+            position_r: d * 8.0,
+            velocity_r: -d * 2.0,
+            radius: 3.0,
+            accel_bound: 1.0,
+        });
+    }
+    for mode in Mode::ALL {
+        let (s, _) = solve(
+            mode,
+            GuidanceParams::default(),
+            &at_rest(),
+            &obstacles,
+            0.0,
+            None,
+        );
+        let e = s.evaluation.as_ref().unwrap();
+        assert!(e.in_cco.iter().all(|&c| c), "{mode:?}");
+        assert_eq!(s.outcome, Outcome::MaxTimeToCollision, "{mode:?}");
+        let best = e
+            .t_col
+            .iter()
+            .zip(&e.first_feasible_heading)
+            .filter(|(_, h)| h.is_some())
+            .map(|(t, _)| t.unwrap())
+            .fold(0.0, f64::max);
+        assert_eq!(s.time_to_collision, Some(best));
+    }
+}
+
+#[test]
+fn impossible_thrust_limits_give_no_feasible_sample_and_hold() {
+    // Given a rotor band too narrow for the tightening margins (f⁺ − f⁻ = 0.2 N), no pair is
+    // feasible: outcome no_feasible_sample, target = the previous target when given, else the
+    // current reference velocity and heading.
+    let mut p = Vehicle::quad_x_params();
+    p.rotor_min = ccoguide::model::vehicle::PerRotor::All(2.4);
+    p.rotor_max = ccoguide::model::vehicle::PerRotor::All(2.6);
+    let vehicle = Vehicle::new(&p).unwrap();
+    let params = GuidanceParams::default();
+    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    assert!(g.thrust_tables().impossible());
+    let reference =
+        ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.0, 0.0, 0.0), 0.3, 0.0);
+    let vs = velocity_ball(100, params.speed_limit(Mode::Robust), 3);
+    let hs = headings(8);
+    let mut problem = Problem {
+        reference: &reference,
+        goal_r: Vector3::new(20.0, 0.0, 0.0),
+        desired_heading: 0.0,
+        obstacles: &[],
+        velocity_samples: &vs,
+        heading_samples: &hs,
+        previous_target: None,
+    };
+    let s = g.solve(&problem, false);
+    assert_eq!(s.outcome, Outcome::NoFeasibleSample);
+    assert_eq!(
+        s.target,
+        Target {
+            velocity_r: Vector3::new(1.0, 0.0, 0.0),
+            heading: 0.3
+        }
+    );
+    let held = Target {
+        velocity_r: Vector3::new(0.5, 0.5, 0.0),
+        heading: -0.2,
+    };
+    problem.previous_target = Some(held);
+    let s = g.solve(&problem, true);
+    assert_eq!(s.outcome, Outcome::NoFeasibleSample);
+    assert_eq!(s.target, held);
+    assert_eq!(s.counts.feasible_pairs, Some(0));
+}
