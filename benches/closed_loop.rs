@@ -56,7 +56,9 @@ fn parts(c: &mut Criterion) {
     let mut group = c.benchmark_group("control_step");
     group.bench_function("controller", |b| {
         b.iter(|| {
-            let out = controller.command(black_box(0.1), black_box(&x), black_box(&signals));
+            let out = controller
+                .command(black_box(0.1), black_box(&x), black_box(&signals))
+                .unwrap();
             controller.applied(out.command.thrust);
             black_box(controller.rotor_commands()[0])
         });

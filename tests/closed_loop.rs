@@ -127,9 +127,9 @@ fn heading_step_across_pi_is_flown_the_short_way() {
     c.scenario.duration = 4.0;
     let out = run(&c).unwrap();
     let last = out.series.last().unwrap();
-    // ψ ends at −170° (as a wrapped angle): the commanded path went through 180°.
+    // ψ ends at 190° on the command's branch (−170° wrapped): the path went through 180°.
     assert!(
-        (last.euler.z - (-170f64).to_radians()).abs() < 1e-3,
+        (last.euler.z - 190f64.to_radians()).abs() < 1e-3,
         "ψ = {}",
         last.euler.z
     );
@@ -202,4 +202,19 @@ fn errors_shrink_with_the_control_step() {
     );
     assert!(b.max_position_error_m < 0.6 * a.max_position_error_m);
     assert!(c.max_position_error_m < 0.6 * b.max_position_error_m);
+}
+
+#[test]
+fn an_unflyable_command_stops_the_run_with_the_reason() {
+    // Given a fast filter (τ_p = 0.1 s) and a dive to a goal 20 m below, the force command
+    // points down within the first 0.2 s: the run stops with a Diverged error that says why,
+    // instead of flying NaNs.
+    let mut c = track();
+    c.guidance.tau_p = 0.1;
+    c.scenario.goal_r = Vector3::new(0.0, 0.0, -20.0);
+    let err = run(&c).unwrap_err().to_string();
+    assert!(
+        err.contains("upright thrust axis") && err.contains("t = 0.1"),
+        "{err}"
+    );
 }

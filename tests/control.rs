@@ -93,9 +93,9 @@ fn attitude_command_rates_are_the_derivatives_of_the_commanded_attitude() {
     let d = 1e-5;
     for k in 0..200 {
         let t = 0.05 * k as f64;
-        let c = attitude_command(&force_at(t), &heading_at(t));
-        let cp = attitude_command(&force_at(t + d), &heading_at(t + d));
-        let cm = attitude_command(&force_at(t - d), &heading_at(t - d));
+        let c = attitude_command(&force_at(t), &heading_at(t)).unwrap();
+        let cp = attitude_command(&force_at(t + d), &heading_at(t + d)).unwrap();
+        let cm = attitude_command(&force_at(t - d), &heading_at(t - d)).unwrap();
         // (25)–(27): D̄'s third row is n̄ᵀ and its heading is ψ̄.
         assert_relative_eq!(c.d_br.transpose() * Vector3::z(), c.n_r, epsilon = 1e-14);
         assert_relative_eq!(
@@ -166,7 +166,7 @@ fn initial_commands_put_the_attitude_loop_on_its_sliding_set() {
     let filters = ReferenceFilters::new(params.h, 0.15, 0.2, 1e-3).unwrap();
     let mut c = Controller::new(params, v, 1e-3, 0.0, &x0, &reference).unwrap();
     let signals = ReferenceSignals::from_state(&filters, &reference, x0.v_r, reference.heading[0]);
-    let out = c.command(0.0, &x0, &signals);
+    let out = c.command(0.0, &x0, &signals).unwrap();
     assert!(rotation_angle(&(x0.d_br() * out.command.d_br.transpose())) < 1e-12);
     assert_relative_eq!(out.command.omega_b, x0.omega_b, epsilon = 1e-12);
     assert_relative_eq!(out.command.thrust, thrust0, epsilon = 1e-12);
@@ -239,4 +239,114 @@ fn attitude_law_tracks_an_analytic_command_under_the_bounded_disturbance() {
     }
     assert!(max_err < 1e-3, "attitude error {max_err}");
     assert!(max_s < 0.02, "|s| {max_s}");
+}
+
+#[test]
+fn attitude_law_drives_s_at_the_switching_rate_away_from_the_sliding_set() {
+    // Given the vehicle 0.4 rad off its command with a rate error (far from s = 0), and no
+    // disturbance, one plant step of δ = 1 µs under the torque of (23) changes s at the rate
+    // eq. (22) with (23) predicts: ṡ = −K1 sign(s). Tolerance 1e-3 per component: the step's
+    // own truncation (δ·s̈ ~ 1e-6 · 1e2) is far below it, while dropping a term of (16), (17)
+    // or (20) changes ṡ by 0.09 or more.
+    let v = Vehicle::quad_x();
+    let p = ControlParams::default();
+    let law = AttitudeController::new(
+        Vector3::from(p.k1),
+        Vector3::from(p.c),
+        Vector3::from(p.tau_max),
+        *v.inertia_b(),
+        *v.inertia_inv_b(),
+    )
+    .unwrap();
+    let plant = Plant::new(
+        v,
+        9.81,
+        Arc::new(ccoguide::model::disturbance::NoDisturbance),
+        false,
+    );
+    let t = 0.7;
+    let c0 = euler_command(t);
+    let off = UnitQuaternion::from_scaled_axis(Vector3::new(0.25, -0.2, 0.25));
+    let x = PlantState {
+        r_r: Vector3::zeros(),
+        v_r: Vector3::zeros(),
+        q_rb: UnitQuaternion::from_matrix(&c0.d_br.transpose()) * off,
+        omega_b: c0.omega_b + Vector3::new(0.3, -0.5, 0.2),
+    };
+    let d = 1e-6;
+    let out0 = law.torque(&x.d_br(), &x.omega_b, &c0);
+    assert!(
+        out0.s.norm() > 0.1,
+        "far from the sliding set: {}",
+        out0.s.norm()
+    );
+    let x1 = plant.step_wrench(t, &x, 9.81, &out0.torque_b, d);
+    let out1 = law.torque(&x1.d_br(), &x1.omega_b, &euler_command(t + d));
+    let s_dot = (out1.s - out0.s) / d;
+    let expect = -Vector3::from(p.k1).component_mul(&out0.s.map(f64::signum));
+    assert_relative_eq!(s_dot, expect, epsilon = 1e-3);
+}
+
+#[test]
+fn force_command_derivatives_match_finite_differences_along_the_loop() {
+    // Given the loop closed at 100 kHz without disturbance, starting with a velocity error
+    // during the K3 ramp (t < t_s, where K3' and K3'' act), the f̄' and f̄'' the position law
+    // computes match central differences of its own f̄ and f̄' over the run. Tolerance 0.5% of
+    // the signal's range: the zero-order hold makes the loop lag the analytic rates by half a
+    // step (δ = 10 µs); a missing term of the chain (e.g. the 2 of 2 K3' ṽ') errs by far more.
+    let v = Vehicle::quad_x();
+    let p = ControlParams::default();
+    let dt = 1e-5;
+    let mut x = PlantState::at_rest(Vector3::zeros(), 0.0);
+    let reference = initial_reference(p.h, &x, v.mass(), p.gravity, v.mass() * p.gravity);
+    x.v_r = Vector3::new(0.5, -0.3, 0.2);
+    let filters = ReferenceFilters::new(p.h, 0.15, 0.2, dt).unwrap();
+    let plant = Plant::new(
+        v.clone(),
+        p.gravity,
+        Arc::new(ccoguide::model::disturbance::NoDisturbance),
+        false,
+    );
+    let mut c = Controller::new(p, v, dt, 0.0, &x, &reference).unwrap();
+    let signals = ReferenceSignals::from_state(&filters, &reference, Vector3::zeros(), 0.0);
+    let mut f = Vec::new();
+    let mut scratch = Vec::new();
+    for k in 0..20_000 {
+        let t = k as f64 * dt;
+        let out = c.command(t, &x, &signals).unwrap();
+        f.push(out.position.force);
+        let (next, applied) = plant.step(t, &x, c.rotor_commands(), dt, &mut scratch);
+        c.applied(applied.thrust);
+        x = next;
+    }
+    let range = |g: &dyn Fn(&ForceCommand) -> Vector3<f64>| {
+        f.iter().map(|c| g(c).norm()).fold(0.0, f64::max)
+    };
+    let (r1, r2) = (range(&|c| c.f_dot_r), range(&|c| c.f_ddot_r));
+    assert!(
+        r1 > 1.0 && r2 > 10.0,
+        "a real transient: {r1} N/s, {r2} N/s²"
+    );
+    // f' against the central difference of f at every step.
+    for k in 1..f.len() - 1 {
+        let fd1 = (f[k + 1].f_r - f[k - 1].f_r) / (2.0 * dt);
+        assert!(
+            (fd1 - f[k].f_dot_r).norm() < 5e-3 * r1,
+            "k={k}: f' {} vs {}",
+            f[k].f_dot_r,
+            fd1
+        );
+    }
+    // f'' against f' over 1 ms windows (∫ f'' = Δf'): f' carries the observer's step-to-step
+    // chatter (ż₁ = w₁ switches; f̂_d'' is taken as 0 for h = 2), which a window averages out.
+    let w = 100;
+    for k in (w..f.len() - w).step_by(w) {
+        let integral: Vector3<f64> = f[k - w..k + w].iter().map(|c| c.f_ddot_r * dt).sum();
+        let delta = f[k + w].f_dot_r - f[k - w].f_dot_r;
+        let scale = r2 * 2.0 * w as f64 * dt;
+        assert!(
+            (integral - delta).norm() < 5e-3 * scale,
+            "k={k}: ∫f'' {integral} vs Δf' {delta}"
+        );
+    }
 }

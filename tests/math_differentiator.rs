@@ -60,7 +60,8 @@ fn obstacle_differentiator_converges_on_sines_within_two_seconds() {
 #[test]
 fn observer_differentiator_recovers_the_paper_disturbance_force() {
     // The position observer (Table 1: Λ^p = (4, 2, 1), γ_p = 1) on σ with σ' = f_d, the paper's
-    // f_d = 0.25 [1, −1, −1] sin(0.5 t) N (so σ''' = f_d'' has Lipschitz constant 0.03 < γ_p),
+    // f_d = 0.25 [1, −1, −1] sin(0.5 t) N (so σ'' = f_d' has Lipschitz constant
+    // max |f_d''| = 0.0625 < γ_p, as (35) with h = 2 needs),
     // sampled at 1 kHz: z₁ = f̂_d within 1e-4 N after 2 s (chattering of order γ_p δ²).
     let gains = DifferentiatorGains::uniform(&[4.0, 2.0, 1.0], 1.0);
     let a = Vector3::new(1.0, -1.0, -1.0) * 0.25;

@@ -170,11 +170,42 @@ impl RateParts {
     }
 }
 
+/// Why no attitude command exists for a force command.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum CommandError {
+    /// The force command vanishes or points down (‖f̄‖ below 1e-6 N or f̄·e3 ≤ 0): the 1-2-3
+    /// command generator (26) is singular there, and an upside-down command is not flyable.
+    #[error("force command {f:?} N has no upright thrust axis")]
+    NoUprightAxis {
+        /// The force command [N].
+        f: [f64; 3],
+    },
+    /// The pitch command reaches the 1-2-3 singularity (|θ̄| ≥ 85°).
+    #[error("pitch command {theta:.3} rad is at the 1-2-3 Euler singularity (|θ| < 1.48 rad)")]
+    GimbalLock {
+        /// The pitch command [rad].
+        theta: f64,
+    },
+}
+
+/// Largest pitch command accepted [rad] (85°): (39) has 1/cos θ terms.
+pub const MAX_PITCH: f64 = 85.0 * std::f64::consts::PI / 180.0;
+
 /// Eqs (25)–(27) and (75): the attitude command and its body rates from the force and heading
-/// commands. Requires `‖f̄_c‖ > 0` and |θ̄| < π/2.
-#[must_use]
-pub fn attitude_command(force: &ForceCommand, heading: &HeadingCommand) -> AttitudeCommand {
+/// commands. Fails where the command generator is singular (see [`CommandError`]).
+pub fn attitude_command(
+    force: &ForceCommand,
+    heading: &HeadingCommand,
+) -> Result<AttitudeCommand, CommandError> {
+    let f = &force.f_r;
+    // NaN fails this test too.
+    if f.norm().is_nan() || f.norm() <= 1e-6 || f.z.is_nan() || f.z <= 0.0 {
+        return Err(CommandError::NoUprightAxis { f: [f.x, f.y, f.z] });
+    }
     let tilt = Tilt::from_force(&force.f_r, &force.f_dot_r, &force.f_ddot_r);
+    if tilt.theta.is_nan() || tilt.theta.abs() >= MAX_PITCH {
+        return Err(CommandError::GimbalLock { theta: tilt.theta });
+    }
     let (omega_b, omega_dot_b) =
         tilt.rate_parts()
             .body_rates(heading.psi, heading.psi_dot, heading.psi_ddot);
@@ -183,12 +214,12 @@ pub fn attitude_command(force: &ForceCommand, heading: &HeadingCommand) -> Attit
         theta: tilt.theta,
         psi: heading.psi,
     };
-    AttitudeCommand {
+    Ok(AttitudeCommand {
         thrust: tilt.magnitude,
         n_r: tilt.n,
         euler,
         d_br: euler.to_dcm(),
         omega_b,
         omega_dot_b,
-    }
+    })
 }

@@ -16,7 +16,7 @@ use crate::math::so3::{Euler123, euler_rates_from_body_rates};
 use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
 use attitude::{AttitudeController, AttitudeOutput};
-use command::{AttitudeCommand, HeadingCommand, attitude_command};
+use command::{AttitudeCommand, CommandError, HeadingCommand, attitude_command};
 pub use params::ControlParams;
 use position::{PositionController, PositionOutput, PositionReference, body_z_rate_r};
 
@@ -193,7 +193,8 @@ impl Controller {
     }
 
     /// Computes the rotor thrust commands for state `x` at time `t` [s] against `reference`;
-    /// read them with [`Self::rotor_commands`].
+    /// read them with [`Self::rotor_commands`]. Fails where no attitude command exists (the
+    /// force command points down or the pitch command reaches the Euler singularity).
     ///
     /// The torque is held over the following step (zero-order hold), so the ω̄̇ fed to (23) is
     /// extrapolated by `omega_dot_lead` of a step from the previous one (`ω̄̇ + lead·Δω̄̇`),
@@ -203,9 +204,9 @@ impl Controller {
         t: f64,
         x: &PlantState,
         reference: &ReferenceSignals,
-    ) -> ControlOutput {
+    ) -> Result<ControlOutput, CommandError> {
         let position = self.position.command(t - self.t0, x, &reference.position);
-        let command = attitude_command(&position.force, &reference.heading);
+        let command = attitude_command(&position.force, &reference.heading)?;
         let mut lead = command;
         if let Some((w_dot_prev, v_prev, psi_prev)) = self.previous
             && v_prev == reference.v_star_r
@@ -217,11 +218,11 @@ impl Controller {
         let attitude = self.attitude.torque(&x.d_br(), &x.omega_b, &lead);
         self.vehicle
             .allocate(command.thrust, &attitude.torque_b, &mut self.rotor); // (44)
-        ControlOutput {
+        Ok(ControlOutput {
             position,
             command,
             attitude,
-        }
+        })
     }
 
     /// Rotor thrust commands f̄^r [N] of the last [`Self::command`].

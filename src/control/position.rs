@@ -21,8 +21,12 @@
 //! ```
 //!
 //! f̂_d = z₁ and f̂_d' = w₁ (the observer's own ż₁, not z₂, which lags it); f̂_d'' is taken as
-//! `w₂` for h ≥ 3 and as 0 for h = 2, where ż₂ is a switching signal (±Λ₂γ) whose mean, the
-//! true f_d'', is bounded by the disturbance model and enters ω̄̇ divided by ‖f̄‖ ≈ mg.
+//! `w₂` for h ≥ 3 and as 0 for h = 2. For h = 2 the discrete z₁ chatters from step to step
+//! (its second difference is of order Λ₂γ and more, far above the true |f_d''| ≤ 0.0625 N/s²
+//! of the paper's disturbance), so the ω̄̇ fed forward misses a zero-mean term that alternates
+//! every step; using ż₂ = −Λ₂γ sign(η₂) for it instead measured worse on `track` (attitude
+//! error 1.39e-4 against 1.05e-4 rad). `tests/control.rs` checks f̄'' against 1 ms windows of
+//! f̄' for this reason.
 //!
 //! # Observer (33)–(36)
 //!

@@ -104,6 +104,29 @@ fn lower_gamma_regularized(k: usize, x: f64) -> f64 {
     }
 }
 
+/// `∫₀ˣ P(m, u) du = x P(m, x) − m P(m+1, x) = e^{−x} Σ_{i>m} (i − m) x^i/i!` for x ≥ 0 (the
+/// series, all terms positive, for small x; the difference, free of cancellation there, for
+/// large x). `λ⁻¹` times this is the position filter's forced gain g0 (with m = h + 1 lags).
+fn lower_gamma_integral(m: usize, x: f64) -> f64 {
+    if x < 1.0 + m as f64 {
+        let mut term = (1..=m + 1).fold(1.0, |t, j| t * x / j as f64); // x^{m+1}/(m+1)!
+        let mut sum: f64 = 0.0;
+        let mut i = m + 1;
+        loop {
+            let add = (i - m) as f64 * term;
+            sum += add;
+            if add <= 1e-18 * sum {
+                break;
+            }
+            i += 1;
+            term *= x / i as f64;
+        }
+        (-x).exp() * sum
+    } else {
+        x * lower_gamma_regularized(m - 1, x) - m as f64 * lower_gamma_regularized(m, x)
+    }
+}
+
 impl ChainFilter {
     /// Builds the chain of filter `kind` for smoothness `h ≥ 2` and time constant `tau` [s].
     pub fn new(kind: ChainKind, h: usize, tau: f64) -> Result<Self, ParamError> {
@@ -244,19 +267,26 @@ impl ChainFilter {
         let off = self.offset();
         let mut phi = vec![0.0; n * n];
         let mut gamma = vec![0.0; n];
+        let x = lambda * dt;
         for i in 0..m {
             for j in 0..m {
                 phi[(off + i) * n + off + j] = e[(i, j)];
             }
-            // (I − E) e₁
-            gamma[off + i] = if i == 0 { 1.0 } else { 0.0 } - e[(i, 0)];
+            // (I − E) e₁; its first entry 1 − E₀₀ = P(m, λδt) without the cancellation of the
+            // subtraction at small δt.
+            gamma[off + i] = if i == 0 {
+                lower_gamma_regularized(m - 1, x)
+            } else {
+                -e[(i, 0)]
+            };
         }
         if self.kind == ChainKind::Position {
             phi[0] = 1.0;
             for j in 0..m {
                 phi[1 + j] = s[(0, j)];
             }
-            gamma[0] = dt - s[(0, 0)];
+            // g0 = δt − S₀₀ = ∫₀^δt (1 − E₀₀(s)) ds = λ⁻¹ ∫₀ˣ P(m, u) du.
+            gamma[0] = lower_gamma_integral(m, x) / lambda;
         }
         Transition { phi, gamma, n }
     }
@@ -304,6 +334,9 @@ impl ReferenceState {
     /// Eqs (46) and (48): `y_ψ(0) = (ψ(0), ψ̇(0), 0, …)`, `y_p(0) = (r(0), v(0), 0, …)`.
     /// The acceleration and jerk rows stay zero here; the controller's initial-command rule
     /// ((38) and the corrected (42), see `control::initial_reference`) may set them.
+    ///
+    /// # Panics
+    /// If `h < 2` (Assumption 2 needs h ≥ 2; the filters reject it too).
     #[must_use]
     pub fn initial(
         h: usize,
@@ -312,6 +345,7 @@ impl ReferenceState {
         psi0: f64,
         psi_dot0: f64,
     ) -> Self {
+        assert!(h >= 2, "the reference filters need h >= 2, got {h}");
         let mut position = vec![Vector3::zeros(); h + 2];
         position[0] = r0_r;
         position[1] = v0_r;
@@ -409,6 +443,32 @@ mod tests {
             };
             assert!((lower_gamma_regularized(k, x) - series).abs() < 1e-14);
         }
+    }
+
+    #[test]
+    fn forced_gains_keep_their_digits_at_small_steps() {
+        // g0(δt) ≈ λ⁻¹ e^{−x} [x^{m+1}/(m+1)! + 2 x^{m+2}/(m+2)!] for x = λ δt → 0: the closed form
+        // keeps its relative precision (1e-9, the truncation of the three-term series at
+        // δt = 0.1 ms) down to δt = 1 µs, where the subtraction
+        // δt − S₀₀ lost all of it.
+        let chain = ChainFilter::new(ChainKind::Position, 2, 0.15).unwrap();
+        let lambda = 1.0 / 0.15;
+        for &dt in &[1e-6, 1e-5, 1e-4] {
+            let x: f64 = lambda * dt;
+            let lead = (-x).exp()
+                * (x.powi(4) / 24.0 + 2.0 * x.powi(5) / 120.0 + 3.0 * x.powi(6) / 720.0)
+                / lambda;
+            let g0 = chain.transition(dt).g0();
+            assert!(((g0 - lead) / lead).abs() < 1e-9, "dt={dt}: {g0} vs {lead}");
+            let v_gain = chain.transition(dt).gamma[1];
+            let v_lead = (-x).exp() * (x.powi(3) / 6.0 + x.powi(4) / 24.0 + x.powi(5) / 120.0);
+            assert!(((v_gain - v_lead) / v_lead).abs() < 1e-9, "dt={dt}");
+        }
+        // Both branches of the integral agree where they meet (x = m + 1).
+        let m = 3;
+        let x = 1.0 + m as f64;
+        let diff = x * lower_gamma_regularized(m - 1, x) - m as f64 * lower_gamma_regularized(m, x);
+        assert!((lower_gamma_integral(m, x - 1e-12) - diff).abs() < 1e-11);
     }
 
     #[test]

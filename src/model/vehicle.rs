@@ -21,7 +21,9 @@ pub const PRESETS: &[&str] = &["quad-x"];
 pub struct Rotor {
     /// Rotor position in the body x–y plane [m].
     pub position_b: [f64; 2],
-    /// Sign of the reaction yaw torque the rotor's thrust produces: τz = yaw_sign · c · f_i.
+    /// Sign of the yaw torque the rotor's thrust produces about z_b: τz = yaw_sign · c · f_i
+    /// (a rotor spinning clockwise seen from above, i.e. about −z_b, has yaw_sign = +1: its
+    /// drag reaction acts about +z_b).
     pub yaw_sign: f64,
 }
 
@@ -178,7 +180,8 @@ impl Vehicle {
         let rotor_min = p.rotor_min.expand("rotor_min", n_r)?;
         let rotor_max = p.rotor_max.expand("rotor_max", n_r)?;
         for i in 0..n_r {
-            ParamError::check_range(&format!("rotor_min[{i}]"), rotor_min[i], 0.0, f64::INFINITY)?;
+            // The paper's F has f_i⁻ ∈ R_{>0} (§2.2): rotors do not stop or reverse.
+            ParamError::check_positive(&format!("rotor_min[{i}]"), rotor_min[i])?;
             if !(rotor_max[i].is_finite() && rotor_max[i] > rotor_min[i]) {
                 return Err(ParamError::OutOfRange {
                     name: format!("rotor_max[{i}]"),
@@ -201,7 +204,8 @@ impl Vehicle {
     }
 
     /// The `quad-x` preset of SPEC §4: 1 kg, J_b = diag(0.015, 0.015, 0.03) kg·m², X layout
-    /// with arm 0.25 m and rotors at 45°, 135°, 225°, 315° from x_b spinning +, −, +, −,
+    /// with arm 0.25 m and rotors at 45°, 135°, 225°, 315° from x_b with yaw-torque signs
+    /// +, −, +, − (SPEC's "spins +, −, +, −", read as the sign of each rotor's yaw torque),
     /// c = 0.024 m, F = [1.25, 4] N, ρ_b = 0.5 m.
     #[must_use]
     pub fn quad_x() -> Self {

@@ -171,6 +171,9 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         return Err(ParamError::invalid("guidance_rate_hz", "must divide the control rate").into());
     }
     ParamError::check_positive("duration", sc.duration)?;
+    if sc.heading_profile.is_empty() {
+        return Err(ParamError::invalid("heading_profile", "needs at least one entry").into());
+    }
     if config.guidance.h != config.control.h {
         return Err(ParamError::invalid("guidance.h", "must equal the controller's h").into());
     }
@@ -275,17 +278,17 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
             tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
         }
         let signals = ReferenceSignals::from_state(&filters, &reference, v_star, psi_star);
-        let out = controller.command(t, &x, &signals);
+        let out = controller
+            .command(t, &x, &signals)
+            .map_err(|e| SimError::Diverged {
+                t,
+                reason: e.to_string(),
+            })?;
         let rotor = controller.rotor_commands();
-        // The 1-2-3 command generator is singular at a pitch command of ±90°; stop well before.
-        if !out.command.thrust.is_finite() || !x.is_finite() || out.command.euler.theta.abs() > 1.5
-        {
+        if !x.is_finite() || !rotor.iter().all(|f| f.is_finite()) {
             return Err(SimError::Diverged {
                 t,
-                reason: format!(
-                    "thrust {:.3} N, pitch command {:.3} rad",
-                    out.command.thrust, out.command.euler.theta
-                ),
+                reason: "the state or the rotor commands are not finite".into(),
             });
         }
 
@@ -338,13 +341,15 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         if config.record_every > 0 && k % config.record_every as u64 == 0 {
             let e = Euler123::from_dcm(&d_br);
             let ec = out.command.euler;
+            // ψ̄ is the filter's (unwrapped) heading; show ψ on the same branch.
+            let psi = unwrap_near(e.psi, ec.psi);
             series.push(Row {
                 t,
                 r: x.r_r,
                 r_cmd: reference.position[0],
                 v: x.v_r,
                 v_cmd: reference.position[1],
-                euler: Vector3::new(e.phi, e.theta, e.psi),
+                euler: Vector3::new(e.phi, e.theta, psi),
                 euler_cmd: Vector3::new(ec.phi, ec.theta, ec.psi),
                 omega_b: x.omega_b,
                 omega_cmd_b: out.command.omega_b,
