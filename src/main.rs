@@ -8,6 +8,7 @@ use tracing::info;
 
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
 use ccoguide::service::dto::{BackendChoice, parse_request};
+use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
@@ -82,6 +83,29 @@ enum Command {
         /// Evaluator (overrides the request's "backend").
         #[arg(long, value_enum)]
         backend: Option<Backend>,
+    },
+    /// Estimate ε^r, ε^v and the ΔW̄ half-widths by simulating the closed loop (robust guidance
+    /// to random goals and headings, with and without obstacles, under random disturbances
+    /// inside the bounds of Assumptions 3–4); prints JSON with the estimates and the margin.
+    Calibrate {
+        /// Number of runs.
+        #[arg(long, default_value_t = 64)]
+        runs: usize,
+        /// Master seed (run i uses SplitMix64(seed, i + 1)).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Simulated time per run [s].
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+        /// Factor applied to the measured maxima for the recommendation.
+        #[arg(long, default_value_t = 1.5)]
+        margin: f64,
+        /// Worker threads (0: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Fixed-point iterations (the first flies with ΔW̄ = 0).
+        #[arg(long, default_value_t = 4)]
+        iterations: usize,
     },
     /// Print a vehicle preset as the JSON parameter object that `--vehicle FILE` reads back.
     Vehicle {
@@ -200,6 +224,30 @@ fn execute(command: Command) -> Result<(), String> {
             Ok(())
         }
         Command::Solve { .. } => unreachable!("handled in main"),
+        Command::Calibrate {
+            runs,
+            seed,
+            duration,
+            margin,
+            threads,
+            iterations,
+        } => {
+            let cfg = CalibrateConfig {
+                runs,
+                seed,
+                duration,
+                margin,
+                threads,
+                iterations,
+            };
+            info!(runs, seed, duration_s = duration, "calibrating");
+            let c = calibrate(&cfg).map_err(|e| e.to_string())?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&c).expect("a calibration serializes")
+            );
+            Ok(())
+        }
         Command::Vehicle { preset } => {
             let v = Vehicle::preset(&preset).map_err(|e| e.to_string())?;
             println!(

@@ -112,6 +112,8 @@ pub struct ControlOutput {
     pub command: AttitudeCommand,
     /// Attitude law output (τ̄, s, g̃).
     pub attitude: AttitudeOutput,
+    /// The ω̄̇ fed to the attitude law (after the zero-order-hold extrapolation) [rad/s²].
+    pub omega_dot_fed_b: Vector3<f64>,
 }
 
 /// The full controller for one vehicle; call [`Controller::command`] once per control step
@@ -222,6 +224,7 @@ impl Controller {
             position,
             command,
             attitude,
+            omega_dot_fed_b: lead.omega_dot_b,
         })
     }
 

@@ -40,6 +40,44 @@ pub fn headings(n: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Bridge samples (a project extension to Algorithm 1's uniform sets): `from + α (to − from)` for
+/// α = 0, 2^−steps, …, 1/4, 1/2. With `from` the held target and `to` v_pref they give the
+/// sampler small steps toward the goal next to the held target, where the thrust test allows
+/// them: with quad-x's narrow tightened rotor band only jumps of a few tenths of a m/s are
+/// feasible from cruise, which 800 samples spread over the 4.9 m/s ball rarely offer (about
+/// 0.2 samples within 0.3 m/s), and the hold fallback would cruise on past the goal.
+#[must_use]
+pub fn bridge_velocities(
+    from: &Vector3<f64>,
+    to: &Vector3<f64>,
+    steps: usize,
+) -> Vec<Vector3<f64>> {
+    let mut out = Vec::with_capacity(steps + 1);
+    out.push(*from);
+    out.extend(
+        (1..=steps)
+            .rev()
+            .map(|k| from + (to - from) * 0.5f64.powi(k as i32)),
+    );
+    out
+}
+
+/// Bridge headings: `from + α wrap(to − from)` for α = 0, 2^−steps, …, 1/2 (wrapped to
+/// (−π, π]); the heading analogue of [`bridge_velocities`] (a 7.2° heading step of 50 equally
+/// spaced samples needs more yaw torque than quad-x's tightened band allows).
+#[must_use]
+pub fn bridge_headings(from: f64, to: f64, steps: usize) -> Vec<f64> {
+    let d = wrap_angle(to - from);
+    let mut out = Vec::with_capacity(steps + 1);
+    out.push(wrap_angle(from));
+    out.extend(
+        (1..=steps)
+            .rev()
+            .map(|k| wrap_angle(from + d * 0.5f64.powi(k as i32))),
+    );
+    out
+}
+
 /// Indices of `samples` in ascending cost ‖v_pref − v‖, ties by index (a stable sort).
 #[must_use]
 pub fn velocity_order(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<usize> {

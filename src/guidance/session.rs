@@ -14,7 +14,10 @@ use nalgebra::Vector3;
 use super::cco::Obstacle;
 use super::obstacles::ObstacleTracker;
 use super::params::{GuidanceParams, Mode, ObstacleTracking};
-use super::samples::{MAX_HEADING_SAMPLES, MAX_VELOCITY_SAMPLES, headings, velocity_ball};
+use super::samples::{
+    MAX_HEADING_SAMPLES, MAX_VELOCITY_SAMPLES, bridge_headings, bridge_velocities, headings,
+    velocity_ball,
+};
 use super::solver::{Guidance, Problem, Solution, Target};
 use crate::control::initial_reference;
 use crate::error::ParamError;
@@ -42,7 +45,13 @@ pub struct SampleSpec {
     pub seed: u64,
     /// Guidance grid step Δ [s].
     pub time_step: f64,
+    /// Bridge steps (see [`super::samples::bridge_velocities`]): each tick adds the held target
+    /// and `bridge` points toward v_pref (and toward ψ̌ for the heading); 0 disables.
+    pub bridge: usize,
 }
+
+/// Default bridge steps: α down to 2^−8 (a step of v_pref − v_hold over 256).
+pub const DEFAULT_BRIDGE: usize = 8;
 
 impl Default for SampleSpec {
     fn default() -> Self {
@@ -51,6 +60,7 @@ impl Default for SampleSpec {
             heading: SampleSet::Count(50),
             seed: 7,
             time_step: 0.05,
+            bridge: DEFAULT_BRIDGE,
         }
     }
 }
@@ -301,6 +311,23 @@ impl Session {
             self.velocity_samples = self.samples.build(self.speed_limit, self.ticks)?.0;
         }
         self.ticks += 1;
+        let (mut velocities, mut headings) =
+            (self.velocity_samples.clone(), self.heading_samples.clone());
+        if self.samples.bridge > 0 {
+            let v_pref = self
+                .guidance
+                .preferred_velocity(&self.reference, &self.goal_r);
+            velocities.extend(bridge_velocities(
+                &self.target.velocity_r,
+                &v_pref,
+                self.samples.bridge,
+            ));
+            headings.extend(bridge_headings(
+                self.target.heading,
+                self.desired_heading,
+                self.samples.bridge,
+            ));
+        }
 
         self.obstacles.clear();
         let mut tracked = Vec::with_capacity(obstacles.len());
@@ -332,8 +359,8 @@ impl Session {
             goal_r: self.goal_r,
             desired_heading: self.desired_heading,
             obstacles: &self.obstacles,
-            velocity_samples: &self.velocity_samples,
-            heading_samples: &self.heading_samples,
+            velocity_samples: &velocities,
+            heading_samples: &headings,
             previous_target: Some(self.target),
         };
         let solution = self.guidance.solve(&problem, false);

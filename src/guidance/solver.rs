@@ -217,6 +217,21 @@ impl Guidance {
         &self.heading_tables[j]
     }
 
+    /// v_pref of (76) for the reference `reference` and goal `goal_r` [m] in this mode.
+    #[must_use]
+    pub fn preferred_velocity(
+        &self,
+        reference: &ReferenceState,
+        goal_r: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        preferred_velocity(
+            &reference.position[0],
+            goal_r,
+            self.params.speed_limit(self.mode),
+            self.params.k_pref,
+        )
+    }
+
     /// Prepares the tick: prediction, CCO tables, v_pref, samples and heading tables.
     fn prepare(&mut self, p: &Problem) -> Vector3<f64> {
         let mode = self.mode;
@@ -234,12 +249,7 @@ impl Guidance {
             eps_r,
             mode.uses_acceleration_bounds(),
         );
-        let v_pref = preferred_velocity(
-            &p.reference.position[0],
-            &p.goal_r,
-            self.params.speed_limit(mode),
-            self.params.k_pref,
-        );
+        let v_pref = self.preferred_velocity(p.reference, &p.goal_r);
         self.samples.clear();
         self.samples.extend_from_slice(p.velocity_samples);
         self.samples.push(v_pref);

@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ParamError;
 use crate::guidance::cco::Obstacle;
-use crate::guidance::session::{SampleSet, SampleSpec};
+use crate::guidance::preferred::preferred_velocity;
+use crate::guidance::samples::{bridge_headings, bridge_velocities};
+use crate::guidance::session::{DEFAULT_BRIDGE, SampleSet, SampleSpec};
 use crate::guidance::solver::{Counts, Solution, Target};
 use crate::guidance::{Guidance, GuidanceParams, Mode, Problem};
 use crate::math::filter::ReferenceState;
@@ -156,6 +158,9 @@ pub struct SamplesDto {
     pub seed: u64,
     /// Grid step Δ [s].
     pub time_step: f64,
+    /// Bridge steps: the held target (`previous_target`, else the reference velocity and
+    /// heading) and this many points toward v_pref and ψ̌ are added to the samples (0: none).
+    pub bridge: usize,
 }
 
 impl Default for SamplesDto {
@@ -165,6 +170,7 @@ impl Default for SamplesDto {
             heading: CountOrList::Count(50),
             seed: 7,
             time_step: 0.05,
+            bridge: DEFAULT_BRIDGE,
         }
     }
 }
@@ -507,8 +513,15 @@ impl SolveRequest {
             heading: heading_set,
             seed: s.seed,
             time_step,
+            bridge: s.bridge,
         };
-        let (velocity_samples, heading_samples) = spec
+        if s.bridge > 64 {
+            return Err(RequestError::new(
+                "samples.bridge",
+                format!("is {}, at most 64 allowed", s.bridge),
+            ));
+        }
+        let (mut velocity_samples, mut heading_samples) = spec
             .build(params.speed_limit(self.mode), 0)
             .map_err(RequestError::from)?;
 
@@ -519,6 +532,20 @@ impl SolveRequest {
             }),
             None => None,
         };
+        if s.bridge > 0 {
+            let hold = previous_target.unwrap_or(Target {
+                velocity_r: reference.position[1],
+                heading: reference.heading[0],
+            });
+            let v_pref = preferred_velocity(
+                &reference.position[0],
+                &goal_r,
+                params.speed_limit(self.mode),
+                params.k_pref,
+            );
+            velocity_samples.extend(bridge_velocities(&hold.velocity_r, &v_pref, s.bridge));
+            heading_samples.extend(bridge_headings(hold.heading, desired_heading, s.bridge));
+        }
         if self.backend == BackendChoice::Gpu {
             return Err(RequestError::new(
                 "backend",

@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
+use crate::control::command::Tilt;
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
 use crate::guidance::params::ObstacleTracking;
@@ -151,6 +152,27 @@ pub struct RunOutput {
 enum Stage {
     Direct,
     Guided(Box<Session>),
+}
+
+/// δω̄ of (70): the commanded `ω̄̇ − J⁻¹[J ω̄×] ω̄` minus its nominal value from the reference
+/// alone — n̄ⁿ from `ā + g e3` and its derivatives (68), the heading command and its rates — as
+/// the thrust test predicts it, both at the same instant. (The controller feeds ω̄̇ half a step
+/// ahead to offset the zero-order hold: that is the same trajectory shifted by δ/2, which the
+/// thrust test's continuous-time prediction passes through; it is not part of δω̄.)
+fn delta_w(
+    signals: &ReferenceSignals,
+    out: &crate::control::ControlOutput,
+    inertia_b: &nalgebra::Matrix3<f64>,
+    inertia_inv_b: &nalgebra::Matrix3<f64>,
+    gravity: f64,
+) -> Vector3<f64> {
+    let p = &signals.position;
+    let h = &signals.heading;
+    let tilt = Tilt::from_force(&(p.a + Vector3::new(0.0, 0.0, gravity)), &p.j, &p.s);
+    let (wn, wn_dot) = tilt.rate_parts().body_rates(h.psi, h.psi_dot, h.psi_ddot);
+    let w = out.command.omega_b;
+    let gyro = |w: &Vector3<f64>| inertia_inv_b * (inertia_b * w).cross(w);
+    (out.command.omega_dot_b - gyro(&w)) - (wn_dot - gyro(&wn))
 }
 
 /// Runs one closed loop to the scenario's end.
@@ -314,6 +336,16 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
             acc.max_attitude_error = acc.max_attitude_error.max(att_err);
         }
         acc.max_sliding_norm = acc.max_sliding_norm.max(out.attitude.s.norm());
+        let dw = delta_w(
+            &signals,
+            &out,
+            vehicle.inertia_b(),
+            vehicle.inertia_inv_b(),
+            gravity,
+        );
+        for (m, d) in acc.max_delta_w.iter_mut().zip(dw.iter()) {
+            *m = m.max(d.abs());
+        }
         acc.max_goal_advance = acc.max_goal_advance.max((x.r_r - sc.goal_r).dot(&goal_dir));
         let mut clearances = Vec::new();
         for (i, ob) in sc.obstacles.iter().enumerate() {
@@ -361,6 +393,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
                 fd_hat: out.position.fd_hat_r,
                 fd: plant.disturbance().force_r(t, &x),
                 clearance: clearances,
+                delta_w: dw,
             });
         }
         if k == n_steps {
@@ -394,6 +427,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         max_velocity_error_mps: acc.max_velocity_error,
         max_attitude_error_rad: acc.max_attitude_error,
         max_sliding_norm: acc.max_sliding_norm,
+        max_delta_w: acc.max_delta_w,
         final_distance_m: (x.r_r - sc.goal_r).norm(),
         goal_overshoot_m: acc.max_goal_advance.max(0.0),
         guidance_ticks: tick_us.len() as u64,

@@ -1,6 +1,7 @@
 //! Local closed-loop simulation: scenarios, the loop itself, what it records, and its outputs
 //! (JSON summary, CSV time series, PNG figures).
 
+pub mod calibrate;
 pub mod closed_loop;
 pub mod output;
 pub mod plots;

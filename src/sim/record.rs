@@ -41,6 +41,8 @@ pub struct Row {
     pub fd: Vector3<f64>,
     /// Clearance ‖r − r_i‖ − ρ_b − ρ_i to each obstacle [m].
     pub clearance: Vec<f64>,
+    /// δω̄ of (70) [rad/s²] (what ΔW̄ must cover).
+    pub delta_w: Vector3<f64>,
 }
 
 impl Row {
@@ -79,6 +81,7 @@ impl Row {
         for i in 0..obstacles {
             h.push(format!("clearance{}_m", i + 1));
         }
+        v3(&mut h, "delta_w", "radps2");
         h
     }
 
@@ -106,6 +109,7 @@ impl Row {
         v.extend(self.fd_hat.iter());
         v.extend(self.fd.iter());
         v.extend(&self.clearance);
+        v.extend(self.delta_w.iter());
         v
     }
 }
@@ -145,6 +149,9 @@ pub struct Summary {
     pub max_attitude_error_rad: f64,
     /// max ‖s‖ [1/s].
     pub max_sliding_norm: f64,
+    /// Per-axis max |δω̄| [rad/s²]: the part of (70)'s angular-acceleration term that the
+    /// nominal prediction (from the reference alone) misses; what ΔW̄ must cover.
+    pub max_delta_w: [f64; 3],
     /// ‖r(T) − ř‖ [m].
     pub final_distance_m: f64,
     /// Largest advance past the goal along the start→goal direction [m] (0 = no overshoot).
@@ -191,6 +198,8 @@ pub struct Accumulator {
     pub max_attitude_error: f64,
     /// max ‖s‖.
     pub max_sliding_norm: f64,
+    /// Per-axis max |δω̄|.
+    pub max_delta_w: [f64; 3],
     /// max of (r − ř)·u, u the start→goal direction.
     pub max_goal_advance: f64,
     /// Smallest clearance to any obstacle.

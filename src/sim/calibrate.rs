@@ -1,0 +1,294 @@
+//! `ccoguide calibrate`: estimates the tracking bounds ε^r, ε^v of (49)–(50) and the half-widths
+//! of ΔW̄ (Remark 3) by simulating the closed loop — filters, controller, plant — over many random
+//! disturbance signals inside the bounds of Assumptions 3–4 and many target sequences (the text
+//! after (50), Remark 3).
+//!
+//! The target sequences are those the robust guidance itself produces when it flies to random
+//! goals with random heading profiles, with and without `paper-mc` obstacles, and 50 or 120
+//! heading samples (so that heading changes occur). Each run measures, at every control step,
+//! ‖r − r̄‖, ‖v − v̄‖ and δω̄ of (70) (see `closed_loop::delta_w`).
+//!
+//! δω̄ is largest right after a target change: its size is the tilt offset between the command
+//! and its nominal part (mostly f̂_d/(m g)) times the jump of the reference snap, and the jumps
+//! the guidance makes are limited by the thrust test — which ΔW̄ itself tightens. So the
+//! estimate is a fixed point, found by iterating: the first iteration flies with ΔW̄ = 0 (the
+//! least conservative test, the hardest manoeuvres), each next one with the average of the ΔW̄
+//! flown and `margin` × the maxima measured; the result is `margin` × the last maxima, and
+//! `consistent` says whether it stays within the ΔW̄ flown in the last iteration.
+//!
+//! Run i uses the seed SplitMix64(seed, i + 1), so any run replays alone and the result does not
+//! depend on the number of threads.
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use tracing::info;
+
+use super::closed_loop::{SimConfig, SimMode, run};
+use super::scenario::{ScenarioKind, paper_mc_obstacles};
+use crate::error::{ParamError, SimError};
+use crate::guidance::session::{SampleSet, tick_seed};
+use crate::model::disturbance::SumOfSines;
+
+/// What to simulate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrateConfig {
+    /// Number of runs.
+    pub runs: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Simulated time per run [s].
+    pub duration: f64,
+    /// Factor applied to the measured maxima for the recommendation.
+    pub margin: f64,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+    /// Fixed-point iterations (≥ 1).
+    pub iterations: usize,
+}
+
+impl Default for CalibrateConfig {
+    fn default() -> Self {
+        Self {
+            runs: 64,
+            seed: 1,
+            duration: 20.0,
+            margin: 1.5,
+            threads: 0,
+            iterations: 4,
+        }
+    }
+}
+
+/// Bounds measured or recommended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Bounds {
+    /// ε^r [m].
+    pub epsilon_r: f64,
+    /// ε^v [m/s].
+    pub epsilon_v: f64,
+    /// ΔW̄ half-widths [rad/s²].
+    pub delta_w: [f64; 3],
+}
+
+/// One run's maxima.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunMaxima {
+    /// Run index.
+    pub run: usize,
+    /// Its seed.
+    pub seed: u64,
+    /// Whether it flew among obstacles.
+    pub obstacles: bool,
+    /// Heading samples.
+    pub heading_samples: usize,
+    /// The measured maxima (ΔW̄ as |δω̄| per axis).
+    pub measured: Bounds,
+    /// Whether the rotor commands stayed in F.
+    pub thrust_constraint_ok: bool,
+    /// The run's error, when it failed (recorded, the calibration goes on).
+    pub error: Option<String>,
+}
+
+/// One fixed-point iteration.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Iteration {
+    /// ΔW̄ the guidance flew with [rad/s²].
+    pub delta_w_flown: [f64; 3],
+    /// Maxima over the iteration's runs.
+    pub measured: Bounds,
+    /// Runs that failed.
+    pub failed_runs: usize,
+}
+
+/// The result printed by `ccoguide calibrate`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Calibration {
+    /// Runs simulated.
+    pub runs: usize,
+    /// Runs that failed.
+    pub failed_runs: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Simulated time per run [s].
+    pub duration_s: f64,
+    /// Margin factor of the recommendation.
+    pub margin: f64,
+    /// Maxima over all runs.
+    pub measured: Bounds,
+    /// margin × measured.
+    pub recommended: Bounds,
+    /// Whether the recommended ΔW̄ is within the ΔW̄ flown in the last iteration (per axis).
+    pub consistent: bool,
+    /// The fixed-point iterations.
+    pub iterations: Vec<Iteration>,
+    /// Per-run maxima of the last iteration.
+    pub per_run: Vec<RunMaxima>,
+}
+
+fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
+    let seed = tick_seed(cfg.seed, i as u64 + 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut c = SimConfig::new(ScenarioKind::Track, seed, SimMode::Robust);
+    c.record_every = 0;
+    c.scenario.duration = cfg.duration;
+    c.guidance.delta_w = delta_w;
+    let goal = Vector3::from_fn(|_, _| rng.random_range(-25.0..25.0));
+    c.scenario.goal_r = goal;
+    let mut profile = vec![(0.0, 0.0)];
+    let mut t = rng.random_range(0.5..4.0);
+    while t < cfg.duration {
+        profile.push((
+            t,
+            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        ));
+        t += rng.random_range(1.0..5.0);
+    }
+    c.scenario.heading_profile = profile;
+    let obstacles = rng.random_bool(0.5);
+    if obstacles && goal.norm() > 8.0 {
+        c.scenario.obstacles = paper_mc_obstacles(seed, &c.scenario.start_r, &goal, cfg.duration);
+    }
+    let heading_samples = if rng.random_bool(0.5) { 50 } else { 120 };
+    c.samples.heading = SampleSet::Count(heading_samples);
+    c.samples.seed = seed;
+    c.disturbance = Arc::new(SumOfSines::random(
+        &mut rng,
+        3,
+        &Vector3::from(c.guidance.f_max),
+        1.0,
+        &Vector3::from(c.control.tau_max),
+        5.0,
+    ));
+    match run(&c) {
+        Ok(out) => {
+            let s = out.summary;
+            RunMaxima {
+                run: i,
+                seed,
+                obstacles: !c.scenario.obstacles.is_empty(),
+                heading_samples,
+                measured: Bounds {
+                    epsilon_r: s.max_position_error_m,
+                    epsilon_v: s.max_velocity_error_mps,
+                    delta_w: s.max_delta_w,
+                },
+                thrust_constraint_ok: s.thrust_constraint_ok,
+                error: None,
+            }
+        }
+        Err(e) => RunMaxima {
+            run: i,
+            seed,
+            obstacles: !c.scenario.obstacles.is_empty(),
+            heading_samples,
+            measured: Bounds {
+                epsilon_r: 0.0,
+                epsilon_v: 0.0,
+                delta_w: [0.0; 3],
+            },
+            thrust_constraint_ok: false,
+            error: Some(e.to_string()),
+        },
+    }
+}
+
+/// Runs every run of one iteration in parallel, with ΔW̄ = `delta_w`.
+fn iterate(cfg: &CalibrateConfig, delta_w: [f64; 3], threads: usize) -> Vec<RunMaxima> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let mut per_run: Vec<RunMaxima> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if i >= cfg.runs {
+                            break mine;
+                        }
+                        let r = one_run(cfg, delta_w, i);
+                        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                        if n % 8 == 0 || n == cfg.runs {
+                            info!(done = n, of = cfg.runs, "calibration runs");
+                        }
+                        mine.push(r);
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("a calibration worker panicked"))
+            .collect()
+    });
+    per_run.sort_by_key(|r| r.run);
+    per_run
+}
+
+fn maxima(per_run: &[RunMaxima]) -> Bounds {
+    let mut m = Bounds {
+        epsilon_r: 0.0,
+        epsilon_v: 0.0,
+        delta_w: [0.0; 3],
+    };
+    for r in per_run.iter().filter(|r| r.error.is_none()) {
+        m.epsilon_r = m.epsilon_r.max(r.measured.epsilon_r);
+        m.epsilon_v = m.epsilon_v.max(r.measured.epsilon_v);
+        for k in 0..3 {
+            m.delta_w[k] = m.delta_w[k].max(r.measured.delta_w[k]);
+        }
+    }
+    m
+}
+
+/// Runs the calibration (in parallel over runs).
+pub fn calibrate(cfg: &CalibrateConfig) -> Result<Calibration, SimError> {
+    ParamError::check_range("runs", cfg.runs as f64, 1.0, 100_000.0)?;
+    ParamError::check_positive_at_most("duration", cfg.duration, 3600.0)?;
+    ParamError::check_range("margin", cfg.margin, 1.0, 100.0)?;
+    ParamError::check_range("iterations", cfg.iterations as f64, 1.0, 100.0)?;
+    let threads = if cfg.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        cfg.threads
+    };
+    let m = cfg.margin;
+    let mut delta_w = [0.0; 3];
+    let mut iterations = Vec::with_capacity(cfg.iterations);
+    let mut per_run = Vec::new();
+    for it in 0..cfg.iterations {
+        per_run = iterate(cfg, delta_w, threads);
+        let measured = maxima(&per_run);
+        info!(iteration = it, ?delta_w, measured = ?measured.delta_w, "calibration iteration");
+        iterations.push(Iteration {
+            delta_w_flown: delta_w,
+            measured,
+            failed_runs: per_run.iter().filter(|r| r.error.is_some()).count(),
+        });
+        delta_w = [0, 1, 2].map(|k| 0.5 * (delta_w[k] + m * measured.delta_w[k]));
+    }
+    let last = iterations.last().expect("at least one iteration");
+    let measured = last.measured;
+    let recommended = Bounds {
+        epsilon_r: m * measured.epsilon_r,
+        epsilon_v: m * measured.epsilon_v,
+        delta_w: measured.delta_w.map(|x| m * x),
+    };
+    let consistent = (0..3).all(|k| recommended.delta_w[k] <= last.delta_w_flown[k]);
+    Ok(Calibration {
+        runs: cfg.runs,
+        failed_runs: last.failed_runs,
+        seed: cfg.seed,
+        duration_s: cfg.duration,
+        margin: m,
+        measured,
+        recommended,
+        consistent,
+        iterations,
+        per_run,
+    })
+}
