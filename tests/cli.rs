@@ -162,3 +162,138 @@ fn every_command_has_help() {
     let help = String::from_utf8_lossy(&out.stdout);
     assert!(help.contains("track") && help.contains("--out"), "{help}");
 }
+
+const REQUEST: &str = r#"{
+  "mode": "robust",
+  "vehicle": "quad-x",
+  "reference": {"position": [[0,0,0],[0,0,0],[0,0,0],[0,0,0]], "heading": [0, 0]},
+  "desired": {"position": [20, 20, 10], "heading": 0.0},
+  "obstacles": [{"position": [5, 5, 3], "velocity": [0, -1, 0], "radius": 0.7, "accel_bound": 1.2}],
+  "samples": {"velocity": 200, "heading": 20, "seed": 7, "time_step": 0.05},
+  "backend": "auto",
+  "diagnostics": false
+}"#;
+
+fn solve(request: &str) -> std::process::Output {
+    use std::io::Write;
+    let mut child = bin()
+        .arg("solve")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(request.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn solve_answers_the_spec_request() {
+    let out = solve(REQUEST);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for f in [
+        "target_velocity",
+        "target_heading",
+        "outcome",
+        "time_to_collision",
+        "counts",
+        "backend",
+        "adapter",
+        "elapsed_us",
+    ] {
+        assert!(r.get(f).is_some(), "response lacks {f}: {r}");
+    }
+    assert_eq!(r["target_velocity"].as_array().unwrap().len(), 3);
+    assert_eq!(r["counts"]["heading_samples"], 20 + 9);
+    assert_eq!(r["backend"], "cpu");
+    // With diagnostics: the per-sample arrays, one entry per velocity sample.
+    let out = solve(&REQUEST.replace("\"diagnostics\": false", "\"diagnostics\": true"));
+    assert!(out.status.success());
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let n = r["counts"]["velocity_samples"].as_u64().unwrap() as usize;
+    for f in [
+        "velocity_samples",
+        "in_cco",
+        "t_col",
+        "first_feasible_heading",
+    ] {
+        assert_eq!(r[f].as_array().unwrap().len(), n, "{f}");
+    }
+    assert!(r["counts"]["feasible_pairs"].is_u64());
+    assert!(r.get("preferred_velocity").is_some() && r.get("heading_samples").is_some());
+}
+
+#[test]
+fn bad_requests_exit_2_naming_the_field() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("\"radius\": 0.7", "\"radius\": -0.7", "obstacles[0].radius"),
+        (
+            "\"time_step\": 0.05",
+            "\"time_step\": -0.05",
+            "samples.time_step",
+        ),
+        ("\"seed\": 7", "\"seed\": 7, \"colour\": 1", "colour"),
+        (
+            "\"heading\": [0, 0]",
+            "\"heading\": [0]",
+            "reference.heading",
+        ),
+        (
+            "[[0,0,0],[0,0,0],[0,0,0],[0,0,0]]",
+            "[[0,0,0],[0,0,0],[0,0,0]]",
+            "reference.position",
+        ),
+        (
+            "\"velocity\": 200",
+            "\"velocity\": 100000",
+            "samples.velocity",
+        ),
+        ("\"heading\": 20", "\"heading\": 0", "samples.heading"),
+        ("\"mode\": \"robust\"", "\"mode\": \"fast\"", "mode"),
+        (
+            "\"position\": [20, 20, 10]",
+            "\"position\": [20, 20, 1e999]",
+            "desired.position",
+        ),
+        (
+            "\"vehicle\": \"quad-x\"",
+            "\"vehicle\": \"hexa\"",
+            "vehicle",
+        ),
+        (
+            "\"backend\": \"auto\"",
+            "\"backend\": \"auto\", \"params\": {\"tau_p\": -1}",
+            "params.tau_p",
+        ),
+        (
+            "\"backend\": \"auto\"",
+            "\"backend\": \"auto\", \"params\": {\"warp\": 9}",
+            "params.warp",
+        ),
+    ];
+    for (from, to, field) in cases {
+        let req = REQUEST.replacen(from, to, 1);
+        assert_ne!(req, REQUEST, "the case {to} applies");
+        let out = solve(&req);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{to}: {}",
+            String::from_utf8_lossy(&out.stdout)
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        let line = err.lines().find(|l| l.starts_with("error:")).unwrap_or("");
+        assert!(line.contains(field), "{to}: {line}");
+        assert_eq!(err.lines().filter(|l| l.starts_with("error:")).count(), 1);
+    }
+}

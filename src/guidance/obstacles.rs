@@ -3,9 +3,12 @@
 //! bound estimate â_max of (57).
 //!
 //! Observations arrive at the guidance rate; the differentiator is integrated at the control
-//! rate in between. Between observations the measurement is **held** (zero-order hold of the
-//! last observed velocity): the differentiator then sees a staircase whose steps are a·Δt_obs,
-//! which its sliding dynamics average (measured on the `paper-mc` obstacles: see the tests).
+//! rate in between. Between observations the measurement is **held by linear extrapolation**
+//! from the last two observations, `v_k + (v_k − v_{k−1})(t − t_k)/(t_k − t_{k−1})`: no delay,
+//! and the held signal jumps at an observation only by the extrapolation error (≈ |v̈|Δt²/2,
+//! 1e-3 m/s at 50 Hz for the `paper-mc` obstacles). A zero-order hold would feed the
+//! differentiator a staircase with steps a·Δt (0.08 m/s), which keeps the measure (58) above
+//! any useful α, so the differentiator never counts as converged (see the tests).
 //!
 //! Convergence (58): the measure `‖z₀ − v‖ + Σ‖η_k‖` is zero at the initial condition itself,
 //! so the differentiator counts as converged at t_c once the measure has stayed below α for
@@ -23,8 +26,11 @@ pub struct ObstacleTracker {
     diff: Differentiator,
     alpha: f64,
     settle_time: f64,
-    /// Held measurement [m/s].
-    held_v: Vector3<f64>,
+    /// Last observation [m/s] and its time [s].
+    last_v: Vector3<f64>,
+    last_t: f64,
+    /// Slope of the extrapolating hold [m/s²].
+    slope: Vector3<f64>,
     /// Time of the differentiator state [s].
     t: f64,
     /// Since when the measure has been below α [s].
@@ -46,7 +52,9 @@ impl ObstacleTracker {
             diff,
             alpha: config.alpha,
             settle_time: config.settle_time,
-            held_v: v0,
+            last_v: v0,
+            last_t: t0,
+            slope: Vector3::zeros(),
             t: t0,
             below_since: None,
             converged_at: None,
@@ -55,22 +63,28 @@ impl ObstacleTracker {
     }
 
     /// Integrates the differentiator from its time to `t` [s] in steps of at most `dt` [s]
-    /// with the held measurement, updating (57) and (58) after every step; then takes the new
-    /// observation `v` [m/s] (held until the next call).
+    /// with the held (extrapolated) measurement, updating (57) and (58) after every step; then
+    /// takes the new observation `v` [m/s].
     pub fn observe(&mut self, t: f64, v: Vector3<f64>, dt: f64) {
         let span = t - self.t;
         if span > 0.0 {
             let n = (span / dt).ceil().max(1.0) as usize;
             let h = span / n as f64;
-            for _ in 0..n {
+            for _ in 1..n {
                 self.diff.advance(h);
                 self.t += h;
-                self.diff.evaluate(&self.held_v);
+                let held = self.last_v + self.slope * (self.t - self.last_t);
+                self.diff.evaluate(&held);
                 self.update_bound();
             }
+            self.diff.advance(h);
+        }
+        if t > self.last_t {
+            self.slope = (v - self.last_v) / (t - self.last_t);
         }
         self.t = t;
-        self.held_v = v;
+        self.last_v = v;
+        self.last_t = t;
         self.diff.evaluate(&v);
         self.update_bound();
     }
@@ -105,6 +119,12 @@ impl ObstacleTracker {
     #[must_use]
     pub fn converged(&self) -> bool {
         self.converged_at.is_some()
+    }
+
+    /// Eq. (58)'s measure at the last evaluation.
+    #[must_use]
+    pub fn convergence_measure(&self) -> f64 {
+        self.diff.convergence_measure()
     }
 
     /// The acceleration estimate z₁ [m/s²].

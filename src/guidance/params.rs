@@ -93,9 +93,10 @@ pub struct GuidanceParams {
     pub k_pref: f64,
 }
 
-/// Half-widths of ΔW̄ shipped as the default [rad/s²]. Provisional round value until the
-/// `calibrate` command's estimate replaces it.
-pub const DEFAULT_DELTA_W: [f64; 3] = [0.5, 0.5, 0.5];
+/// Half-widths of ΔW̄ shipped as the default [rad/s²]: the recommendation of
+/// `ccoguide calibrate --runs 64 --iterations 6 --seed 1` (margin 1.5 over the largest |δω̄|
+/// measured in 5 × 64 twenty-second robust flights; README, "Calibration"), rounded up.
+pub const DEFAULT_DELTA_W: [f64; 3] = [2.72, 3.82, 0.73];
 
 impl Default for GuidanceParams {
     /// Paper Table 1 and SPEC §4: h = 2, τ_p = 0.15 s, τ_ψ = 0.2 s, τ = 5 s, ε^r = 0.06 m,
@@ -186,7 +187,11 @@ impl GuidanceParams {
 pub struct ObstacleTracking {
     /// Gains Λ₀ … Λ_n and γ.
     pub gains: DifferentiatorGains,
-    /// α of (58) [m/s, m/s², …: the sum mixes the orders' units as the paper does].
+    /// α of (58) [m/s, m/s², …: the sum mixes the orders' units as the paper does]. With the
+    /// observations at 50 Hz held by extrapolation (see `guidance::obstacles`), the measure
+    /// settles at 0.6–0.8 on the `paper-mc` obstacles once z₁ is accurate to 0.01 m/s² (the
+    /// fractional powers of (56) amplify the hold's 1e-3 m/s jumps), and exceeds 2 during the
+    /// first second of convergence: α = 1 separates the two.
     pub alpha: f64,
     /// Time the measure (58) must stay below α before the differentiator counts as converged
     /// [s] (the measure is zero at the initial condition itself, see `math::differentiator`).
@@ -197,7 +202,7 @@ impl Default for ObstacleTracking {
     fn default() -> Self {
         Self {
             gains: DifferentiatorGains::uniform(&[4.0, 3.0, 2.0], 1.5),
-            alpha: 0.05,
+            alpha: 1.0,
             settle_time: 0.5,
         }
     }

@@ -13,8 +13,10 @@
 //! the guidance makes are limited by the thrust test — which ΔW̄ itself tightens. So the
 //! estimate is a fixed point, found by iterating: the first iteration flies with ΔW̄ = 0 (the
 //! least conservative test, the hardest manoeuvres), each next one with the average of the ΔW̄
-//! flown and `margin` × the maxima measured; the result is `margin` × the last maxima, and
-//! `consistent` says whether it stays within the ΔW̄ flown in the last iteration.
+//! flown and `margin` × the maxima measured. The recommendation is `margin` × the largest maxima
+//! of the iterations after the first (every flight seen under a realistic ΔW̄; the first
+//! iteration's manoeuvres are harder than any the recommended test lets through), and
+//! `consistent` says whether the last iteration's maxima stay within it.
 //!
 //! Run i uses the seed SplitMix64(seed, i + 1), so any run replays alone and the result does not
 //! depend on the number of threads.
@@ -119,9 +121,9 @@ pub struct Calibration {
     pub margin: f64,
     /// Maxima over all runs.
     pub measured: Bounds,
-    /// margin × measured.
+    /// margin × the largest maxima of the iterations after the first.
     pub recommended: Bounds,
-    /// Whether the recommended ΔW̄ is within the ΔW̄ flown in the last iteration (per axis).
+    /// Whether the last iteration's maxima stay within the recommendation (per axis).
     pub consistent: bool,
     /// The fixed-point iterations.
     pub iterations: Vec<Iteration>,
@@ -273,12 +275,25 @@ pub fn calibrate(cfg: &CalibrateConfig) -> Result<Calibration, SimError> {
     }
     let last = iterations.last().expect("at least one iteration");
     let measured = last.measured;
-    let recommended = Bounds {
-        epsilon_r: m * measured.epsilon_r,
-        epsilon_v: m * measured.epsilon_v,
-        delta_w: measured.delta_w.map(|x| m * x),
+    let skip = usize::from(iterations.len() > 1);
+    let mut envelope = Bounds {
+        epsilon_r: 0.0,
+        epsilon_v: 0.0,
+        delta_w: [0.0; 3],
     };
-    let consistent = (0..3).all(|k| recommended.delta_w[k] <= last.delta_w_flown[k]);
+    for it in &iterations[skip..] {
+        envelope.epsilon_r = envelope.epsilon_r.max(it.measured.epsilon_r);
+        envelope.epsilon_v = envelope.epsilon_v.max(it.measured.epsilon_v);
+        for k in 0..3 {
+            envelope.delta_w[k] = envelope.delta_w[k].max(it.measured.delta_w[k]);
+        }
+    }
+    let recommended = Bounds {
+        epsilon_r: m * envelope.epsilon_r,
+        epsilon_v: m * envelope.epsilon_v,
+        delta_w: envelope.delta_w.map(|x| m * x),
+    };
+    let consistent = (0..3).all(|k| measured.delta_w[k] <= recommended.delta_w[k]);
     Ok(Calibration {
         runs: cfg.runs,
         failed_runs: last.failed_runs,

@@ -1,0 +1,93 @@
+//! Guidance tick speed (one core): one paper-size tick — 801 velocity × 50 heading samples,
+//! 5 obstacles, τ = 5 s on the default grid (Δ = 0.05 s, K = 100) — with the early-exit
+//! Algorithm 1 (target: median ≤ 1 ms) and with every pair evaluated (what the GPU will do);
+//! and a whole `paper-mc` robust run, whose per-tick median and p99 are printed.
+//!
+//! The tick problems: seed 1's `paper-mc` obstacles at t = 1 s and 2.5 s (the obstacles are
+//! crossing the path then), the reference cruising at 4 m/s along the start–goal line, the
+//! obstacles' true acceleration amplitudes as their bounds.
+//!
+//! Results log (`cargo bench --bench guidance`, medians): see the README's "Performance".
+
+use std::hint::black_box;
+
+use ccoguide::guidance::cco::Obstacle;
+use ccoguide::guidance::samples::{headings, velocity_ball};
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
+use ccoguide::math::filter::ReferenceState;
+use ccoguide::model::vehicle::Vehicle;
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
+use ccoguide::sim::scenario::{Scenario, ScenarioKind};
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Vector3;
+
+/// A paper-size problem at time `t` of seed 1's scenario, the reference cruising at 4 m/s
+/// toward the goal from the straight-line position.
+fn problem_at(t: f64) -> (ReferenceState, Vec<Obstacle>, Vector3<f64>) {
+    let sc = Scenario::new(ScenarioKind::PaperMc, 1);
+    let dir = (sc.goal_r - sc.start_r).normalize();
+    let reference = ReferenceState::initial(2, sc.start_r + dir * 4.0 * t, dir * 4.0, 0.0, 0.0);
+    let obstacles = sc
+        .obstacles
+        .iter()
+        .map(|o| Obstacle {
+            position_r: o.position(t),
+            velocity_r: o.velocity(t),
+            radius: o.radius,
+            accel_bound: o.accel_amplitude.norm(),
+        })
+        .collect();
+    (reference, obstacles, sc.goal_r)
+}
+
+fn tick(c: &mut Criterion) {
+    let vehicle = Vehicle::quad_x();
+    let params = GuidanceParams::default();
+    let vs = velocity_ball(800, params.speed_limit(Mode::Robust), 7);
+    let hs = headings(50);
+    let mut group = c.benchmark_group("tick");
+    for t in [1.0, 2.5] {
+        let (reference, obstacles, goal) = problem_at(t);
+        let problem = Problem {
+            reference: &reference,
+            goal_r: goal,
+            desired_heading: 0.0,
+            obstacles: &obstacles,
+            velocity_samples: &vs,
+            heading_samples: &hs,
+            previous_target: None,
+        };
+        let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+        let s = g.solve(&problem, true);
+        eprintln!(
+            "t = {t} s: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}",
+            s.outcome, s.counts.outside_cco, s.counts.feasible_pairs
+        );
+        group.bench_function(format!("paper_size_early_exit/t{t}"), |b| {
+            b.iter(|| black_box(g.solve(black_box(&problem), false).target))
+        });
+        group.bench_function(format!("paper_size_exhaustive/t{t}"), |b| {
+            b.iter(|| black_box(g.solve(black_box(&problem), true).target))
+        });
+    }
+    group.finish();
+}
+
+fn paper_mc_run(c: &mut Criterion) {
+    let mut config = SimConfig::new(ScenarioKind::PaperMc, 1, SimMode::Robust);
+    config.record_every = 0;
+    let s = run(&config).unwrap().summary;
+    eprintln!(
+        "paper-mc seed 1 robust: {} ticks, per-tick p50 {:.0} µs, p99 {:.0} µs",
+        s.guidance_ticks, s.guidance_p50_us, s.guidance_p99_us
+    );
+    let mut group = c.benchmark_group("closed_loop");
+    group.sample_size(10);
+    group.bench_function("paper_mc_robust_20s", |b| {
+        b.iter(|| black_box(run(black_box(&config)).unwrap().summary.collisions))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, tick, paper_mc_run);
+criterion_main!(benches);

@@ -1,0 +1,141 @@
+//! The thrust test keeps its promise (paper eq. (72), SPEC §2): pairs it declares feasible,
+//! flown through filters + controller + plant under random disturbances inside the bounds of
+//! Assumptions 3–4, keep every rotor thrust command inside F; and pairs that leave F in flight
+//! were declared infeasible (the same statement, read the other way).
+
+mod common;
+
+use std::sync::Arc;
+
+use ccoguide::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
+use ccoguide::guidance::preferred::unwrap_near;
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
+use ccoguide::math::filter::ReferenceFilters;
+use ccoguide::model::disturbance::SumOfSines;
+use ccoguide::model::plant::{Plant, PlantState};
+use ccoguide::model::vehicle::Vehicle;
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// Flies target (v*, ψ*) held for `horizon` seconds from `x0` (filters started by
+/// `initial_reference`), rotors unsaturated; returns whether every rotor command stayed in F.
+fn fly(
+    vehicle: &Vehicle,
+    x0: &PlantState,
+    v_star: Vector3<f64>,
+    psi_star: f64,
+    horizon: f64,
+    disturbance: SumOfSines,
+) -> bool {
+    let p = ControlParams::default();
+    let dt = 1e-3;
+    let mut reference = initial_reference(
+        p.h,
+        x0,
+        vehicle.mass(),
+        p.gravity,
+        vehicle.mass() * p.gravity,
+    );
+    let mut filters = ReferenceFilters::new(p.h, 0.15, 0.2, dt).unwrap();
+    let mut controller =
+        Controller::new(p.clone(), vehicle.clone(), dt, 0.0, x0, &reference).unwrap();
+    let plant = Plant::new(vehicle.clone(), p.gravity, Arc::new(disturbance), false);
+    let mut x = *x0;
+    let mut scratch = Vec::new();
+    let steps = (horizon / dt).round() as usize;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let signals = ReferenceSignals::from_state(&filters, &reference, v_star, psi_star);
+        if controller.command(t, &x, &signals).is_err() {
+            return false;
+        }
+        if !vehicle.thrusts_in_bounds(controller.rotor_commands()) {
+            return false;
+        }
+        let (next, applied) = plant.step(t, &x, controller.rotor_commands(), dt, &mut scratch);
+        controller.applied(applied.thrust);
+        filters.step(&mut reference, v_star, psi_star);
+        x = next;
+    }
+    true
+}
+
+#[test]
+fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
+    // Given 240 random start states (hover or cruise up to 3 m/s, any heading, level) and a
+    // random pair near each (velocity within 1.2 m/s of the start, heading within ±0.15 rad),
+    // when the pair is checked by the robust thrust test (shipped ΔW̄) and then flown for the
+    // horizon τ = 5 s under a random disturbance inside |f_d| ≤ 0.25 N, |f_d''| ≤ 1 N/s²,
+    // |τ_d| ≤ 0.005 N·m, then no declared-feasible pair leaves F.
+    let vehicle = Vehicle::quad_x();
+    let params = GuidanceParams::default();
+    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    let mut rng = common::rng(2024);
+    let (mut feasible, mut infeasible, mut infeasible_but_flew_in_f) = (0, 0, 0);
+    for case in 0..240 {
+        let v0 = if case % 3 == 0 {
+            Vector3::zeros()
+        } else {
+            let d = common::unit_vector(&mut rng);
+            d * common::uniform(&mut rng, 0.0, 3.0)
+        };
+        let psi0 = common::uniform(&mut rng, -3.0, 3.0);
+        let x0 = PlantState {
+            r_r: Vector3::zeros(),
+            v_r: v0,
+            q_rb: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi0),
+            omega_b: Vector3::zeros(),
+        };
+        let p = ControlParams::default();
+        let reference = initial_reference(
+            p.h,
+            &x0,
+            vehicle.mass(),
+            p.gravity,
+            vehicle.mass() * p.gravity,
+        );
+        let v = v0 + common::unit_vector(&mut rng) * common::uniform(&mut rng, 0.0, 1.2);
+        let psi = unwrap_near(
+            psi0 + common::uniform(&mut rng, -0.15, 0.15),
+            reference.heading[0],
+        );
+        let samples = [v];
+        let headings = [psi];
+        let problem = Problem {
+            reference: &reference,
+            goal_r: Vector3::new(100.0, 0.0, 0.0),
+            desired_heading: psi,
+            obstacles: &[],
+            velocity_samples: &samples,
+            heading_samples: &headings,
+            previous_target: None,
+        };
+        let s = g.solve(&problem, true);
+        let declared = s.evaluation.as_ref().unwrap().first_feasible_heading[0].is_some();
+        let disturbance = SumOfSines::random(
+            &mut rng,
+            3,
+            &Vector3::repeat(0.25),
+            1.0,
+            &Vector3::repeat(0.005),
+            5.0,
+        );
+        let in_f = fly(&vehicle, &x0, v, psi, params.horizon, disturbance);
+        if declared {
+            feasible += 1;
+            assert!(
+                in_f,
+                "case {case}: declared feasible (v0 {v0:?} → v {v:?}, ψ {psi0} → {psi}) but left F"
+            );
+        } else {
+            infeasible += 1;
+            infeasible_but_flew_in_f += usize::from(in_f);
+        }
+    }
+    eprintln!(
+        "thrust test: {feasible} pairs declared feasible, all stayed in F; {infeasible} declared infeasible, of which {infeasible_but_flew_in_f} stayed in F anyway (the test's conservatism)"
+    );
+    assert!(
+        feasible >= 30 && infeasible >= 30,
+        "both kinds occur: {feasible} / {infeasible}"
+    );
+}
