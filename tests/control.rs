@@ -210,14 +210,7 @@ fn attitude_law_tracks_an_analytic_command_under_the_bounded_disturbance() {
     // |s| ~ K1 δ = 5e-4.
     let v = Vehicle::quad_x();
     let p = ControlParams::default();
-    let law = AttitudeController::new(
-        Vector3::from(p.k1),
-        Vector3::from(p.c),
-        Vector3::from(p.tau_max),
-        *v.inertia_b(),
-        *v.inertia_inv_b(),
-    )
-    .unwrap();
+    let law = AttitudeController::from_params(&p, &v).unwrap();
     let plant = Plant::new(v, 9.81, Arc::new(Sinusoidal::paper()), false);
     let c0 = euler_command(0.0);
     let mut x = PlantState {
@@ -250,14 +243,7 @@ fn attitude_law_drives_s_at_the_switching_rate_away_from_the_sliding_set() {
     // or (20) changes ṡ by 0.09 or more.
     let v = Vehicle::quad_x();
     let p = ControlParams::default();
-    let law = AttitudeController::new(
-        Vector3::from(p.k1),
-        Vector3::from(p.c),
-        Vector3::from(p.tau_max),
-        *v.inertia_b(),
-        *v.inertia_inv_b(),
-    )
-    .unwrap();
+    let law = AttitudeController::from_params(&p, &v).unwrap();
     let plant = Plant::new(
         v,
         9.81,

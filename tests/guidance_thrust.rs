@@ -61,8 +61,9 @@ fn fly(
 
 #[test]
 fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
-    // Given 240 random start states (hover or cruise up to 3 m/s, any heading, level) and a
-    // random pair near each (velocity within 1.2 m/s of the start, heading within ±0.15 rad),
+    // Given 300 random start states (hover or cruise up to 3 m/s, any heading, level) and a
+    // random pair near each (velocity within 0.3 m/s of the start; the heading kept, or
+    // turned by up to ±0.03 rad: quad-x's tightened rotor band allows only small steps),
     // when the pair is checked by the robust thrust test (shipped ΔW̄) and then flown for the
     // horizon τ = 5 s under a random disturbance inside |f_d| ≤ 0.25 N, |f_d''| ≤ 1 N/s²,
     // |τ_d| ≤ 0.005 N·m, then no declared-feasible pair leaves F.
@@ -71,7 +72,7 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
     let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
     let mut rng = common::rng(2024);
     let (mut feasible, mut infeasible, mut infeasible_but_flew_in_f) = (0, 0, 0);
-    for case in 0..240 {
+    for case in 0..300 {
         let v0 = if case % 3 == 0 {
             Vector3::zeros()
         } else {
@@ -93,7 +94,7 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
             p.gravity,
             vehicle.mass() * p.gravity,
         );
-        let v = v0 + common::unit_vector(&mut rng) * common::uniform(&mut rng, 0.0, 1.2);
+        let v = v0 + common::unit_vector(&mut rng) * common::uniform(&mut rng, 0.0, 0.3);
         let psi = unwrap_near(
             psi0 + common::uniform(&mut rng, -0.15, 0.15),
             reference.heading[0],

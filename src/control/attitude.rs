@@ -89,6 +89,20 @@ impl AttitudeController {
         })
     }
 
+    /// The law with the gains of `p` (K1, C, τ^max) for `vehicle`'s inertia; see [`Self::new`].
+    pub fn from_params(
+        p: &super::params::ControlParams,
+        vehicle: &crate::model::vehicle::Vehicle,
+    ) -> Result<Self, ParamError> {
+        Self::new(
+            Vector3::from(p.k1),
+            Vector3::from(p.c),
+            Vector3::from(p.tau_max),
+            *vehicle.inertia_b(),
+            *vehicle.inertia_inv_b(),
+        )
+    }
+
     /// The reaching-rate β of (24) the gains guarantee at x1 = 0 [1/s²].
     #[must_use]
     pub fn beta(&self) -> f64 {

@@ -154,13 +154,7 @@ impl Controller {
                 ),
             ));
         }
-        let attitude = AttitudeController::new(
-            Vector3::from(params.k1),
-            Vector3::from(params.c),
-            Vector3::from(params.tau_max),
-            *vehicle.inertia_b(),
-            *vehicle.inertia_inv_b(),
-        )?;
+        let attitude = AttitudeController::from_params(&params, &vehicle)?;
         let position =
             PositionController::new(&params, vehicle.mass(), x0.v_r - reference0.position[1])?;
         let rotor = vec![0.0; vehicle.rotor_count()];

@@ -214,7 +214,7 @@ fn iterate(cfg: &CalibrateConfig, delta_w: [f64; 3], threads: usize) -> Vec<RunM
                         }
                         let r = one_run(cfg, delta_w, i);
                         let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                        if n % 8 == 0 || n == cfg.runs {
+                        if n.is_multiple_of(8) || n == cfg.runs {
                             info!(done = n, of = cfg.runs, "calibration runs");
                         }
                         mine.push(r);
