@@ -4,7 +4,9 @@
 mod common;
 
 use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{heading_order, headings, velocity_ball, velocity_order};
+use ccoguide::guidance::samples::{
+    bridge_headings, bridge_velocities, heading_order, headings, velocity_ball, velocity_order,
+};
 use ccoguide::guidance::thrust::{VelocitySteps, pair_feasible};
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Problem, Solution, Target};
 use ccoguide::math::filter::ReferenceState;
@@ -221,11 +223,24 @@ fn solve(
 ) -> (Solution, Vec<Vector3<f64>>) {
     let vehicle = Vehicle::quad_x();
     let mut g = Guidance::new(mode, params.clone(), &vehicle, 0.05).unwrap();
-    let vs = velocity_ball(800, params.speed_limit(mode), 7);
-    let hs = headings(50);
+    // The product's sample sets: 800 uniform + the bridge from the hold target toward v_pref
+    // and ψ̌ (as sessions and solve requests add it).
+    let mut vs = velocity_ball(800, params.speed_limit(mode), 7);
+    let mut hs = headings(50);
+    let goal = Vector3::new(20.0, 20.0, 10.0);
+    let hold = previous.unwrap_or(Target {
+        velocity_r: reference.position[1],
+        heading: reference.heading[0],
+    });
+    vs.extend(bridge_velocities(
+        &hold.velocity_r,
+        &g.preferred_velocity(reference, &goal),
+        8,
+    ));
+    hs.extend(bridge_headings(hold.heading, desired, 8));
     let p = Problem {
         reference,
-        goal_r: Vector3::new(20.0, 20.0, 10.0),
+        goal_r: goal,
         desired_heading: desired,
         obstacles,
         velocity_samples: &vs,
@@ -297,11 +312,11 @@ fn from_rest_in_robust_mode_the_target_is_the_cheapest_feasible_sample() {
 }
 
 #[test]
-fn head_on_obstacle_puts_v_pref_in_the_cco_and_the_choice_leaves_it() {
+fn head_on_obstacle_puts_v_pref_in_the_cco_and_the_choice_follows_76_or_77() {
     // Given the reference cruising at v_pref and an obstacle 10 m ahead on the path, coming
     // head-on, v_pref is in the CCO. Without the thrust test the chosen velocity is outside it;
-    // with it, from cruise only nearby velocities are feasible, and the choice at least delays
-    // the predicted collision (its t_col exceeds v_pref's, or it is outside).
+    // with it, from cruise only nearby velocities are feasible and the choice follows (76) or,
+    // when no feasible sample leaves the CCO, (77).
     let dir = Vector3::new(20.0, 20.0, 10.0).normalize();
     let ob = Obstacle {
         position_r: dir * 10.0,
@@ -322,18 +337,24 @@ fn head_on_obstacle_puts_v_pref_in_the_cco_and_the_choice_leaves_it() {
         );
         let e = s.evaluation.as_ref().unwrap();
         assert!(*e.in_cco.last().unwrap(), "{mode:?}: v_pref is in the CCO");
-        assert_ne!(s.target.velocity_r, s.preferred_velocity);
         let (vi, _) = s.chosen.unwrap();
         if mode.checks_thrust() {
-            let pref_t = e.t_col.last().unwrap().unwrap();
-            assert!(
-                e.t_col[vi].is_none_or(|t| t > pref_t),
-                "{mode:?}: {:?} vs {pref_t}",
-                e.t_col[vi]
-            );
+            // From cruise only small steps are thrust-feasible: the choice is (76)'s if a
+            // feasible sample leaves the CCO, else (77)'s largest t_col among feasible samples.
+            let feasible = |i: usize| e.first_feasible_heading[i].is_some();
+            if s.outcome == Outcome::CollisionFree {
+                assert!(!e.in_cco[vi]);
+            } else {
+                let best = (0..e.in_cco.len())
+                    .filter(|&i| feasible(i))
+                    .map(|i| e.t_col[i].unwrap())
+                    .fold(0.0, f64::max);
+                assert_eq!(s.time_to_collision, Some(best));
+            }
         } else {
             assert_eq!(s.outcome, Outcome::CollisionFree, "{mode:?}");
             assert!(!e.in_cco[vi]);
+            assert_ne!(s.target.velocity_r, s.preferred_velocity);
         }
     }
 }

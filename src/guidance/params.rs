@@ -94,9 +94,10 @@ pub struct GuidanceParams {
 }
 
 /// Half-widths of ΔW̄ shipped as the default [rad/s²]: the recommendation of
-/// `ccoguide calibrate --runs 64 --iterations 6 --seed 1` (margin 1.5 over the largest |δω̄|
-/// measured in 5 × 64 twenty-second robust flights; README, "Calibration"), rounded up.
-pub const DEFAULT_DELTA_W: [f64; 3] = [2.72, 3.82, 0.73];
+/// `ccoguide calibrate --runs 64 --iterations 6 --seed 1`: margin 1.5 over the largest |δω̄|
+/// measured in the 5 × 64 twenty-second robust flights after the first iteration (README,
+/// "Calibration": [2.9993, 3.0417, 0.6392]), rounded up.
+pub const DEFAULT_DELTA_W: [f64; 3] = [3.00, 3.05, 0.64];
 
 impl Default for GuidanceParams {
     /// Paper Table 1 and SPEC §4: h = 2, τ_p = 0.15 s, τ_ψ = 0.2 s, τ = 5 s, ε^r = 0.06 m,
