@@ -5,14 +5,15 @@
 //!
 //! The tick problems: seed 1's `paper-mc` obstacles at t = 1 s and 2.5 s (the obstacles are
 //! crossing the path then), the reference cruising at 4 m/s along the start–goal line, the
-//! obstacles' true acceleration amplitudes as their bounds.
+//! obstacles' true acceleration amplitudes as their bounds, and the product's sample sets
+//! (800 uniform + v_pref + the bridge from the held cruise target; 50 + 9 headings).
 //!
 //! Results log (`cargo bench --bench guidance`, medians): see the README's "Performance".
 
 use std::hint::black_box;
 
 use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{headings, velocity_ball};
+use ccoguide::guidance::samples::{bridge_headings, bridge_velocities, headings, velocity_ball};
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
 use ccoguide::math::filter::ReferenceState;
 use ccoguide::model::vehicle::Vehicle;
@@ -43,11 +44,16 @@ fn problem_at(t: f64) -> (ReferenceState, Vec<Obstacle>, Vector3<f64>) {
 fn tick(c: &mut Criterion) {
     let vehicle = Vehicle::quad_x();
     let params = GuidanceParams::default();
-    let vs = velocity_ball(800, params.speed_limit(Mode::Robust), 7);
-    let hs = headings(50);
     let mut group = c.benchmark_group("tick");
     for t in [1.0, 2.5] {
         let (reference, obstacles, goal) = problem_at(t);
+        let g0 = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+        // The product's samples: 800 uniform + the bridge from the held (cruise) target.
+        let mut vs = velocity_ball(800, params.speed_limit(Mode::Robust), 7);
+        let mut hs = headings(50);
+        let v_pref = g0.preferred_velocity(&reference, &goal);
+        vs.extend(bridge_velocities(&reference.position[1], &v_pref, 8));
+        hs.extend(bridge_headings(0.0, 0.0, 8));
         let problem = Problem {
             reference: &reference,
             goal_r: goal,

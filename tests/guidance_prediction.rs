@@ -6,7 +6,7 @@ mod common;
 use approx::assert_relative_eq;
 use ccoguide::guidance::GuidanceParams;
 use ccoguide::guidance::prediction::{GridTables, Prediction};
-use ccoguide::guidance::thrust::{ThrustTables, heading_steps, velocity_step};
+use ccoguide::guidance::thrust::{ThrustTables, heading_step, velocity_step};
 use ccoguide::math::filter::{ChainFilter, ChainKind, ReferenceState};
 use ccoguide::math::so3::Euler123;
 use ccoguide::model::vehicle::Vehicle;
@@ -134,8 +134,9 @@ fn predicted_body_rates_equal_finite_differences_of_the_predicted_attitude() {
     let steps: Vec<_> = (0..=grid.steps())
         .map(|k| velocity_step(&tables, &pred, &v, k).unwrap())
         .collect();
-    let mut hs = Vec::new();
-    heading_steps(&pred, psi_star, &mut hs);
+    let hs: Vec<_> = (0..=grid.steps())
+        .map(|k| heading_step(&pred, psi_star, k))
+        .collect();
     let pos = ChainFilter::new(ChainKind::Position, 2, params.tau_p).unwrap();
     let head = ChainFilter::new(ChainKind::Heading, 2, params.tau_psi).unwrap();
     let attitude = |d: f64| -> Matrix3<f64> {

@@ -161,6 +161,20 @@ impl RateParts {
         psi_ddot: f64,
     ) -> (Vector3<f64>, Vector3<f64>) {
         let (sp, cp) = psi.sin_cos();
+        self.body_rates_cs(cp, sp, psi_dot, psi_ddot)
+    }
+
+    /// [`Self::body_rates`] with cos ψ and sin ψ given (the thrust test precomputes them per
+    /// heading and grid step).
+    #[must_use]
+    #[inline]
+    pub fn body_rates_cs(
+        &self,
+        cp: f64,
+        sp: f64,
+        psi_dot: f64,
+        psi_ddot: f64,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let [qx, qy] = self.q;
         let omega = Vector3::new(cp * qx + sp * qy, -sp * qx + cp * qy, self.z + psi_dot);
         let ux = self.q_dot[0] + psi_dot * qy;

@@ -62,12 +62,17 @@ pub struct CcoTables {
     radius: Vec<Vec<f64>>,
     /// Per obstacle, per interval k = 1 … K (index k): L_k without the g1‖v‖ term [m/s].
     slope: Vec<Vec<f64>>,
+    /// Per obstacle: the first interval that any sample with ‖v‖ ≤ the speed bound can flag
+    /// (earlier ones are safe for all: `m ≥ ‖d‖ − g0 V − ρ⁺` there, bounded as for one sample).
+    start: Vec<usize>,
 }
 
 impl CcoTables {
     /// Builds the tables for `obstacles` seen at the tick, vehicle radius `rho_b` [m],
-    /// tracking bound `epsilon_r` [m] (0 when the mode does not tighten), and whether the
-    /// acceleration bounds are used (else â = 0).
+    /// tracking bound `epsilon_r` [m] (0 when the mode does not tighten), whether the
+    /// acceleration bounds are used (else â = 0), and the largest sample speed `speed_max` [m/s]
+    /// (which only lets every sample skip the intervals no sample can flag).
+    #[allow(clippy::too_many_arguments, reason = "the tick's inputs")]
     pub fn build(
         &mut self,
         tables: &GridTables,
@@ -76,6 +81,7 @@ impl CcoTables {
         rho_b: f64,
         epsilon_r: f64,
         use_accel: bool,
+        speed_max: f64,
     ) {
         let k1 = tables.delta.len();
         self.step = tables.step;
@@ -89,6 +95,7 @@ impl CcoTables {
         self.offset.truncate(obstacles.len());
         self.radius.truncate(obstacles.len());
         self.slope.truncate(obstacles.len());
+        self.start.clear();
         for (i, ob) in obstacles.iter().enumerate() {
             let a = if use_accel { ob.accel_bound } else { 0.0 };
             let rho = rho_b + ob.radius + epsilon_r;
@@ -108,6 +115,15 @@ impl CcoTables {
                 };
                 slope.push(rel.max(prev) + 0.5 * pred.free_accel_sup * tables.step + a * d);
             }
+            // The same interval test on the sample-independent lower bound of the margin.
+            let lower = |k: usize| off[k].norm() - self.g0[k] * speed_max - rad[k];
+            let start = (1..k1)
+                .find(|&k| {
+                    let reach = (slope[k] + self.g1[k] * speed_max) * tables.step;
+                    0.5 * (lower(k - 1) + lower(k)) - 0.5 * reach <= 0.0
+                })
+                .unwrap_or(k1);
+            self.start.push(start);
         }
     }
 
@@ -127,15 +143,26 @@ impl CcoTables {
         for i in 0..self.offset.len() {
             let (off, rad, slope) = (&self.offset[i], &self.radius[i], &self.slope[i]);
             let limit = first.unwrap_or(k1);
-            let mut m_prev = (self.g0[0] * v + off[0]).norm() - rad[0];
-            for k in 1..limit {
-                let m = (self.g0[k] * v + off[k]).norm() - rad[k];
-                let lip = slope[k] + self.g1[k] * speed;
-                if 0.5 * (m_prev + m) - 0.5 * lip * self.step <= 0.0 {
+            let start = self.start[i];
+            if start >= limit {
+                continue;
+            }
+            let mut d2_prev = (self.g0[start - 1] * v + off[start - 1]).norm_squared();
+            for k in start..limit {
+                let d2 = (self.g0[k] * v + off[k]).norm_squared();
+                let reach = (slope[k] + self.g1[k] * speed) * self.step;
+                // Both margins above L_k Δ cannot flag the interval: decided without a sqrt.
+                let (far_prev, far) = (rad[k - 1] + reach, rad[k] + reach);
+                if d2_prev > far_prev * far_prev && d2 > far * far {
+                    d2_prev = d2;
+                    continue;
+                }
+                let (m_prev, m) = (d2_prev.sqrt() - rad[k - 1], d2.sqrt() - rad[k]);
+                if 0.5 * (m_prev + m) - 0.5 * reach <= 0.0 {
                     first = Some(k);
                     break;
                 }
-                m_prev = m;
+                d2_prev = d2;
             }
         }
         first.map(|k| (k - 1) as f64 * self.step)

@@ -241,6 +241,12 @@ impl Guidance {
         } else {
             0.0
         };
+
+        let v_pref = self.preferred_velocity(p.reference, &p.goal_r);
+        self.samples.clear();
+        self.samples.extend_from_slice(p.velocity_samples);
+        self.samples.push(v_pref);
+        let speed_max = self.samples.iter().map(|v| v.norm()).fold(0.0, f64::max);
         self.cco.build(
             &self.grid,
             &self.pred,
@@ -248,11 +254,8 @@ impl Guidance {
             self.rho_b,
             eps_r,
             mode.uses_acceleration_bounds(),
+            speed_max,
         );
-        let v_pref = self.preferred_velocity(p.reference, &p.goal_r);
-        self.samples.clear();
-        self.samples.extend_from_slice(p.velocity_samples);
-        self.samples.push(v_pref);
         let psi_cmd = p.reference.heading[0];
         self.headings_unwrapped.clear();
         self.headings_unwrapped

@@ -113,6 +113,10 @@ pub struct VelocityStep {
 pub struct HeadingStep {
     /// ψ̂ [rad].
     pub psi: f64,
+    /// cos ψ̂.
+    pub cos: f64,
+    /// sin ψ̂.
+    pub sin: f64,
     /// ψ̂' [rad/s].
     pub rate: f64,
     /// ψ̂'' [rad/s²].
@@ -185,14 +189,26 @@ pub fn velocity_step(
     })
 }
 
-/// Fills `out` with ψ̂, ψ̂', ψ̂'' on the grid for the (unwrapped) target heading `psi_star`.
+/// Fills `out` with ψ̂, ψ̂', ψ̂'' (and cos ψ̂, sin ψ̂) on the grid for the (unwrapped) target
+/// heading `psi_star`. (Computed in full once per tick and heading: measured faster than a lazy
+/// table on the paper-size tick, 1.00 against 1.68 ms.)
 pub fn heading_steps(pred: &Prediction, psi_star: f64, out: &mut Vec<HeadingStep>) {
     out.clear();
-    out.extend((0..pred.heading.len()).map(|k| HeadingStep {
-        psi: pred.heading[k].free + pred.heading[k].gain * psi_star,
+    out.extend((0..pred.heading.len()).map(|k| heading_step(pred, psi_star, k)));
+}
+
+/// ψ̂, ψ̂', ψ̂'' at grid step `k` for the (unwrapped) target heading `psi_star` (eq. 74).
+#[must_use]
+pub fn heading_step(pred: &Prediction, psi_star: f64, k: usize) -> HeadingStep {
+    let psi = pred.heading[k].free + pred.heading[k].gain * psi_star;
+    let (sin, cos) = psi.sin_cos();
+    HeadingStep {
+        psi,
+        cos,
+        sin,
         rate: pred.heading_rate[k].free + pred.heading_rate[k].gain * psi_star,
         accel: pred.heading_accel[k].free + pred.heading_accel[k].gain * psi_star,
-    }));
+    }
 }
 
 /// Eq. (72) at one grid step: whether every predicted rotor thrust lies in the tightened
@@ -201,7 +217,7 @@ pub fn heading_steps(pred: &Prediction, psi_star: f64, out: &mut Vec<HeadingStep
 #[inline]
 pub fn step_feasible(tables: &ThrustTables, s: &VelocityStep, h: &HeadingStep) -> bool {
     let j = &tables.inertia_b;
-    let (omega, omega_dot) = s.parts.body_rates(h.psi, h.rate, h.accel);
+    let (omega, omega_dot) = s.parts.body_rates_cs(h.cos, h.sin, h.rate, h.accel);
     let h_b = j * omega;
     let tau = j * omega_dot - h_b.cross(&omega);
     tables
