@@ -42,6 +42,9 @@ struct Line {
 struct Panel {
     y_label: String,
     lines: Vec<Line>,
+    /// Upper end of the y axis, when the interesting part is near the bottom (lines are
+    /// clipped above it).
+    y_cap: Option<f64>,
 }
 
 fn ensure_font() {
@@ -126,6 +129,9 @@ fn draw_figure(path: &Path, title: &str, panels: &[Panel]) -> Result<(), SimErro
         }
         if t0 > t1 {
             continue;
+        }
+        if let Some(cap) = panel.y_cap {
+            y1 = y1.min(cap);
         }
         let pad = ((y1 - y0) * 0.08).max(1e-9 * y1.abs().max(1.0)).max(1e-12);
         let mut chart = ChartBuilder::on(area)
@@ -225,6 +231,7 @@ fn components(
             Panel {
                 y_label: format!("{} [{unit}]", names[i]),
                 lines,
+                y_cap: None,
             }
         })
         .collect()
@@ -271,6 +278,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
             &[Panel {
                 y_label: "|r − r_i| [m]".into(),
                 lines,
+                y_cap: Some(25.0),
             }],
         )?);
     }
@@ -290,6 +298,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                 ),
                 line("v_max", BLACK, true, constant(rows, run.v_max)),
             ],
+            y_cap: None,
         }],
     )?);
 
@@ -316,6 +325,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
         &[Panel {
             y_label: "rotor thrust [N]".into(),
             lines: rotor_lines,
+            y_cap: None,
         }],
     )?);
 
@@ -383,6 +393,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                 false,
                 series(rows, |r| r.sliding_norm),
             )],
+            y_cap: None,
         }],
     )?);
     out.push(figure(
@@ -398,6 +409,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                     false,
                     series(rows, |r| (r.r - r.r_cmd).norm()),
                 )],
+                y_cap: None,
             },
             Panel {
                 y_label: "|v − v_cmd| [m/s]".into(),
@@ -407,6 +419,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                     false,
                     series(rows, |r| (r.v - r.v_cmd).norm()),
                 )],
+                y_cap: None,
             },
             Panel {
                 y_label: "attitude error [mrad]".into(),
@@ -416,6 +429,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                     false,
                     series(rows, |r| r.attitude_error * 1e3),
                 )],
+                y_cap: None,
             },
         ],
     )?);
