@@ -243,3 +243,28 @@ pub fn pair_feasible(
             .is_some_and(|s| step_feasible(tables, &s, h))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quad_x_tightened_band_is_the_margin_sum() {
+        // Margin per rotor with the defaults: ΔF = 2.5·0.06 + 10·0.1 + 0.25√3 = 1.583 m/s² times
+        // m|Γ⁻¹₀| = 0.25 → 0.396 N; roll, pitch: J 1/(4·0.25/√2) (2K1 + ΔW̄) = 0.0212·(1 + 3.00)
+        // and 0.0212·(1 + 3.05); yaw: J_zz/(4c)(2K1_z + ΔW̄_z) = 0.3125·1.14. Total 0.923 N, so
+        // F = [1.25, 4] N tightens to [2.173, 3.077] N (the README's figure). Tolerance 1e-3 N.
+        let t = ThrustTables::new(&Vehicle::quad_x(), &GuidanceParams::default());
+        let (lo, hi) = t.bounds();
+        let a = 0.015 * std::f64::consts::SQRT_2;
+        let margin = 0.25 * (0.15 + 1.0 + 0.25 * 3f64.sqrt())
+            + a * (1.0 + 3.00)
+            + a * (1.0 + 3.05)
+            + 0.03 / (4.0 * 0.024) * (0.5 + 0.64);
+        for i in 0..4 {
+            assert!((lo[i] - (1.25 + margin)).abs() < 1e-3, "{}", lo[i]);
+            assert!((hi[i] - (4.0 - margin)).abs() < 1e-3, "{}", hi[i]);
+        }
+        assert!((lo[0] - 2.173).abs() < 1e-3 && (hi[0] - 3.077).abs() < 1e-3);
+    }
+}
