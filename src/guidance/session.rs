@@ -34,6 +34,23 @@ pub enum SampleSet<T> {
     List(Vec<T>),
 }
 
+impl<T> SampleSet<T> {
+    /// Number of samples.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Count(n) => *n,
+            Self::List(v) => v.len(),
+        }
+    }
+
+    /// Whether there are no samples.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// The sampling configuration (SPEC §4: 800 velocities, 50 headings, seed, Δ = 0.05 s).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SampleSpec {
@@ -88,45 +105,26 @@ impl SampleSpec {
         radius: f64,
         tick: u64,
     ) -> Result<(Vec<Vector3<f64>>, Vec<f64>), ParamError> {
+        let (n_v, n_h) = (self.velocity.len(), self.heading.len());
+        ParamError::check_range(
+            "samples.velocity",
+            n_v as f64,
+            0.0,
+            MAX_VELOCITY_SAMPLES as f64,
+        )?;
+        ParamError::check_range(
+            "samples.heading",
+            n_h as f64,
+            1.0,
+            MAX_HEADING_SAMPLES as f64,
+        )?;
         let velocity = match &self.velocity {
-            SampleSet::Count(n) => {
-                ParamError::check_range(
-                    "samples.velocity",
-                    *n as f64,
-                    0.0,
-                    MAX_VELOCITY_SAMPLES as f64,
-                )?;
-                velocity_ball(*n, radius, tick_seed(self.seed, tick))
-            }
-            SampleSet::List(v) => {
-                ParamError::check_range(
-                    "samples.velocity",
-                    v.len() as f64,
-                    0.0,
-                    MAX_VELOCITY_SAMPLES as f64,
-                )?;
-                v.clone()
-            }
+            SampleSet::Count(n) => velocity_ball(*n, radius, tick_seed(self.seed, tick)),
+            SampleSet::List(v) => v.clone(),
         };
         let heading = match &self.heading {
-            SampleSet::Count(n) => {
-                ParamError::check_range(
-                    "samples.heading",
-                    *n as f64,
-                    1.0,
-                    MAX_HEADING_SAMPLES as f64,
-                )?;
-                headings(*n)
-            }
-            SampleSet::List(h) => {
-                ParamError::check_range(
-                    "samples.heading",
-                    h.len() as f64,
-                    1.0,
-                    MAX_HEADING_SAMPLES as f64,
-                )?;
-                h.clone()
-            }
+            SampleSet::Count(n) => headings(*n),
+            SampleSet::List(h) => h.clone(),
         };
         Ok((velocity, heading))
     }
