@@ -13,6 +13,7 @@
 //!   integral sliding-mode attitude law → allocation;
 //! - [`guidance`]: the robust CCO guidance (prediction, obstacles, CCO, thrust test, Algorithm 1,
 //!   sessions);
+//! - [`compute`]: data layouts and WGSL kernels of the GPU sampler;
 //! - [`service`]: the JSON interface (solve request/response and their validation);
 //! - [`sim`]: scenarios, the closed loop, its records and plots.
 //!
@@ -21,6 +22,7 @@
 
 #![warn(missing_docs)]
 
+pub mod compute;
 pub mod control;
 pub mod error;
 pub mod guidance;

@@ -1,0 +1,104 @@
+//! Every WGSL kernel parses and validates with naga (no GPU needed), and the WGSL structs have
+//! the sizes of their Rust mirrors in `compute::layout`.
+
+use ccoguide::compute::KERNELS;
+use ccoguide::compute::layout::LAYOUTS;
+
+#[test]
+fn every_kernel_parses_and_validates() {
+    for (name, entry, src) in KERNELS {
+        let module = naga::front::wgsl::parse_str(src)
+            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)));
+        let mut v = naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        );
+        v.validate(&module)
+            .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        assert!(
+            module.entry_points.iter().any(|e| e.name == entry),
+            "{name} has entry point {entry}"
+        );
+    }
+}
+
+#[test]
+fn wgsl_struct_sizes_match_the_rust_layouts() {
+    for (name, _, src) in KERNELS {
+        let module = naga::front::wgsl::parse_str(src).unwrap();
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        for (wgsl, size) in LAYOUTS {
+            let (handle, _) = module
+                .types
+                .iter()
+                .find(|(_, t)| t.name.as_deref() == Some(wgsl))
+                .unwrap_or_else(|| panic!("{name} declares {wgsl}"));
+            assert_eq!(
+                layouter[handle].size as usize, size,
+                "{name}: size of {wgsl}"
+            );
+        }
+    }
+}
+
+#[test]
+fn wgsl_member_offsets_match_the_rust_layouts() {
+    use ccoguide::compute::layout::{GpuParams, ObstacleRow, PredRow, RotorRow};
+    use std::mem::offset_of;
+    let expected: [(&str, Vec<(&str, usize)>); 4] = [
+        (
+            "Params",
+            vec![
+                ("n_velocity", offset_of!(GpuParams, n_velocity)),
+                ("n_heading", offset_of!(GpuParams, n_heading)),
+                ("n_obstacles", offset_of!(GpuParams, n_obstacles)),
+                ("n_steps", offset_of!(GpuParams, n_steps)),
+                ("step", offset_of!(GpuParams, step)),
+                ("gravity", offset_of!(GpuParams, gravity)),
+                ("mass", offset_of!(GpuParams, mass)),
+                ("n_rotors", offset_of!(GpuParams, n_rotors)),
+                ("inertia", offset_of!(GpuParams, inertia)),
+            ],
+        ),
+        (
+            "ObstacleRow",
+            vec![
+                ("offset_radius", offset_of!(ObstacleRow, offset_radius)),
+                ("slope", offset_of!(ObstacleRow, slope)),
+            ],
+        ),
+        (
+            "PredRow",
+            vec![
+                ("accel", offset_of!(PredRow, accel)),
+                ("jerk", offset_of!(PredRow, jerk)),
+                ("snap", offset_of!(PredRow, snap)),
+            ],
+        ),
+        (
+            "RotorRow",
+            vec![
+                ("alloc", offset_of!(RotorRow, alloc)),
+                ("bounds", offset_of!(RotorRow, bounds)),
+            ],
+        ),
+    ];
+    let module = naga::front::wgsl::parse_str(KERNELS[1].2).unwrap();
+    for (wgsl, fields) in expected {
+        let ty = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(wgsl))
+            .unwrap()
+            .1;
+        let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+            panic!("{wgsl} is a struct")
+        };
+        assert_eq!(members.len(), fields.len(), "{wgsl} member count");
+        for (m, (name, off)) in members.iter().zip(fields) {
+            assert_eq!(m.name.as_deref(), Some(name), "{wgsl} member order");
+            assert_eq!(m.offset as usize, off, "{wgsl}.{name} offset");
+        }
+    }
+}
