@@ -33,6 +33,7 @@
 use nalgebra::Vector3;
 
 use super::prediction::{GridTables, Prediction};
+use crate::compute::layout::ObstacleRow;
 
 /// An obstacle as the guidance sees it at a tick (reference frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,6 +126,31 @@ impl CcoTables {
                 .unwrap_or(k1);
             self.start.push(start);
         }
+    }
+
+    /// The tables in the GPU kernels' f32 layout: (g0, g1, 0, 0) per grid point, obstacle rows
+    /// obstacle-major, and each obstacle's first interval.
+    #[must_use]
+    pub fn gpu_rows(&self) -> (Vec<[f32; 4]>, Vec<ObstacleRow>, Vec<u32>) {
+        let f = |x: f64| x as f32;
+        let grid = self
+            .g0
+            .iter()
+            .zip(&self.g1)
+            .map(|(a, b)| [f(*a), f(*b), 0.0, 0.0])
+            .collect();
+        let mut rows = Vec::with_capacity(self.offset.len() * self.g0.len());
+        for i in 0..self.offset.len() {
+            for k in 0..self.g0.len() {
+                let d = &self.offset[i][k];
+                rows.push(ObstacleRow {
+                    offset_radius: [f(d.x), f(d.y), f(d.z), f(self.radius[i][k])],
+                    slope: [f(self.slope[i][k]), 0.0, 0.0, 0.0],
+                });
+            }
+        }
+        let start = self.start.iter().map(|&s| s as u32).collect();
+        (grid, rows, start)
     }
 
     /// Number of obstacles.

@@ -27,6 +27,8 @@ use super::prediction::{GridTables, Prediction};
 use super::preferred::{preferred_velocity, unwrap_near};
 use super::samples::{heading_order, velocity_order};
 use super::thrust::{HeadingStep, ThrustTables, VelocitySteps, heading_steps, pair_feasible};
+use crate::compute::gpu::{GpuError, GpuInput, GpuSampler};
+use crate::compute::layout::{GpuParams, NONE, ObstacleRow, PredRow, RotorRow};
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -131,6 +133,18 @@ pub struct Solution {
     pub evaluation: Option<Evaluation>,
     /// Wall time of the tick [µs].
     pub elapsed_us: f64,
+}
+
+/// The f32 tables of one tick for the GPU kernels.
+struct GpuTables {
+    params: GpuParams,
+    velocity: Vec<[f32; 4]>,
+    grid: Vec<[f32; 4]>,
+    obstacles: Vec<ObstacleRow>,
+    start: Vec<u32>,
+    pred: Vec<PredRow>,
+    heading: Vec<[f32; 4]>,
+    rotors: Vec<RotorRow>,
 }
 
 /// The guidance for one vehicle, mode and parameter set; keeps its tables and scratch space
@@ -305,6 +319,116 @@ impl Guidance {
         } else {
             (self.scan(&order_v, &order_h), None)
         };
+        self.solution(p, v_pref, choice, evaluation, started)
+    }
+
+    /// Solves one tick with every pair evaluated on the GPU (f32 kernels over the f64 tables of
+    /// this tick), then the same selection as [`Self::solve`]. On an error the caller falls back
+    /// to the CPU.
+    pub fn solve_gpu(&mut self, p: &Problem, gpu: &mut GpuSampler) -> Result<Solution, GpuError> {
+        let started = Instant::now();
+        let v_pref = self.prepare(p);
+        let order_v = velocity_order(&self.samples, &v_pref);
+        let order_h = heading_order(p.heading_samples, p.desired_heading);
+        let t = self.gpu_tables(&order_h);
+        let out = gpu.evaluate(&GpuInput {
+            params: t.params,
+            velocity: &t.velocity,
+            grid: &t.grid,
+            obstacles: &t.obstacles,
+            obstacle_start: &t.start,
+            pred: &t.pred,
+            heading: &t.heading,
+            rotors: &t.rotors,
+            check_thrust: self.mode.checks_thrust(),
+        })?;
+        let step = self.grid.step;
+        let t_col: Vec<Option<f64>> = out
+            .first_interval
+            .iter()
+            .map(|&k| (k != NONE).then(|| f64::from(k - 1) * step))
+            .collect();
+        let first: Vec<Option<usize>> = out
+            .first_heading_rank
+            .iter()
+            .map(|&r| (r != NONE).then(|| order_h[r as usize]))
+            .collect();
+        let choice = select(&order_v, &t_col, &first);
+        let eval = Evaluation {
+            velocity_samples: self.samples.clone(),
+            in_cco: t_col.iter().map(Option::is_some).collect(),
+            t_col,
+            first_feasible_heading: first,
+            feasible_pairs: out.feasible_pairs as usize,
+        };
+        Ok(self.solution(p, v_pref, choice, Some(eval), started))
+    }
+
+    /// The f32 tables of the prepared tick for the GPU kernels (headings in cost order).
+    fn gpu_tables(&self, order_h: &[usize]) -> GpuTables {
+        let f = |x: f64| x as f32;
+        let velocity = self
+            .samples
+            .iter()
+            .map(|v| [f(v.x), f(v.y), f(v.z), f(v.norm())])
+            .collect();
+        let (grid, obstacles, start) = self.cco.gpu_rows();
+        let pred = (0..self.pred.accel.len())
+            .map(|k| {
+                let row = |a: &super::prediction::Affine<Vector3<f64>>| {
+                    [f(a.free.x), f(a.free.y), f(a.free.z), f(a.gain)]
+                };
+                PredRow {
+                    accel: row(&self.pred.accel[k]),
+                    jerk: row(&self.pred.jerk[k]),
+                    snap: row(&self.pred.snap[k]),
+                }
+            })
+            .collect();
+        let heading = if self.mode.checks_thrust() {
+            order_h
+                .iter()
+                .flat_map(|&j| {
+                    self.heading_tables[j]
+                        .iter()
+                        .map(|h| [f(h.cos), f(h.sin), f(h.rate), f(h.accel)])
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (rotors, mass, gravity, inertia) = self.thrust.gpu_rows();
+        GpuTables {
+            params: GpuParams {
+                n_velocity: self.samples.len() as u32,
+                n_heading: order_h.len() as u32,
+                n_obstacles: self.cco.obstacles() as u32,
+                n_steps: self.grid.delta.len() as u32,
+                step: f(self.grid.step),
+                gravity,
+                mass,
+                n_rotors: rotors.len() as u32,
+                inertia,
+            },
+            velocity,
+            grid,
+            obstacles,
+            start,
+            pred,
+            heading,
+            rotors,
+        }
+    }
+
+    /// The solution of a tick from the selection's choice.
+    fn solution(
+        &self,
+        p: &Problem,
+        v_pref: Vector3<f64>,
+        choice: Option<(usize, usize, Option<f64>)>,
+        evaluation: Option<Evaluation>,
+        started: Instant,
+    ) -> Solution {
         let counts = Counts {
             velocity_samples: self.samples.len(),
             heading_samples: p.heading_samples.len(),

@@ -26,6 +26,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use super::params::GuidanceParams;
 use super::prediction::Prediction;
+use crate::compute::layout::RotorRow;
 use crate::control::command::{RateParts, Tilt};
 use crate::model::vehicle::Vehicle;
 
@@ -90,6 +91,24 @@ impl ThrustTables {
     #[must_use]
     pub fn bounds(&self) -> (&[f64], &[f64]) {
         (&self.lower, &self.upper)
+    }
+
+    /// The rotor rows, mass, gravity and inertia rows in the GPU kernels' f32 layout.
+    #[must_use]
+    pub fn gpu_rows(&self) -> (Vec<RotorRow>, f32, f32, [[f32; 4]; 3]) {
+        let f = |x: f64| x as f32;
+        let rotors = self
+            .alloc
+            .iter()
+            .zip(self.lower.iter().zip(&self.upper))
+            .map(|(a, (lo, hi))| RotorRow {
+                alloc: [f(a[0]), f(a[1]), f(a[2]), f(a[3])],
+                bounds: [f(*lo), f(*hi), 0.0, 0.0],
+            })
+            .collect();
+        let j = &self.inertia_b;
+        let rows = [0, 1, 2].map(|r| [f(j[(r, 0)]), f(j[(r, 1)]), f(j[(r, 2)]), 0.0]);
+        (rotors, f(self.mass), f(self.gravity), rows)
     }
 
     /// Whether the tightened set is empty for some rotor (then no pair can be feasible).
