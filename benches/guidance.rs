@@ -52,7 +52,12 @@ fn tick(c: &mut Criterion) {
         let mut vs = velocity_ball(800, params.speed_limit(Mode::Robust), 7);
         let mut hs = headings(50);
         let v_pref = g0.preferred_velocity(&reference, &goal);
-        vs.extend(bridge_velocities(&reference.position[1], &v_pref, 8));
+        vs.extend(bridge_velocities(
+            &reference.position[1],
+            &v_pref,
+            8,
+            params.speed_limit(Mode::Robust),
+        ));
         hs.extend(bridge_headings(0.0, 0.0, 8));
         let problem = Problem {
             reference: &reference,

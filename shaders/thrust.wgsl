@@ -19,8 +19,8 @@ fn step_feasible(v: vec3<f32>, k: u32, r: u32) -> bool {
     let fd = row.jerk.xyz + row.jerk.w * v;
     let fdd = row.snap.xyz + row.snap.w * v;
     let big_f = length(f);
-    if (big_f < 1e-6 * params.gravity || abs(f.x) >= big_f * (1.0 - 1e-6)) {
-        return false;  // no attitude command: vanishing specific force or pitch at 90 degrees
+    if (big_f <= 1e-6 || f.z <= 0.0 || abs(f.x) >= big_f * SIN_MAX_PITCH) {
+        return false;  // the controller's validity test: upright force, pitch below 85 degrees
     }
     // Tilt::from_force
     let n = f / big_f;

@@ -33,3 +33,5 @@ struct RotorRow {
 };
 
 const NONE: u32 = 0xffffffffu;
+// sin(85 degrees): the largest pitch command the controller accepts (control::command::MAX_PITCH).
+const SIN_MAX_PITCH: f32 = 0.9961947;

@@ -280,6 +280,26 @@ fn bad_requests_exit_2_naming_the_field() {
             "\"backend\": \"auto\", \"params\": {\"warp\": 9}",
             "params.warp",
         ),
+        (
+            "\"vehicle\": \"quad-x\"",
+            "\"vehicle\": {\"mass\": 1.0, \"colour\": 2}",
+            "vehicle.colour",
+        ),
+        (
+            "\"velocity\": 200",
+            "\"velocity\": [[1, 0, 0], [9, 0, 0]]",
+            "samples.velocity[1]",
+        ),
+        (
+            "\"backend\": \"auto\"",
+            "\"backend\": \"auto\", \"previous_target\": {\"velocity\": [50, 0, 0], \"heading\": 0}",
+            "previous_target.velocity",
+        ),
+        (
+            "\"time_step\": 0.05",
+            "\"time_step\": 0.07",
+            "samples.time_step",
+        ),
     ];
     for (from, to, field) in cases {
         let req = REQUEST.replacen(from, to, 1);

@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::{RandomProblem, problem, random_problem};
+
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{
     bridge_headings, bridge_velocities, heading_order, headings, velocity_ball, velocity_order,
@@ -12,64 +14,6 @@ use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Problem, Solut
 use ccoguide::math::filter::ReferenceState;
 use ccoguide::model::vehicle::Vehicle;
 use nalgebra::Vector3;
-use rand_chacha::ChaCha8Rng;
-
-/// A random problem: a reference cruising somewhere, 0–8 obstacles around the path, a goal.
-struct RandomProblem {
-    reference: ReferenceState,
-    goal: Vector3<f64>,
-    desired_heading: f64,
-    obstacles: Vec<Obstacle>,
-    velocities: Vec<Vector3<f64>>,
-    headings: Vec<f64>,
-}
-
-fn random_problem(rng: &mut ChaCha8Rng, mode: Mode) -> RandomProblem {
-    let params = GuidanceParams::default();
-    let pos = common::vector(rng, 10.0);
-    let cruise = common::vector(rng, 2.0);
-    let mut reference =
-        ReferenceState::initial(2, pos, cruise, common::uniform(rng, -3.0, 3.0), 0.0);
-    // Small accelerations and jerks, as in flight.
-    reference.position[2] = common::vector(rng, 0.5);
-    reference.position[3] = common::vector(rng, 1.0);
-    let goal = pos + common::vector(rng, 20.0);
-    let n_obs = (common::uniform(rng, 0.0, 9.0)) as usize;
-    let obstacles = (0..n_obs)
-        .map(|_| Obstacle {
-            position_r: pos + common::vector(rng, 12.0),
-            velocity_r: common::vector(rng, 3.0),
-            radius: common::uniform(rng, 0.3, 1.0),
-            accel_bound: common::uniform(rng, 0.0, 2.0),
-        })
-        .collect();
-    let nv = common::uniform(rng, 20.0, 200.0) as usize;
-    let nh = common::uniform(rng, 4.0, 40.0) as usize;
-    RandomProblem {
-        reference,
-        goal,
-        desired_heading: common::uniform(rng, -3.1, 3.1),
-        obstacles,
-        velocities: velocity_ball(
-            nv,
-            params.speed_limit(mode),
-            common::uniform(rng, 0.0, 1e6) as u64,
-        ),
-        headings: headings(nh),
-    }
-}
-
-fn problem(p: &RandomProblem) -> Problem<'_> {
-    Problem {
-        reference: &p.reference,
-        goal_r: p.goal,
-        desired_heading: p.desired_heading,
-        obstacles: &p.obstacles,
-        velocity_samples: &p.velocities,
-        heading_samples: &p.headings,
-        previous_target: None,
-    }
-}
 
 /// Algorithm 1 exactly as the paper writes it, sequentially, on the solver's own primitives
 /// (CCO membership and the pair test), after the solver prepared the tick.
@@ -80,8 +24,23 @@ fn plain_algorithm_1(
 ) -> Option<(usize, usize, Option<f64>)> {
     let mut samples = p.velocities.clone();
     samples.push(v_pref);
-    let order_v = velocity_order(&samples, &v_pref);
-    let order_h = heading_order(&p.headings, p.desired_heading);
+    // Orders written out here (not the product's): ascending cost, ties by index.
+    let mut order_v: Vec<usize> = (0..samples.len()).collect();
+    order_v.sort_by(|&a, &b| {
+        let (ca, cb) = ((v_pref - samples[a]).norm(), (v_pref - samples[b]).norm());
+        ca.partial_cmp(&cb).unwrap().then(a.cmp(&b))
+    });
+    let angle = |h: f64| {
+        let d = (h - p.desired_heading).rem_euclid(std::f64::consts::TAU);
+        d.min(std::f64::consts::TAU - d)
+    };
+    let mut order_h: Vec<usize> = (0..p.headings.len()).collect();
+    order_h.sort_by(|&a, &b| {
+        angle(p.headings[a])
+            .partial_cmp(&angle(p.headings[b]))
+            .unwrap()
+            .then(a.cmp(&b))
+    });
     let mut stored: Vec<(usize, usize, f64)> = Vec::new();
     let mut steps = VelocitySteps::default();
     for &vi in &order_v {
@@ -236,6 +195,7 @@ fn solve(
         &hold.velocity_r,
         &g.preferred_velocity(reference, &goal),
         8,
+        params.speed_limit(mode),
     ));
     hs.extend(bridge_headings(hold.heading, desired, 8));
     let p = Problem {

@@ -194,6 +194,25 @@ impl CcoTables {
         first.map(|k| (k - 1) as f64 * self.step)
     }
 
+    /// The sound test's decisive quantity per interval, without early exit: entry k (k ≥ 1) is
+    /// `min_i [(m_{k−1} + m_k)/2 − L_k Δ/2]` over the obstacles (entry 0 is +∞); the sample's
+    /// first flagged interval is the first k where it is ≤ 0. For judging how near a decision
+    /// lies to its boundary (CPU–GPU comparisons); `+∞` everywhere without obstacles.
+    #[must_use]
+    pub fn interval_margins(&self, v: &Vector3<f64>) -> Vec<f64> {
+        let speed = v.norm();
+        let k1 = self.g0.len();
+        let mut q = vec![f64::INFINITY; k1];
+        for i in 0..self.offset.len() {
+            let m = |k: usize| (self.g0[k] * v + self.offset[i][k]).norm() - self.radius[i][k];
+            for (k, qk) in q.iter_mut().enumerate().skip(1) {
+                let reach = (self.slope[i][k] + self.g1[k] * speed) * self.step;
+                *qk = qk.min(0.5 * (m(k - 1) + m(k)) - 0.5 * reach);
+            }
+        }
+        q
+    }
+
     /// The plain grid test (membership only at δ_k, k = 1 … K), without the soundness bound;
     /// for measuring how many extra memberships the sound test declares.
     #[must_use]

@@ -55,6 +55,18 @@ impl GridTables {
         params.validate()?;
         ParamError::check_positive_at_most("samples.time_step", step, params.horizon)?;
         let k_max = (params.horizon / step).round() as usize;
+        // The grid must end at τ: with δ_K ≠ τ the last stretch of the horizon (or the end of
+        // the free-acceleration bound) would go unchecked.
+        if k_max == 0 || ((k_max as f64) * step - params.horizon).abs() > 1e-9 * params.horizon {
+            return Err(ParamError::OutOfRange {
+                name: "samples.time_step".into(),
+                value: step,
+                allowed: format!(
+                    "a divisor of the horizon {} s (horizon / time_step an integer)",
+                    params.horizon
+                ),
+            });
+        }
         if k_max > MAX_GRID_STEPS {
             return Err(ParamError::OutOfRange {
                 name: "samples.time_step".into(),

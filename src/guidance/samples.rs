@@ -46,20 +46,24 @@ pub fn headings(n: usize) -> Vec<f64> {
 /// them: with quad-x's narrow tightened rotor band only jumps of a few tenths of a m/s are
 /// feasible from cruise, which 800 samples spread over the 4.9 m/s ball rarely offer (about
 /// 0.2 samples within 0.3 m/s), and the hold fallback would cruise on past the goal.
+///
+/// Points outside the sample ball ‖v‖ ≤ `radius` (a held reference velocity above the speed
+/// limit) are dropped, so every sample stays in V ⊖ B(0, ε^v) as (62) requires.
 #[must_use]
 pub fn bridge_velocities(
     from: &Vector3<f64>,
     to: &Vector3<f64>,
     steps: usize,
+    radius: f64,
 ) -> Vec<Vector3<f64>> {
-    let mut out = Vec::with_capacity(steps + 1);
-    out.push(*from);
-    out.extend(
-        (1..=steps)
-            .rev()
-            .map(|k| from + (to - from) * 0.5f64.powi(k as i32)),
-    );
-    out
+    std::iter::once(*from)
+        .chain(
+            (1..=steps)
+                .rev()
+                .map(|k| from + (to - from) * 0.5f64.powi(k as i32)),
+        )
+        .filter(|v| v.norm() <= radius)
+        .collect()
 }
 
 /// Bridge headings: `from + α wrap(to − from)` for α = 0, 2^−steps, …, 1/2 (wrapped to

@@ -319,6 +319,7 @@ impl Session {
                 &self.target.velocity_r,
                 &v_pref,
                 self.samples.bridge,
+                self.speed_limit,
             ));
             headings.extend(bridge_headings(
                 self.target.heading,

@@ -452,10 +452,16 @@ impl Guidance {
                 Some((vi, hj)),
             ),
             None => (
-                p.previous_target.unwrap_or(Target {
-                    velocity_r: p.reference.position[1],
-                    heading: p.reference.heading[0],
-                }),
+                p.previous_target.map_or(
+                    Target {
+                        velocity_r: p.reference.position[1],
+                        heading: p.reference.heading[0],
+                    },
+                    |t| Target {
+                        velocity_r: t.velocity_r,
+                        heading: unwrap_near(t.heading, p.reference.heading[0]),
+                    },
+                ),
                 Outcome::NoFeasibleSample,
                 None,
                 None,

@@ -27,7 +27,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::params::GuidanceParams;
 use super::prediction::Prediction;
 use crate::compute::layout::RotorRow;
-use crate::control::command::{RateParts, Tilt};
+use crate::control::command::{MAX_PITCH, RateParts, Tilt};
 use crate::model::vehicle::Vehicle;
 
 /// Tightened rotor bounds and the matrices of the test.
@@ -185,8 +185,9 @@ impl VelocitySteps {
     }
 }
 
-/// The heading-independent predicted command of target velocity `v` at grid step `k`; None when
-/// the predicted specific force vanishes or the pitch reaches ±90° (no attitude command).
+/// The heading-independent predicted command of target velocity `v` at grid step `k`; None where
+/// the controller could not fly it (the predicted specific force is not upright, or the pitch
+/// command reaches 85°).
 #[must_use]
 pub fn velocity_step(
     tables: &ThrustTables,
@@ -197,8 +198,10 @@ pub fn velocity_step(
     let a = pred.accel[k].free + pred.accel[k].gain * v + Vector3::new(0.0, 0.0, tables.gravity);
     let j = pred.jerk[k].free + pred.jerk[k].gain * v;
     let s = pred.snap[k].free + pred.snap[k].gain * v;
+    // The controller's own validity test (`control::command::attitude_command`): an upright
+    // specific force, and a pitch command below 85°.
     let a_norm = a.norm();
-    if a_norm < 1e-9 * tables.gravity || a.x.abs() >= a_norm * (1.0 - 1e-12) {
+    if a_norm <= 1e-6 || a.z <= 0.0 || a.x.abs() >= a_norm * MAX_PITCH.sin() {
         return None;
     }
     let tilt = Tilt::from_force(&a, &j, &s);
@@ -247,6 +250,39 @@ pub fn step_feasible(tables: &ThrustTables, s: &VelocityStep, h: &HeadingStep) -
             let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
             f >= *lo && f <= *hi
         })
+}
+
+/// The signed rotor slack of one pair at every grid step, without early exit: entry k is
+/// `min_i min(f_i − lo_i, hi_i − f_i)` [N] (negative where a rotor leaves its tightened bounds;
+/// −∞ where no attitude command exists). For judging how near a decision lies to its boundary.
+#[must_use]
+pub fn pair_margins(
+    tables: &ThrustTables,
+    pred: &Prediction,
+    v: &Vector3<f64>,
+    heading: &[HeadingStep],
+) -> Vec<f64> {
+    let j = &tables.inertia_b;
+    heading
+        .iter()
+        .enumerate()
+        .map(|(k, h)| {
+            let Some(s) = velocity_step(tables, pred, v, k) else {
+                return f64::NEG_INFINITY;
+            };
+            let (omega, omega_dot) = s.parts.body_rates_cs(h.cos, h.sin, h.rate, h.accel);
+            let tau = j * omega_dot - (j * omega).cross(&omega);
+            tables
+                .alloc
+                .iter()
+                .zip(tables.lower.iter().zip(&tables.upper))
+                .map(|(row, (lo, hi))| {
+                    let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
+                    (f - lo).min(hi - f)
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
 }
 
 /// Eq. (72) over the grid for one pair, stopping at the first violated step.

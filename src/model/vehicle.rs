@@ -113,7 +113,7 @@ impl Vehicle {
     ///
     /// Allowed: mass in (0, 1000] kg; J_b symmetric (to 1e-9 relative) and positive definite;
     /// Γ with 4 rows and 4…16 columns, full row rank (σ_min/σ_max > 1e-9), positive thrust row;
-    /// 0 ≤ f_i⁻ < f_i⁺ finite; radius in (0, 100] m.
+    /// 0 < f_i⁻ < f_i⁺ finite; radius in (0, 100] m.
     pub fn new(p: &VehicleParams) -> Result<Self, ParamError> {
         ParamError::check_positive_at_most("mass", p.mass, 1000.0)?;
         let inertia_b = match &p.inertia {

@@ -55,13 +55,38 @@ impl From<ParamError> for RequestError {
 }
 
 /// A vehicle preset name or a full parameter object.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum VehicleSpec {
     /// A preset name (`quad-x`).
     Preset(String),
     /// A full parameter object.
     Params(VehicleParams),
+}
+
+impl<'de> Deserialize<'de> for VehicleSpec {
+    /// A string is a preset name; an object is a [`VehicleParams`], deserialized in place so
+    /// that an error names the offending field (`vehicle.mass`, `vehicle.colour`, …).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = VehicleSpec;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a preset name or a vehicle parameter object")
+            }
+            fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<Self::Value, E> {
+                Ok(VehicleSpec::Preset(s.to_owned()))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<Self::Value, A::Error> {
+                VehicleParams::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(VehicleSpec::Params)
+            }
+        }
+        d.deserialize_any(V)
+    }
 }
 
 impl Default for VehicleSpec {
@@ -286,6 +311,21 @@ fn finite3(field: &str, v: &[f64; 3]) -> Result<Vector3<f64>, RequestError> {
     }
 }
 
+/// Accepts a velocity inside the sample ball of the mode (V ⊖ B(0, ε^v), or V), to 1e-9.
+fn within_speed(field: &str, v: Vector3<f64>, limit: f64) -> Result<Vector3<f64>, RequestError> {
+    if v.norm() <= limit * (1.0 + 1e-9) {
+        Ok(v)
+    } else {
+        Err(RequestError::new(
+            field,
+            format!(
+                "speed {} m/s exceeds the mode's sample ball radius {limit} m/s",
+                v.norm()
+            ),
+        ))
+    }
+}
+
 fn finite(field: &str, x: f64) -> Result<f64, RequestError> {
     if x.is_finite() {
         Ok(x)
@@ -368,6 +408,7 @@ impl SolveRequest {
             .validate()
             .map_err(|e| prefix("params", RequestError::from(e)))?;
         let h = params.h;
+        let speed_limit = params.speed_limit(self.mode);
 
         let vehicle = match &self.vehicle {
             VehicleSpec::Preset(name) => {
@@ -477,7 +518,8 @@ impl SolveRequest {
                 }
                 let mut v = Vec::with_capacity(list.len());
                 for (i, x) in list.iter().enumerate() {
-                    v.push(finite3(&format!("samples.velocity[{i}]"), x)?);
+                    let field = format!("samples.velocity[{i}]");
+                    v.push(within_speed(&field, finite3(&field, x)?, speed_limit)?);
                 }
                 SampleSet::List(v)
             }
@@ -526,10 +568,20 @@ impl SolveRequest {
             .map_err(RequestError::from)?;
 
         let previous_target = match &self.previous_target {
-            Some(t) => Some(Target {
-                velocity_r: finite3("previous_target.velocity", &t.velocity)?,
-                heading: finite("previous_target.heading", t.heading)?,
-            }),
+            Some(t) => {
+                let heading = finite("previous_target.heading", t.heading)?;
+                if heading.abs() > 1e6 {
+                    return Err(RequestError::new(
+                        "previous_target.heading",
+                        format!("is {heading}, |heading| must be <= 1e6 rad"),
+                    ));
+                }
+                let v = finite3("previous_target.velocity", &t.velocity)?;
+                Some(Target {
+                    velocity_r: within_speed("previous_target.velocity", v, speed_limit)?,
+                    heading,
+                })
+            }
             None => None,
         };
         if s.bridge > 0 {
@@ -543,7 +595,12 @@ impl SolveRequest {
                 params.speed_limit(self.mode),
                 params.k_pref,
             );
-            velocity_samples.extend(bridge_velocities(&hold.velocity_r, &v_pref, s.bridge));
+            velocity_samples.extend(bridge_velocities(
+                &hold.velocity_r,
+                &v_pref,
+                s.bridge,
+                speed_limit,
+            ));
             heading_samples.extend(bridge_headings(hold.heading, desired_heading, s.bridge));
         }
         if self.backend == BackendChoice::Gpu {

@@ -15,8 +15,10 @@
 //! least conservative test, the hardest manoeuvres), each next one with the average of the ΔW̄
 //! flown and `margin` × the maxima measured. The recommendation is `margin` × the largest maxima
 //! of the iterations after the first (every flight seen under a realistic ΔW̄; the first
-//! iteration's manoeuvres are harder than any the recommended test lets through), and
-//! `consistent` says whether the last iteration's maxima stay within it.
+//! iteration's manoeuvres are harder than any the recommended test lets through). A last
+//! verification flies every run once more with the recommendation: `consistent` says whether
+//! its maxima stay within it, no run failed, and every run kept the rotor commands in F. Failed
+//! runs are reported per iteration and left out of the maxima.
 //!
 //! Run i uses the seed SplitMix64(seed, i + 1), so any run replays alone and the result does not
 //! depend on the number of threads.
@@ -119,11 +121,14 @@ pub struct Calibration {
     pub duration_s: f64,
     /// Margin factor of the recommendation.
     pub margin: f64,
-    /// Maxima over all runs.
+    /// Maxima over the last iteration's runs.
     pub measured: Bounds,
     /// margin × the largest maxima of the iterations after the first.
     pub recommended: Bounds,
-    /// Whether the last iteration's maxima stay within the recommendation (per axis).
+    /// The verification: every run flown once more with the recommended ΔW̄.
+    pub verification: Iteration,
+    /// Whether the verification's maxima stay within the recommendation, no run failed, and
+    /// every run kept its rotor commands in F.
     pub consistent: bool,
     /// The fixed-point iterations.
     pub iterations: Vec<Iteration>,
@@ -293,7 +298,16 @@ pub fn calibrate(cfg: &CalibrateConfig) -> Result<Calibration, SimError> {
         epsilon_v: m * envelope.epsilon_v,
         delta_w: envelope.delta_w.map(|x| m * x),
     };
-    let consistent = (0..3).all(|k| measured.delta_w[k] <= recommended.delta_w[k]);
+    let check = iterate(cfg, recommended.delta_w, threads);
+    let verification = Iteration {
+        delta_w_flown: recommended.delta_w,
+        measured: maxima(&check),
+        failed_runs: check.iter().filter(|r| r.error.is_some()).count(),
+    };
+    info!(measured = ?verification.measured.delta_w, "calibration verification");
+    let consistent = (0..3).all(|k| verification.measured.delta_w[k] <= recommended.delta_w[k])
+        && verification.failed_runs == 0
+        && check.iter().all(|r| r.thrust_constraint_ok);
     Ok(Calibration {
         runs: cfg.runs,
         failed_runs: last.failed_runs,
@@ -302,6 +316,7 @@ pub fn calibrate(cfg: &CalibrateConfig) -> Result<Calibration, SimError> {
         margin: m,
         measured,
         recommended,
+        verification,
         consistent,
         iterations,
         per_run,

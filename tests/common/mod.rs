@@ -1,6 +1,10 @@
 //! Shared seeded generators for the tests (one strategy module, as nalgebra's tests do).
 #![allow(dead_code, reason = "each test binary uses a different subset")]
 
+use ccoguide::guidance::cco::Obstacle;
+use ccoguide::guidance::samples::{headings, velocity_ball};
+use ccoguide::guidance::{GuidanceParams, Mode, Problem};
+use ccoguide::math::filter::ReferenceState;
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -32,5 +36,68 @@ pub fn unit_vector(rng: &mut ChaCha8Rng) -> Vector3<f64> {
         if n > 1e-3 && n <= 1.0 {
             return v / n;
         }
+    }
+}
+
+/// A random problem: a reference cruising somewhere, 0–8 obstacles around the path, a goal.
+pub struct RandomProblem {
+    pub reference: ReferenceState,
+    pub goal: Vector3<f64>,
+    pub desired_heading: f64,
+    pub obstacles: Vec<Obstacle>,
+    pub velocities: Vec<Vector3<f64>>,
+    pub headings: Vec<f64>,
+}
+
+pub fn random_problem(rng: &mut ChaCha8Rng, mode: Mode) -> RandomProblem {
+    let n_obs = uniform(rng, 0.0, 9.0) as usize;
+    let nv = uniform(rng, 20.0, 200.0) as usize;
+    let nh = uniform(rng, 4.0, 40.0) as usize;
+    random_problem_with(rng, mode, nv, nh, n_obs)
+}
+
+/// A random problem with `nv` velocity samples, `nh` headings and `n_obs` obstacles.
+pub fn random_problem_with(
+    rng: &mut ChaCha8Rng,
+    mode: Mode,
+    nv: usize,
+    nh: usize,
+    n_obs: usize,
+) -> RandomProblem {
+    let params = GuidanceParams::default();
+    let pos = vector(rng, 10.0);
+    let cruise = vector(rng, 2.0);
+    let mut reference = ReferenceState::initial(2, pos, cruise, uniform(rng, -3.0, 3.0), 0.0);
+    // Small accelerations and jerks, as in flight.
+    reference.position[2] = vector(rng, 0.5);
+    reference.position[3] = vector(rng, 1.0);
+    let goal = pos + vector(rng, 20.0);
+    let obstacles = (0..n_obs)
+        .map(|_| Obstacle {
+            position_r: pos + vector(rng, 12.0),
+            velocity_r: vector(rng, 3.0),
+            radius: uniform(rng, 0.3, 1.0),
+            accel_bound: uniform(rng, 0.0, 2.0),
+        })
+        .collect();
+    RandomProblem {
+        reference,
+        goal,
+        desired_heading: uniform(rng, -3.1, 3.1),
+        obstacles,
+        velocities: velocity_ball(nv, params.speed_limit(mode), uniform(rng, 0.0, 1e6) as u64),
+        headings: headings(nh),
+    }
+}
+
+pub fn problem(p: &RandomProblem) -> Problem<'_> {
+    Problem {
+        reference: &p.reference,
+        goal_r: p.goal,
+        desired_heading: p.desired_heading,
+        obstacles: &p.obstacles,
+        velocity_samples: &p.velocities,
+        heading_samples: &p.headings,
+        previous_target: None,
     }
 }

@@ -1,0 +1,256 @@
+//! The GPU path (f32 WGSL kernels on lavapipe or a real GPU) decides as the CPU path (f64)
+//! does, except where a decision lies within the f32 tolerance of its boundary.
+//!
+//! Tolerances (the CPU's f64 margin within which the f32 kernels may decide the other way):
+//! - CCO: 1e-3 m on the interval test `(m_{k−1} + m_k)/2 − L_k Δ/2`: positions here are below
+//!   100 m, f32 rounds at 6e-8 relative, and the test takes about 20 roundings (1.2e-4 m);
+//! - thrust: 1e-3 N on a rotor's slack to its tightened bound: rotor forces are sums of terms of
+//!   up to ~30 N (the yaw row scales torque by 1/(4c) ≈ 10), whose f32 roundings and the
+//!   divisions of the attitude derivatives stay below 1e-4 N.
+//!
+//! Without an adapter the tests fail under CI (`CI=true`), with the install hint, and say
+//! loudly that they did not run otherwise.
+
+mod common;
+
+use ccoguide::compute::gpu::GpuSampler;
+use ccoguide::guidance::cco::Obstacle;
+use ccoguide::guidance::samples::{heading_order, headings, velocity_ball};
+use ccoguide::guidance::thrust::pair_margins;
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Solution};
+use ccoguide::model::vehicle::{PerRotor, Vehicle};
+use common::{RandomProblem, problem, random_problem_with};
+use nalgebra::Vector3;
+
+const TOL_CCO: f64 = 1e-3;
+const TOL_THRUST: f64 = 1e-3;
+
+/// The GPU sampler, or None (with a loud message) where no adapter exists outside CI.
+fn gpu() -> Option<GpuSampler> {
+    match GpuSampler::new() {
+        Ok(g) => {
+            eprintln!("GPU adapter: {:?}", g.adapter());
+            Some(g)
+        }
+        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => {
+            panic!("CI requires a GPU adapter for the equivalence tests: {e}")
+        }
+        Err(e) => {
+            eprintln!("\n*** GPU EQUIVALENCE TESTS NOT RUN: {e} ***\n");
+            None
+        }
+    }
+}
+
+/// Disagreements between the two evaluations of one problem.
+#[derive(Default, Debug)]
+struct Tally {
+    cco: usize,
+    heading: usize,
+    selection: usize,
+}
+
+/// Compares the CPU's and the GPU's per-sample results and selections; panics on a
+/// disagreement that is not near a boundary.
+fn compare(
+    g: &mut Guidance,
+    p: &RandomProblem,
+    cpu: &Solution,
+    gpu: &Solution,
+    what: &str,
+) -> Tally {
+    let (ec, eg) = (
+        cpu.evaluation.as_ref().unwrap(),
+        gpu.evaluation.as_ref().unwrap(),
+    );
+    let step = g.grid().step;
+    let k_of = |t: Option<f64>| t.map_or(usize::MAX, |t| (t / step).round() as usize + 1);
+    let order_h = heading_order(&p.headings, p.desired_heading);
+    let rank = |h: Option<usize>| {
+        h.map_or(usize::MAX, |h| {
+            order_h.iter().position(|&j| j == h).unwrap()
+        })
+    };
+    let mut tally = Tally::default();
+    let mut near_decisive = false;
+    for (s, v) in ec.velocity_samples.iter().enumerate() {
+        let (kc, kg) = (k_of(ec.t_col[s]), k_of(eg.t_col[s]));
+        if kc != kg {
+            let q = g.cco_tables().interval_margins(v);
+            let k = kc.min(kg);
+            assert!(
+                q[k].abs() <= TOL_CCO,
+                "{what}: sample {s}: CCO interval {kc} (CPU) vs {kg} (GPU), CPU margin {} m",
+                q[k]
+            );
+            tally.cco += 1;
+            near_decisive = true;
+        }
+        let (rc, rg) = (
+            rank(ec.first_feasible_heading[s]),
+            rank(eg.first_feasible_heading[s]),
+        );
+        if rc != rg {
+            let j = order_h[rc.min(rg)];
+            let m = pair_margins(g.thrust_tables(), g.prediction(), v, g.heading_table(j));
+            // The decisive step: the first one at or below zero, else the smallest slack.
+            let decisive = m
+                .iter()
+                .copied()
+                .find(|x| *x < 0.0)
+                .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
+            let near = m
+                .iter()
+                .take_while(|x| **x >= 0.0)
+                .chain(std::iter::once(&decisive))
+                .any(|x| x.abs() <= TOL_THRUST);
+            assert!(
+                near,
+                "{what}: sample {s}: first feasible heading rank {rc} (CPU) vs {rg} (GPU), CPU slack {decisive} N"
+            );
+            tally.heading += 1;
+            near_decisive = true;
+        }
+    }
+    if cpu.chosen != gpu.chosen || cpu.outcome != gpu.outcome {
+        assert!(
+            near_decisive,
+            "{what}: selections differ ({:?} {:?} vs {:?} {:?}) without a near-boundary sample",
+            cpu.outcome, cpu.chosen, gpu.outcome, gpu.chosen
+        );
+        tally.selection += 1;
+    }
+    tally
+}
+
+#[test]
+fn gpu_and_cpu_decide_the_same_on_random_problems() {
+    // Given 300 seeded random problems per mode — obstacles 0–16, velocity samples from 64 to
+    // 65 536 (mostly small, a few at the largest sizes), headings 8–128 — the GPU and CPU paths
+    // agree on every per-sample flag and on the selection, except near a boundary.
+    let Some(mut gpu) = gpu() else { return };
+    let vehicle = Vehicle::quad_x();
+    let mut totals = Tally::default();
+    let mut problems = 0;
+    for mode in Mode::ALL {
+        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut rng = common::rng(4000 + mode as u64);
+        for case in 0..300 {
+            let (nv, nh) = match case {
+                0 => (65_536, 16),
+                1 => (16_384, 64),
+                2 => (4_096, 128),
+                3..=9 => (4_096, 32),
+                _ => (
+                    common::uniform(&mut rng, 64.0, 1_000.0) as usize,
+                    common::uniform(&mut rng, 8.0, 65.0) as usize,
+                ),
+            };
+            let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
+            let p = random_problem_with(&mut rng, mode, nv, nh, n_obs);
+            let cpu = g.solve(&problem(&p), true);
+            let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu).unwrap();
+            let t = compare(&mut g, &p, &cpu, &gpu_sol, &format!("{mode:?} case {case}"));
+            totals.cco += t.cco;
+            totals.heading += t.heading;
+            totals.selection += t.selection;
+            problems += 1;
+        }
+    }
+    eprintln!(
+        "{problems} problems: near-boundary disagreements: {} CCO flags, {} first headings, {} selections",
+        totals.cco, totals.heading, totals.selection
+    );
+}
+
+#[test]
+fn gpu_and_cpu_agree_on_degenerate_problems() {
+    // Obstacles touching the vehicle (everything in the CCO from δ = 0), an empty free set
+    // (surrounded), and impossible thrust limits (no feasible pair): same outcomes.
+    let Some(mut gpu) = gpu() else { return };
+    let params = GuidanceParams::default();
+    let mut rng = common::rng(99);
+    let touching = |p: &mut RandomProblem| {
+        p.obstacles = vec![Obstacle {
+            position_r: p.reference.position[0] + Vector3::new(0.3, 0.0, 0.0),
+            velocity_r: Vector3::zeros(),
+            radius: 0.7,
+            accel_bound: 0.0,
+        }];
+    };
+    let surrounded = |p: &mut RandomProblem| {
+        p.obstacles = (0..14)
+            .map(|i| {
+                let d = Vector3::new(
+                    (i as f64 * 2.4).cos(),
+                    (i as f64 * 2.4).sin(),
+                    ((i % 3) as f64 - 1.0) * 0.7,
+                )
+                .normalize();
+                Obstacle {
+                    position_r: p.reference.position[0] + d * 8.0,
+                    velocity_r: -d * 2.0,
+                    radius: 3.0,
+                    accel_bound: 1.0,
+                }
+            })
+            .collect();
+    };
+    let mut narrow = Vehicle::quad_x_params();
+    narrow.rotor_min = PerRotor::All(2.4);
+    narrow.rotor_max = PerRotor::All(2.6);
+    let vehicles = [Vehicle::quad_x(), Vehicle::new(&narrow).unwrap()];
+    for (vi, vehicle) in vehicles.iter().enumerate() {
+        for mode in Mode::ALL {
+            let mut g = Guidance::new(mode, params.clone(), vehicle, 0.05).unwrap();
+            for (name, edit) in [
+                ("touching", &touching as &dyn Fn(&mut RandomProblem)),
+                ("surrounded", &surrounded),
+            ] {
+                let mut p = random_problem_with(&mut rng, mode, 500, 24, 0);
+                edit(&mut p);
+                let cpu = g.solve(&problem(&p), true);
+                let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu).unwrap();
+                compare(
+                    &mut g,
+                    &p,
+                    &cpu,
+                    &gpu_sol,
+                    &format!("{name} vehicle {vi} {mode:?}"),
+                );
+                assert_eq!(cpu.outcome, gpu_sol.outcome, "{name} vehicle {vi} {mode:?}");
+                if name == "touching" {
+                    assert!(gpu_sol.evaluation.unwrap().in_cco.iter().all(|&c| c));
+                }
+                if vi == 1 && mode.checks_thrust() {
+                    assert_eq!(gpu_sol.counts.feasible_pairs, Some(0));
+                }
+            }
+        }
+    }
+    // Sample sets at the edges: a single velocity, a single heading.
+    let vehicle = Vehicle::quad_x();
+    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    let reference = ccoguide::math::filter::ReferenceState::initial(
+        2,
+        Vector3::zeros(),
+        Vector3::zeros(),
+        0.0,
+        0.0,
+    );
+    let vs = velocity_ball(1, 4.9, 1);
+    let hs = headings(1);
+    let p = Problem {
+        reference: &reference,
+        goal_r: Vector3::new(5.0, 0.0, 0.0),
+        desired_heading: 0.0,
+        obstacles: &[],
+        velocity_samples: &vs,
+        heading_samples: &hs,
+        previous_target: None,
+    };
+    let cpu = g.solve(&p, true);
+    let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
+    assert_eq!(cpu.chosen, gpu_sol.chosen);
+    assert_eq!(cpu.counts, gpu_sol.counts);
+}
