@@ -6,9 +6,7 @@ mod common;
 use common::{RandomProblem, problem, random_problem};
 
 use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{
-    bridge_headings, bridge_velocities, heading_order, headings, velocity_ball, velocity_order,
-};
+use ccoguide::guidance::samples::{bridge_headings, bridge_velocities, headings, velocity_ball};
 use ccoguide::guidance::thrust::{VelocitySteps, pair_feasible};
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Problem, Solution, Target};
 use ccoguide::math::filter::ReferenceState;
