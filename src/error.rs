@@ -117,6 +117,9 @@ pub enum SimError {
         /// What was found.
         reason: String,
     },
+    /// The requested sampler backend is unavailable.
+    #[error("backend: {0}")]
+    Backend(String),
     /// Writing an output failed.
     #[error("cannot write {path}: {source}")]
     Io {

@@ -6,8 +6,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use tracing::info;
 
+use ccoguide::compute::backend::{BackendKind, Evaluator};
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
-use ccoguide::service::dto::{BackendChoice, parse_request};
+use ccoguide::service::dto::parse_request;
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::output::write_run;
@@ -59,6 +60,9 @@ enum Command {
         /// Call the guidance in-process (the only transport until the service lands).
         #[arg(long)]
         in_process: bool,
+        /// Sampler backend of the guidance ticks (gpu: every pair on the GPU each tick).
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendKind,
         /// Output directory.
         #[arg(long, default_value = "out/sim")]
         out: PathBuf,
@@ -82,7 +86,7 @@ enum Command {
     Solve {
         /// Evaluator (overrides the request's "backend").
         #[arg(long, value_enum)]
-        backend: Option<Backend>,
+        backend: Option<BackendKind>,
     },
     /// Estimate ε^r, ε^v and the ΔW̄ half-widths by simulating the closed loop (robust guidance
     /// to random goals and headings, with and without obstacles, under random disturbances
@@ -107,19 +111,15 @@ enum Command {
         #[arg(long, default_value_t = 4)]
         iterations: usize,
     },
+    /// Print the GPU adapters found (name, backend, device type, driver), the chosen one's
+    /// limits, and which backend `auto` would use, as JSON.
+    Info,
     /// Print a vehicle preset as the JSON parameter object that `--vehicle FILE` reads back.
     Vehicle {
         /// Preset name.
         #[arg(default_value = "quad-x", value_parser = clap::builder::PossibleValuesParser::new(PRESETS))]
         preset: String,
     },
-}
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum Backend {
-    Auto,
-    Cpu,
-    Gpu,
 }
 
 fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
@@ -156,24 +156,35 @@ fn main() -> ExitCode {
     }
 }
 
-/// `ccoguide solve`: exit 2 with one line naming the field on a bad request.
-fn solve(backend: Option<Backend>) -> ExitCode {
+/// `ccoguide solve`: exit 2 with one line naming the field on a bad request; exit 1 when the
+/// requested backend is unavailable.
+fn solve(backend: Option<BackendKind>) -> ExitCode {
     let mut text = String::new();
     if let Err(e) = std::io::Read::read_to_string(&mut std::io::stdin(), &mut text) {
         eprintln!("error: cannot read stdin: {e}");
         return ExitCode::from(1);
     }
-    let result = parse_request(&text).and_then(|mut req| {
+    let prepared = parse_request(&text).and_then(|mut req| {
         if let Some(b) = backend {
-            req.backend = match b {
-                Backend::Auto => BackendChoice::Auto,
-                Backend::Cpu => BackendChoice::Cpu,
-                Backend::Gpu => BackendChoice::Gpu,
-            };
+            req.backend = b;
         }
-        req.prepare()?.solve()
+        req.prepare()
     });
-    match result {
+    let prepared = match prepared {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: bad request: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut evaluator = match Evaluator::new(prepared.backend) {
+        Ok(ev) => ev,
+        Err(e) => {
+            eprintln!("error: backend {:?}: {e}", prepared.backend);
+            return ExitCode::from(1);
+        }
+    };
+    match prepared.solve(&mut evaluator) {
         Ok(resp) => {
             println!(
                 "{}",
@@ -195,12 +206,14 @@ fn execute(command: Command) -> Result<(), String> {
             seed,
             mode,
             in_process: _,
+            backend,
             out,
             vehicle,
             duration,
             record_every,
         } => {
             let mut config = SimConfig::new(scenario, seed, mode);
+            config.backend = backend;
             config.vehicle = load_vehicle(&vehicle)?;
             config.record_every = record_every as usize;
             if let Some(d) = duration {
@@ -224,6 +237,14 @@ fn execute(command: Command) -> Result<(), String> {
             Ok(())
         }
         Command::Solve { .. } => unreachable!("handled in main"),
+        Command::Info => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&ccoguide::compute::gpu::info())
+                    .expect("info serializes")
+            );
+            Ok(())
+        }
         Command::Calibrate {
             runs,
             seed,

@@ -54,7 +54,8 @@ struct Tally {
 /// disagreement that is not near a boundary.
 fn compare(
     g: &mut Guidance,
-    p: &RandomProblem,
+    headings: &[f64],
+    desired: f64,
     cpu: &Solution,
     gpu: &Solution,
     what: &str,
@@ -65,7 +66,7 @@ fn compare(
     );
     let step = g.grid().step;
     let k_of = |t: Option<f64>| t.map_or(usize::MAX, |t| (t / step).round() as usize + 1);
-    let order_h = heading_order(&p.headings, p.desired_heading);
+    let order_h = heading_order(headings, desired);
     let rank = |h: Option<usize>| {
         h.map_or(usize::MAX, |h| {
             order_h.iter().position(|&j| j == h).unwrap()
@@ -150,7 +151,14 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
             let p = random_problem_with(&mut rng, mode, nv, nh, n_obs);
             let cpu = g.solve(&problem(&p), true);
             let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu).unwrap();
-            let t = compare(&mut g, &p, &cpu, &gpu_sol, &format!("{mode:?} case {case}"));
+            let t = compare(
+                &mut g,
+                &p.headings,
+                p.desired_heading,
+                &cpu,
+                &gpu_sol,
+                &format!("{mode:?} case {case}"),
+            );
             totals.cco += t.cco;
             totals.heading += t.heading;
             totals.selection += t.selection;
@@ -213,7 +221,8 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
                 let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu).unwrap();
                 compare(
                     &mut g,
-                    &p,
+                    &p.headings,
+                    p.desired_heading,
                     &cpu,
                     &gpu_sol,
                     &format!("{name} vehicle {vi} {mode:?}"),
@@ -253,4 +262,43 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
     assert_eq!(cpu.chosen, gpu_sol.chosen);
     assert_eq!(cpu.counts, gpu_sol.counts);
+}
+
+#[test]
+fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
+    // Given CPU-backend paper-mc runs (seeds 0–2, robust and original-cco), every guidance tick
+    // solved again on the GPU picks the same pair, except at ticks where a decisive sample lies
+    // within the tolerances above (counted and printed).
+    let Some(mut gpu) = gpu() else { return };
+    use ccoguide::sim::closed_loop::{SimConfig, run};
+    use ccoguide::sim::scenario::ScenarioKind;
+    let mut near_ticks = 0;
+    let mut ticks = 0;
+    for mode in [Mode::Robust, Mode::OriginalCco] {
+        for seed in 0..3 {
+            let mut c = SimConfig::new(ScenarioKind::PaperMc, seed, mode.into());
+            c.record_every = 0;
+            c.record_ticks = true;
+            let out = run(&c).unwrap();
+            let mut g =
+                Guidance::new(mode, c.guidance.clone(), &c.vehicle, c.samples.time_step).unwrap();
+            for (i, rec) in out.ticks.iter().enumerate() {
+                let p = rec.problem();
+                let cpu = g.solve(&p, true);
+                let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
+                let t = compare(
+                    &mut g,
+                    &rec.heading_samples,
+                    rec.desired_heading,
+                    &cpu,
+                    &gpu_sol,
+                    &format!("{mode:?} seed {seed} tick {i}"),
+                );
+                near_ticks += usize::from(t.selection > 0);
+                ticks += 1;
+            }
+        }
+    }
+    eprintln!("shadow: {ticks} ticks, {near_ticks} with a near-boundary selection difference");
+    assert!(ticks >= 6000);
 }

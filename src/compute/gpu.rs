@@ -83,6 +83,58 @@ pub fn adapters() -> (Vec<AdapterReport>, Option<usize>) {
     )
 }
 
+/// What `ccoguide info` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct Info {
+    /// Every adapter found.
+    pub adapters: Vec<AdapterReport>,
+    /// The adapter `auto` and `gpu` would open (index into `adapters`), if any.
+    pub chosen: Option<usize>,
+    /// The backend `auto` would use: `gpu` or `cpu`.
+    pub auto_backend: &'static str,
+    /// Selected limits of the chosen adapter.
+    pub limits: Option<LimitsReport>,
+}
+
+/// The adapter limits that bound the sampler's problem sizes.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct LimitsReport {
+    /// Largest storage buffer binding [bytes].
+    pub max_storage_buffer_binding_size: u64,
+    /// Largest buffer [bytes].
+    pub max_buffer_size: u64,
+    /// Workgroups per dispatch dimension.
+    pub max_compute_workgroups_per_dimension: u32,
+    /// Storage buffers per shader stage.
+    pub max_storage_buffers_per_shader_stage: u32,
+}
+
+/// The adapters, the choice and its limits.
+#[must_use]
+pub fn info() -> Info {
+    let inst = instance();
+    let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+    let chosen = choose(&list);
+    let limits = chosen.map(|i| {
+        let l = list[i].limits();
+        LimitsReport {
+            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
+            max_buffer_size: l.max_buffer_size,
+            max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
+            max_storage_buffers_per_shader_stage: l.max_storage_buffers_per_shader_stage,
+        }
+    });
+    Info {
+        adapters: list
+            .iter()
+            .map(|a| AdapterReport::of(&a.get_info()))
+            .collect(),
+        chosen,
+        auto_backend: if chosen.is_some() { "gpu" } else { "cpu" },
+        limits,
+    }
+}
+
 /// The adapter choice of the module docs.
 fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
     if let Ok(want) = std::env::var("CCOGUIDE_ADAPTER") {

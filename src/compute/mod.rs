@@ -2,6 +2,7 @@
 //! The CPU twins of the kernels are the guidance's own functions
 //! ([`crate::guidance::cco::CcoTables::time_to_collision`], [`crate::guidance::thrust`]).
 
+pub mod backend;
 pub mod gpu;
 pub mod layout;
 

@@ -19,6 +19,7 @@ use super::samples::{
     velocity_ball,
 };
 use super::solver::{Guidance, Problem, Solution, Target};
+use crate::compute::backend::{Evaluator, Used};
 use crate::control::initial_reference;
 use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState};
@@ -163,6 +164,43 @@ pub struct TickOutput {
     pub reference: ReferenceState,
     /// Tracking state of every obstacle seen at this tick.
     pub obstacles: Vec<TrackedObstacle>,
+    /// The backend that answered.
+    pub used: Used,
+}
+
+/// A tick's problem, owned (for replaying a run's ticks on another backend).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordedProblem {
+    /// Filter state at the tick.
+    pub reference: ReferenceState,
+    /// ř [m].
+    pub goal_r: Vector3<f64>,
+    /// ψ̌ [rad].
+    pub desired_heading: f64,
+    /// Obstacles with their acceleration bounds.
+    pub obstacles: Vec<Obstacle>,
+    /// Velocity samples (without v_pref).
+    pub velocity_samples: Vec<Vector3<f64>>,
+    /// Heading samples.
+    pub heading_samples: Vec<f64>,
+    /// The held target.
+    pub previous_target: Option<Target>,
+}
+
+impl RecordedProblem {
+    /// The problem, borrowed.
+    #[must_use]
+    pub fn problem(&self) -> Problem<'_> {
+        Problem {
+            reference: &self.reference,
+            goal_r: self.goal_r,
+            desired_heading: self.desired_heading,
+            obstacles: &self.obstacles,
+            velocity_samples: &self.velocity_samples,
+            heading_samples: &self.heading_samples,
+            previous_target: self.previous_target,
+        }
+    }
 }
 
 /// One vehicle's guidance session.
@@ -187,6 +225,8 @@ pub struct Session {
     scratch: Vec<f64>,
     scratch3: Vec<Vector3<f64>>,
     obstacles: Vec<Obstacle>,
+    evaluator: Evaluator,
+    recorded: Option<Vec<RecordedProblem>>,
 }
 
 impl Session {
@@ -243,7 +283,29 @@ impl Session {
             scratch: Vec::new(),
             scratch3: Vec::new(),
             obstacles: Vec::new(),
+            evaluator: Evaluator::cpu(),
+            recorded: None,
         })
+    }
+
+    /// Solves the ticks with `evaluator` (the CPU by default).
+    #[must_use]
+    pub fn with_evaluator(mut self, evaluator: Evaluator) -> Self {
+        self.evaluator = evaluator;
+        self
+    }
+
+    /// Records every tick's problem from now on (see [`Self::take_recorded`]).
+    pub fn record_problems(&mut self) {
+        self.recorded.get_or_insert_with(Vec::new);
+    }
+
+    /// The recorded problems (emptied).
+    pub fn take_recorded(&mut self) -> Vec<RecordedProblem> {
+        self.recorded
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// The guidance mode.
@@ -362,12 +424,24 @@ impl Session {
             heading_samples: &headings,
             previous_target: Some(self.target),
         };
-        let solution = self.guidance.solve(&problem, false);
+        if let Some(rec) = &mut self.recorded {
+            rec.push(RecordedProblem {
+                reference: self.reference.clone(),
+                goal_r: self.goal_r,
+                desired_heading: self.desired_heading,
+                obstacles: self.obstacles.clone(),
+                velocity_samples: velocities.clone(),
+                heading_samples: headings.clone(),
+                previous_target: Some(self.target),
+            });
+        }
+        let (solution, used) = self.evaluator.solve(&mut self.guidance, &problem, false);
         self.target = solution.target;
         Ok(TickOutput {
             solution,
             reference: self.reference.clone(),
             obstacles: tracked,
+            used,
         })
     }
 }

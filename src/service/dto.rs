@@ -8,6 +8,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::compute::backend::{BackendKind, Evaluator, Used};
 use crate::error::ParamError;
 use crate::guidance::cco::Obstacle;
 use crate::guidance::preferred::preferred_velocity;
@@ -200,19 +201,6 @@ impl Default for SamplesDto {
     }
 }
 
-/// Which evaluator to use.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BackendChoice {
-    /// The GPU when an adapter exists, else the CPU.
-    #[default]
-    Auto,
-    /// The CPU path.
-    Cpu,
-    /// The GPU path.
-    Gpu,
-}
-
 /// A previous target for the hold fallback.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -245,7 +233,7 @@ pub struct SolveRequest {
     pub samples: SamplesDto,
     /// Evaluator.
     #[serde(default)]
-    pub backend: BackendChoice,
+    pub backend: BackendKind,
     /// Whether to return the per-sample results (evaluates every pair).
     #[serde(default)]
     pub diagnostics: bool,
@@ -374,7 +362,7 @@ pub struct Prepared {
     /// Hold target.
     pub previous_target: Option<Target>,
     /// Evaluator.
-    pub backend: BackendChoice,
+    pub backend: BackendKind,
     /// Whether to evaluate every pair and return diagnostics.
     pub diagnostics: bool,
 }
@@ -603,12 +591,6 @@ impl SolveRequest {
             ));
             heading_samples.extend(bridge_headings(hold.heading, desired_heading, s.bridge));
         }
-        if self.backend == BackendChoice::Gpu {
-            return Err(RequestError::new(
-                "backend",
-                "\"gpu\" is not available in this build yet (the GPU sampler is a later issue); use \"cpu\" or \"auto\"",
-            ));
-        }
         Ok(Prepared {
             mode: self.mode,
             params,
@@ -632,8 +614,9 @@ fn prefix(p: &str, e: RequestError) -> RequestError {
 }
 
 impl Prepared {
-    /// Solves the request on the CPU (early exit, or every pair with diagnostics).
-    pub fn solve(&self) -> Result<SolveResponse, RequestError> {
+    /// Solves the request with `evaluator` (the GPU evaluates every pair; the CPU runs the
+    /// early exit, or every pair with diagnostics).
+    pub fn solve(&self, evaluator: &mut Evaluator) -> Result<SolveResponse, RequestError> {
         let mut guidance = Guidance::new(
             self.mode,
             self.params.clone(),
@@ -650,14 +633,18 @@ impl Prepared {
             heading_samples: &self.heading_samples,
             previous_target: self.previous_target,
         };
-        let sol = guidance.solve(&problem, self.diagnostics);
-        Ok(response(&sol, &self.heading_samples))
+        let (sol, used) = evaluator.solve(&mut guidance, &problem, self.diagnostics);
+        let mut resp = response(&sol, &self.heading_samples, &used);
+        if !self.diagnostics {
+            resp.diagnostics = None;
+        }
+        Ok(resp)
     }
 }
 
-/// The response for a solution.
+/// The response for a solution answered by `used`.
 #[must_use]
-pub fn response(sol: &Solution, heading_samples: &[f64]) -> SolveResponse {
+pub fn response(sol: &Solution, heading_samples: &[f64], used: &Used) -> SolveResponse {
     let v3 = |v: &Vector3<f64>| [v.x, v.y, v.z];
     SolveResponse {
         target_velocity: v3(&sol.target.velocity_r),
@@ -665,8 +652,8 @@ pub fn response(sol: &Solution, heading_samples: &[f64]) -> SolveResponse {
         outcome: sol.outcome.name().to_owned(),
         time_to_collision: sol.time_to_collision,
         counts: sol.counts,
-        backend: "cpu".to_owned(),
-        adapter: None,
+        backend: used.backend.to_owned(),
+        adapter: used.adapter.clone(),
         elapsed_us: sol.elapsed_us,
         diagnostics: sol.evaluation.as_ref().map(|e| Diagnostics {
             velocity_samples: e.velocity_samples.iter().map(v3).collect(),

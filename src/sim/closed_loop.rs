@@ -20,12 +20,13 @@ use serde::{Deserialize, Serialize};
 
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
+use crate::compute::backend::{BackendKind, Evaluator};
 use crate::control::command::Tilt;
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
-use crate::guidance::session::{ObservedObstacle, SampleSpec, Session};
+use crate::guidance::session::{ObservedObstacle, RecordedProblem, SampleSpec, Session};
 use crate::guidance::{GuidanceParams, Mode, Outcome};
 use crate::math::filter::ReferenceFilters;
 use crate::math::so3::{Euler123, rotation_angle};
@@ -106,6 +107,10 @@ pub struct SimConfig {
     pub saturate_rotors: bool,
     /// Record one time-series row every this many control steps (0: none).
     pub record_every: usize,
+    /// Sampler backend of the guidance ticks.
+    pub backend: BackendKind,
+    /// Keep every tick's problem in [`RunOutput::ticks`] (to replay them on another backend).
+    pub record_ticks: bool,
 }
 
 impl SimConfig {
@@ -129,6 +134,8 @@ impl SimConfig {
             guidance_rate_hz: 50,
             saturate_rotors: mode.guidance().is_some_and(Mode::saturates_rotors),
             record_every: 1,
+            backend: BackendKind::Cpu,
+            record_ticks: false,
         }
     }
 }
@@ -146,6 +153,8 @@ pub struct RunOutput {
     pub v_max: f64,
     /// Sum of the vehicle's and each obstacle's radius [m] (for plots).
     pub collision_distance: Vec<f64>,
+    /// Every tick's problem when `record_ticks` was set.
+    pub ticks: Vec<RecordedProblem>,
 }
 
 /// The guidance stage of the loop.
@@ -229,19 +238,29 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
     );
     let mut stage = match config.mode.guidance() {
         None => Stage::Direct,
-        Some(mode) => Stage::Guided(Box::new(Session::new(
-            mode,
-            gp.clone(),
-            &vehicle,
-            &config.samples,
-            config.tracking.clone(),
-            dt,
-            0.0,
-            &x,
-            sc.goal_r,
-            sc.desired_heading(0.0),
-        )?)),
+        Some(mode) => Stage::Guided(Box::new(
+            Session::new(
+                mode,
+                gp.clone(),
+                &vehicle,
+                &config.samples,
+                config.tracking.clone(),
+                dt,
+                0.0,
+                &x,
+                sc.goal_r,
+                sc.desired_heading(0.0),
+            )?
+            .with_evaluator(
+                Evaluator::new(config.backend).map_err(|e| SimError::Backend(e.to_string()))?,
+            ),
+        )),
     };
+    if config.record_ticks
+        && let Stage::Guided(session) = &mut stage
+    {
+        session.record_problems();
+    }
     let collision_distance: Vec<f64> = sc
         .obstacles
         .iter()
@@ -256,6 +275,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
     let mut observed = Vec::with_capacity(sc.obstacles.len());
     let mut inside = vec![false; sc.obstacles.len()];
     let mut depth = vec![0.0_f64; sc.obstacles.len()];
+    let (mut gpu_ticks, mut adapter) = (0u64, None);
     let mut v_star = reference.position[1];
     let mut psi_star = reference.heading[0];
 
@@ -289,6 +309,10 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
                     // exactly over the tick; the local copy agrees to roundoff).
                     reference = out.reference;
                     v_star = out.solution.target.velocity_r;
+                    if out.used.backend == "gpu" {
+                        gpu_ticks += 1;
+                        adapter = out.used.adapter.clone();
+                    }
                     psi_star = out.solution.target.heading;
                     match out.solution.outcome {
                         Outcome::CollisionFree => acc.outcomes[0] += 1,
@@ -436,11 +460,18 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
             max_time_to_collision: acc.outcomes[1],
             no_feasible_sample: acc.outcomes[2],
         },
+        gpu_ticks,
+        adapter,
         guidance_p50_us: percentile(&mut tick_us.clone(), 0.5),
         guidance_p99_us: percentile(&mut tick_us, 0.99),
         wall_s: started.elapsed().as_secs_f64(),
     };
+    let ticks = match &mut stage {
+        Stage::Guided(session) => session.take_recorded(),
+        Stage::Direct => Vec::new(),
+    };
     Ok(RunOutput {
+        ticks,
         summary,
         series,
         rotor_bounds: (vehicle.rotor_min().to_vec(), vehicle.rotor_max().to_vec()),

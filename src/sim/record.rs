@@ -160,6 +160,10 @@ pub struct Summary {
     pub guidance_ticks: u64,
     /// How the guidance ticks ended (all zero in `direct`).
     pub outcomes: OutcomeCounts,
+    /// Ticks the GPU answered (the others ran on the CPU).
+    pub gpu_ticks: u64,
+    /// The GPU adapter, when the GPU answered.
+    pub adapter: Option<String>,
     /// Median guidance tick time [µs].
     pub guidance_p50_us: f64,
     /// 99th-percentile guidance tick time [µs].
