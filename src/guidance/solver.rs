@@ -509,48 +509,54 @@ impl Guidance {
 
     /// Every sample's CCO membership and every pair's feasibility.
     fn evaluate_all(&mut self, order_h: &[usize]) -> Evaluation {
-        let n = self.samples.len();
-        let mut in_cco = Vec::with_capacity(n);
-        let mut t_col = Vec::with_capacity(n);
-        let mut first = Vec::with_capacity(n);
-        let mut feasible_pairs = 0;
-        for vi in 0..n {
-            let v = self.samples[vi];
-            let t = self.cco.time_to_collision(&v);
-            in_cco.push(t.is_some());
-            t_col.push(t);
+        use rayon::prelude::*;
+        let possible = self.mode.checks_thrust() && !self.thrust.impossible();
+        // One velocity sample: (t_col, first feasible heading, feasible pairs).
+        let one = |steps: &mut VelocitySteps, v: &Vector3<f64>| -> (Option<f64>, Option<usize>, usize) {
+            let t = self.cco.time_to_collision(v);
             if !self.mode.checks_thrust() {
-                feasible_pairs += order_h.len();
-                first.push(order_h.first().copied());
-                continue;
+                return (t, order_h.first().copied(), order_h.len());
             }
-            let possible = !self.thrust.impossible();
-            self.steps.reset(&v);
-            let mut best_rank: Option<usize> = None;
+            if !possible {
+                return (t, None, 0);
+            }
+            steps.reset(v);
+            let mut best: Option<usize> = None;
+            let mut count = 0;
             for (rank, &j) in order_h.iter().enumerate() {
-                if possible
-                    && pair_feasible(
-                        &self.thrust,
-                        &self.pred,
-                        &mut self.steps,
-                        &self.heading_tables[j],
-                    )
-                {
-                    feasible_pairs += 1;
-                    best_rank.get_or_insert(rank);
+                if pair_feasible(&self.thrust, &self.pred, steps, &self.heading_tables[j]) {
+                    count += 1;
+                    best.get_or_insert(rank);
                 }
             }
-            first.push(best_rank.map(|r| order_h[r]));
-        }
+            (t, best.map(|r| order_h[r]), count)
+        };
+        let results: Vec<(Option<f64>, Option<usize>, usize)> =
+            if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
+                self.samples
+                    .par_iter()
+                    .map_init(VelocitySteps::default, |steps, v| one(steps, v))
+                    .collect()
+            } else {
+                let mut steps = std::mem::take(&mut self.steps);
+                let r = self.samples.iter().map(|v| one(&mut steps, v)).collect();
+                self.steps = steps;
+                r
+            };
         Evaluation {
             velocity_samples: self.samples.clone(),
-            in_cco,
-            t_col,
-            first_feasible_heading: first,
-            feasible_pairs,
+            in_cco: results.iter().map(|r| r.0.is_some()).collect(),
+            t_col: results.iter().map(|r| r.0).collect(),
+            first_feasible_heading: results.iter().map(|r| r.1).collect(),
+            feasible_pairs: results.iter().map(|r| r.2).sum(),
         }
     }
 }
+
+/// Pairs from which the exhaustive CPU evaluation spreads the velocity samples over every core
+/// (rayon); below it one thread answers (the same results either way: each sample is evaluated
+/// alone).
+pub const PARALLEL_PAIRS: usize = 50_000;
 
 /// The selection of SPEC §2 from per-sample results (what the GPU path does after evaluating
 /// everything): `(velocity index, heading index, t_col)`.

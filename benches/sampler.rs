@@ -1,0 +1,111 @@
+//! Sampler speed across sizes: one tick end to end (prediction, tables, evaluation, selection;
+//! for the GPU also the upload, the dispatch and the readback), for
+//! - the CPU on one core with the early-exit Algorithm 1 (`cpu_early_exit`),
+//! - the CPU evaluating every pair on all cores (`cpu_exhaustive`, rayon),
+//! - the GPU evaluating every pair (`gpu`, the adapter `auto` picks; lavapipe on CI machines),
+//! at 801×50 (paper), 4 096×64, 16 384×64 and 65 536×64 (velocity × heading samples), with 5 and
+//! 16 obstacles. The problems are seeded: a reference cruising at 2 m/s with small acceleration,
+//! obstacles within 12 m, acceleration bounds up to 2 m/s², robust mode.
+//!
+//! Work per pair-step of the thrust kernel (counted in `shaders/thrust.wgsl`): about 190 flops
+//! (tilt and its two derivatives ≈ 95 with 2 divisions, 1 asin, 1 sin/cos pair; body rates 20;
+//! J ω, J ω̇ and the cross product 33; 4 rotors × 8 = 32 with the compares); CCO ≈ 20 flops per
+//! obstacle-interval (two 3-vector affine updates, a dot product, the far test, sometimes two
+//! square roots).
+//!
+//! Results: see the README's "Performance" (`cargo bench --bench sampler`).
+
+use std::hint::black_box;
+
+use ccoguide::compute::gpu::GpuSampler;
+use ccoguide::guidance::cco::Obstacle;
+use ccoguide::guidance::samples::{headings, velocity_ball};
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
+use ccoguide::math::filter::ReferenceState;
+use ccoguide::model::vehicle::Vehicle;
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+struct Case {
+    reference: ReferenceState,
+    obstacles: Vec<Obstacle>,
+    velocities: Vec<Vector3<f64>>,
+    headings: Vec<f64>,
+}
+
+fn case(nv: usize, nh: usize, n_obs: usize) -> Case {
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let mut v3 = |a: f64| Vector3::from_fn(|_, _| rng.random_range(-a..a));
+    let mut reference = ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.5, 1.0, 0.5), 0.0, 0.0);
+    reference.position[2] = v3(0.3);
+    reference.position[3] = v3(0.5);
+    let obstacles = (0..n_obs)
+        .map(|i| Obstacle {
+            position_r: v3(12.0),
+            velocity_r: v3(3.0),
+            radius: 0.7,
+            accel_bound: 2.0 * (i as f64 + 1.0) / n_obs as f64,
+        })
+        .collect();
+    Case {
+        reference,
+        obstacles,
+        velocities: velocity_ball(nv - 1, 4.9, 7),
+        headings: headings(nh),
+    }
+}
+
+fn problem(c: &Case) -> Problem<'_> {
+    Problem {
+        reference: &c.reference,
+        goal_r: Vector3::new(20.0, 20.0, 10.0),
+        desired_heading: 0.3,
+        obstacles: &c.obstacles,
+        velocity_samples: &c.velocities,
+        heading_samples: &c.headings,
+        previous_target: None,
+    }
+}
+
+fn sampler(c: &mut Criterion) {
+    let vehicle = Vehicle::quad_x();
+    let mut gpu = match GpuSampler::new() {
+        Ok(g) => {
+            eprintln!("GPU adapter: {:?}", g.adapter());
+            Some(g)
+        }
+        Err(e) => {
+            eprintln!("no GPU bench: {e}");
+            None
+        }
+    };
+    let mut group = c.benchmark_group("sampler");
+    group.sample_size(10);
+    for &(nv, nh) in &[(801, 50), (4_096, 64), (16_384, 64), (65_536, 64)] {
+        for &n_obs in &[5, 16] {
+            let cs = case(nv, nh, n_obs);
+            let p = problem(&cs);
+            let id = format!("{nv}x{nh}/{n_obs}obs");
+            let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+            let s = g.solve(&p, true);
+            eprintln!("{id}: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}", s.outcome, s.counts.outside_cco, s.counts.feasible_pairs);
+            group.bench_function(BenchmarkId::new("cpu_early_exit", &id), |b| {
+                b.iter(|| black_box(g.solve(black_box(&p), false).target))
+            });
+            group.bench_function(BenchmarkId::new("cpu_exhaustive", &id), |b| {
+                b.iter(|| black_box(g.solve(black_box(&p), true).target))
+            });
+            if let Some(gpu) = gpu.as_mut() {
+                group.bench_function(BenchmarkId::new("gpu", &id), |b| {
+                    b.iter(|| black_box(g.solve_gpu(black_box(&p), gpu).unwrap().target))
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, sampler);
+criterion_main!(benches);
