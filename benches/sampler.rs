@@ -38,7 +38,8 @@ struct Case {
 fn case(nv: usize, nh: usize, n_obs: usize) -> Case {
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     let mut v3 = |a: f64| Vector3::from_fn(|_, _| rng.random_range(-a..a));
-    let mut reference = ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.5, 1.0, 0.5), 0.0, 0.0);
+    let mut reference =
+        ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.5, 1.0, 0.5), 0.0, 0.0);
     reference.position[2] = v3(0.3);
     reference.position[3] = v3(0.5);
     let obstacles = (0..n_obs)
@@ -88,9 +89,13 @@ fn sampler(c: &mut Criterion) {
             let cs = case(nv, nh, n_obs);
             let p = problem(&cs);
             let id = format!("{nv}x{nh}/{n_obs}obs");
-            let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+            let mut g =
+                Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
             let s = g.solve(&p, true);
-            eprintln!("{id}: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}", s.outcome, s.counts.outside_cco, s.counts.feasible_pairs);
+            eprintln!(
+                "{id}: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}",
+                s.outcome, s.counts.outside_cco, s.counts.feasible_pairs
+            );
             group.bench_function(BenchmarkId::new("cpu_early_exit", &id), |b| {
                 b.iter(|| black_box(g.solve(black_box(&p), false).target))
             });

@@ -18,6 +18,10 @@ use wgpu::util::DeviceExt;
 use super::layout::{GpuParams, NONE, ObstacleRow, PredRow, RotorRow};
 use super::{CCO_WGSL, THRUST_WGSL};
 
+/// Grid steps whose heading-independent part the first thrust pass computes once per velocity
+/// (`EARLY_STEPS` in `shaders/thrust.wgsl`).
+const EARLY_STEPS: u32 = 4;
+
 /// Why the GPU path could not answer.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum GpuError {
@@ -249,6 +253,7 @@ pub struct GpuSampler {
     queue: wgpu::Queue,
     report: AdapterReport,
     cco: wgpu::ComputePipeline,
+    steps: wgpu::ComputePipeline,
     thrust: wgpu::ComputePipeline,
     params: wgpu::Buffer,
     velocity: Grown,
@@ -261,6 +266,7 @@ pub struct GpuSampler {
     first_interval: Grown,
     first_heading: Grown,
     feasible: Grown,
+    early_steps: Grown,
     staging: Grown,
 }
 
@@ -330,6 +336,7 @@ impl GpuSampler {
         });
         Ok(Self {
             cco: pipeline(&device, CCO_WGSL, "cco"),
+            steps: pipeline(&device, THRUST_WGSL, "velocity_steps"),
             thrust: pipeline(&device, THRUST_WGSL, "thrust"),
             params,
             velocity: Grown::new(&device, "velocity", storage),
@@ -342,6 +349,7 @@ impl GpuSampler {
             first_interval: Grown::new(&device, "first_interval", output),
             first_heading: Grown::new(&device, "first_heading", output),
             feasible: Grown::new(&device, "feasible", output),
+            early_steps: Grown::new(&device, "early_steps", wgpu::BufferUsages::STORAGE),
             staging: Grown::new(
                 &device,
                 "staging",
@@ -377,6 +385,8 @@ impl GpuSampler {
         self.first_interval.ensure(d, 4 * n_v as u64);
         self.first_heading.write(d, q, &vec![NONE; n_v.max(1)]);
         self.feasible.write(d, q, &[0u32; 4]);
+        let early = u64::from(input.params.n_steps.min(EARLY_STEPS));
+        self.early_steps.ensure(d, 32 * n_v as u64 * early);
         let out_bytes = 4 * (2 * n_v as u64 + 1);
         self.staging.ensure(d, out_bytes);
 
@@ -401,8 +411,30 @@ impl GpuSampler {
                 &self.first_interval.buffer,
             ]),
         });
-        let thrust_bg = input.check_thrust.then(|| {
-            d.create_bind_group(&wgpu::BindGroupDescriptor {
+        let thrust_bgs = input.check_thrust.then(|| {
+            let steps = d.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("velocity_steps"),
+                layout: &self.steps.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: self.params.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: self.velocity.buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: self.pred.buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 7,
+                        resource: self.early_steps.buffer.as_entire_binding(),
+                    },
+                ],
+            });
+            let pairs = d.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("thrust"),
                 layout: &self.thrust.get_bind_group_layout(0),
                 entries: &entries(&[
@@ -413,8 +445,10 @@ impl GpuSampler {
                     &self.rotors.buffer,
                     &self.first_heading.buffer,
                     &self.feasible.buffer,
+                    &self.early_steps.buffer,
                 ]),
-            })
+            });
+            (steps, pairs)
         });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("tick"),
@@ -430,11 +464,15 @@ impl GpuSampler {
                 let (x, y) = groups(n_v as u64);
                 pass.dispatch_workgroups(x, y, 1);
             }
-            if let Some(bg) = &thrust_bg
+            if let Some((steps_bg, pairs_bg)) = &thrust_bgs
                 && n_pairs > 0
             {
+                pass.set_pipeline(&self.steps);
+                pass.set_bind_group(0, steps_bg, &[]);
+                let (x, y) = groups(n_v as u64 * early);
+                pass.dispatch_workgroups(x, y, 1);
                 pass.set_pipeline(&self.thrust);
-                pass.set_bind_group(0, bg, &[]);
+                pass.set_bind_group(0, pairs_bg, &[]);
                 let (x, y) = groups(n_pairs);
                 pass.dispatch_workgroups(x, y, 1);
             }

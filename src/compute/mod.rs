@@ -19,5 +19,8 @@ pub const THRUST_WGSL: &str = concat!(
 );
 
 /// Every kernel: (name, entry point, source).
-pub const KERNELS: [(&str, &str, &str); 2] =
-    [("cco", "cco", CCO_WGSL), ("thrust", "thrust", THRUST_WGSL)];
+pub const KERNELS: [(&str, &str, &str); 3] = [
+    ("cco", "cco", CCO_WGSL),
+    ("velocity_steps", "velocity_steps", THRUST_WGSL),
+    ("thrust", "thrust", THRUST_WGSL),
+];

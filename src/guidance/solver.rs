@@ -512,25 +512,26 @@ impl Guidance {
         use rayon::prelude::*;
         let possible = self.mode.checks_thrust() && !self.thrust.impossible();
         // One velocity sample: (t_col, first feasible heading, feasible pairs).
-        let one = |steps: &mut VelocitySteps, v: &Vector3<f64>| -> (Option<f64>, Option<usize>, usize) {
-            let t = self.cco.time_to_collision(v);
-            if !self.mode.checks_thrust() {
-                return (t, order_h.first().copied(), order_h.len());
-            }
-            if !possible {
-                return (t, None, 0);
-            }
-            steps.reset(v);
-            let mut best: Option<usize> = None;
-            let mut count = 0;
-            for (rank, &j) in order_h.iter().enumerate() {
-                if pair_feasible(&self.thrust, &self.pred, steps, &self.heading_tables[j]) {
-                    count += 1;
-                    best.get_or_insert(rank);
+        let one =
+            |steps: &mut VelocitySteps, v: &Vector3<f64>| -> (Option<f64>, Option<usize>, usize) {
+                let t = self.cco.time_to_collision(v);
+                if !self.mode.checks_thrust() {
+                    return (t, order_h.first().copied(), order_h.len());
                 }
-            }
-            (t, best.map(|r| order_h[r]), count)
-        };
+                if !possible {
+                    return (t, None, 0);
+                }
+                steps.reset(v);
+                let mut best: Option<usize> = None;
+                let mut count = 0;
+                for (rank, &j) in order_h.iter().enumerate() {
+                    if pair_feasible(&self.thrust, &self.pred, steps, &self.heading_tables[j]) {
+                        count += 1;
+                        best.get_or_insert(rank);
+                    }
+                }
+                (t, best.map(|r| order_h[r]), count)
+            };
         let results: Vec<(Option<f64>, Option<usize>, usize)> =
             if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
                 self.samples
