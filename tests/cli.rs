@@ -215,7 +215,16 @@ fn solve_answers_the_spec_request() {
     }
     assert_eq!(r["target_velocity"].as_array().unwrap().len(), 3);
     assert_eq!(r["counts"]["heading_samples"], 20 + 9);
+    // `auto` answers on the GPU when an adapter exists, naming it; `cpu` on the CPU.
+    match r["backend"].as_str() {
+        Some("gpu") => assert!(r["adapter"].is_string()),
+        Some("cpu") => assert!(r["adapter"].is_null()),
+        other => panic!("backend {other:?}"),
+    }
+    let out = solve(&REQUEST.replace("\"backend\": \"auto\"", "\"backend\": \"cpu\""));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(r["backend"], "cpu");
+    assert!(r["adapter"].is_null());
     // With diagnostics: the per-sample arrays, one entry per velocity sample.
     let out = solve(&REQUEST.replace("\"diagnostics\": false", "\"diagnostics\": true"));
     assert!(out.status.success());
