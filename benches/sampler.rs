@@ -1,10 +1,9 @@
 //! Sampler speed across sizes: one tick end to end (prediction, tables, evaluation, selection;
-//! for the GPU also the upload, the dispatch and the readback), for
-//! - the CPU on one core with the early-exit Algorithm 1 (`cpu_early_exit`),
-//! - the CPU evaluating every pair on all cores (`cpu_exhaustive`, rayon),
-//! - the GPU evaluating every pair (`gpu`, the adapter `auto` picks; lavapipe on CI machines),
-//! at 801×50 (paper), 4 096×64, 16 384×64 and 65 536×64 (velocity × heading samples), with 5 and
-//! 16 obstacles. The problems are seeded: a reference cruising at 2 m/s with small acceleration,
+//! for the GPU also the upload, the dispatch and the readback), for the CPU on one core with the
+//! early-exit Algorithm 1 (`cpu_early_exit`), the CPU evaluating every pair on all cores
+//! (`cpu_exhaustive`, rayon), and the GPU evaluating every pair (`gpu`, the adapter `auto`
+//! picks; lavapipe on CI machines), at 801×50 (paper), 4 096×64, 16 384×64 and 65 536×64
+//! (velocity × heading samples), with 5 and 16 obstacles. The problems are seeded: a reference cruising at 2 m/s with small acceleration,
 //! obstacles within 12 m, acceleration bounds up to 2 m/s², robust mode.
 //!
 //! Work per pair-step of the thrust kernel (counted in `shaders/thrust.wgsl`): about 190 flops

@@ -22,4 +22,4 @@ pub mod solver;
 pub mod thrust;
 
 pub use params::{GuidanceParams, Mode};
-pub use solver::{Guidance, Outcome, Problem, Solution, Target};
+pub use solver::{Guidance, Outcome, OwnedProblem, Problem, Solution, Target};

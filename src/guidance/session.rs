@@ -18,7 +18,7 @@ use super::samples::{
     MAX_HEADING_SAMPLES, MAX_VELOCITY_SAMPLES, bridge_headings, bridge_velocities, headings,
     velocity_ball,
 };
-use super::solver::{Guidance, Problem, Solution, Target};
+use super::solver::{Guidance, OwnedProblem, Problem, Solution, Target};
 use crate::compute::backend::{Evaluator, Used};
 use crate::control::initial_reference;
 use crate::error::ParamError;
@@ -168,41 +168,6 @@ pub struct TickOutput {
     pub used: Used,
 }
 
-/// A tick's problem, owned (for replaying a run's ticks on another backend).
-#[derive(Clone, Debug, PartialEq)]
-pub struct RecordedProblem {
-    /// Filter state at the tick.
-    pub reference: ReferenceState,
-    /// ř [m].
-    pub goal_r: Vector3<f64>,
-    /// ψ̌ [rad].
-    pub desired_heading: f64,
-    /// Obstacles with their acceleration bounds.
-    pub obstacles: Vec<Obstacle>,
-    /// Velocity samples (without v_pref).
-    pub velocity_samples: Vec<Vector3<f64>>,
-    /// Heading samples.
-    pub heading_samples: Vec<f64>,
-    /// The held target.
-    pub previous_target: Option<Target>,
-}
-
-impl RecordedProblem {
-    /// The problem, borrowed.
-    #[must_use]
-    pub fn problem(&self) -> Problem<'_> {
-        Problem {
-            reference: &self.reference,
-            goal_r: self.goal_r,
-            desired_heading: self.desired_heading,
-            obstacles: &self.obstacles,
-            velocity_samples: &self.velocity_samples,
-            heading_samples: &self.heading_samples,
-            previous_target: self.previous_target,
-        }
-    }
-}
-
 /// One vehicle's guidance session.
 #[derive(Debug)]
 pub struct Session {
@@ -226,7 +191,7 @@ pub struct Session {
     scratch3: Vec<Vector3<f64>>,
     obstacles: Vec<Obstacle>,
     evaluator: Evaluator,
-    recorded: Option<Vec<RecordedProblem>>,
+    recorded: Option<Vec<OwnedProblem>>,
 }
 
 impl Session {
@@ -301,7 +266,7 @@ impl Session {
     }
 
     /// The recorded problems (emptied).
-    pub fn take_recorded(&mut self) -> Vec<RecordedProblem> {
+    pub fn take_recorded(&mut self) -> Vec<OwnedProblem> {
         self.recorded
             .as_mut()
             .map(std::mem::take)
@@ -425,7 +390,7 @@ impl Session {
             previous_target: Some(self.target),
         };
         if let Some(rec) = &mut self.recorded {
-            rec.push(RecordedProblem {
+            rec.push(OwnedProblem {
                 reference: self.reference.clone(),
                 goal_r: self.goal_r,
                 desired_heading: self.desired_heading,

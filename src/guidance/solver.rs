@@ -86,6 +86,42 @@ pub struct Problem<'a> {
     pub previous_target: Option<Target>,
 }
 
+/// A tick's problem, owned (a validated request, or a recorded tick to replay on another
+/// backend).
+#[derive(Clone, Debug, PartialEq)]
+pub struct OwnedProblem {
+    /// Filter state at the tick.
+    pub reference: ReferenceState,
+    /// ř [m].
+    pub goal_r: Vector3<f64>,
+    /// ψ̌ [rad].
+    pub desired_heading: f64,
+    /// Obstacles with their acceleration bounds.
+    pub obstacles: Vec<Obstacle>,
+    /// Velocity samples (without v_pref).
+    pub velocity_samples: Vec<Vector3<f64>>,
+    /// Heading samples.
+    pub heading_samples: Vec<f64>,
+    /// The held target.
+    pub previous_target: Option<Target>,
+}
+
+impl OwnedProblem {
+    /// The problem, borrowed.
+    #[must_use]
+    pub fn problem(&self) -> Problem<'_> {
+        Problem {
+            reference: &self.reference,
+            goal_r: self.goal_r,
+            desired_heading: self.desired_heading,
+            obstacles: &self.obstacles,
+            velocity_samples: &self.velocity_samples,
+            heading_samples: &self.heading_samples,
+            previous_target: self.previous_target,
+        }
+    }
+}
+
 /// Per-sample results of an exhaustive evaluation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Evaluation {

@@ -15,7 +15,7 @@ use crate::guidance::preferred::preferred_velocity;
 use crate::guidance::samples::{bridge_headings, bridge_velocities};
 use crate::guidance::session::{DEFAULT_BRIDGE, SampleSet, SampleSpec};
 use crate::guidance::solver::{Counts, Solution, Target};
-use crate::guidance::{Guidance, GuidanceParams, Mode, Problem};
+use crate::guidance::{Guidance, GuidanceParams, Mode, OwnedProblem};
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::{Vehicle, VehicleParams};
 
@@ -345,22 +345,10 @@ pub struct Prepared {
     pub params: GuidanceParams,
     /// Vehicle.
     pub vehicle: Vehicle,
-    /// Filter state.
-    pub reference: ReferenceState,
-    /// ř [m].
-    pub goal_r: Vector3<f64>,
-    /// ψ̌ [rad].
-    pub desired_heading: f64,
-    /// Obstacles.
-    pub obstacles: Vec<Obstacle>,
-    /// Velocity samples (without v_pref).
-    pub velocity_samples: Vec<Vector3<f64>>,
-    /// Heading samples.
-    pub heading_samples: Vec<f64>,
+    /// The tick's problem (samples with the bridge, without v_pref).
+    pub problem: OwnedProblem,
     /// Grid step [s].
     pub time_step: f64,
-    /// Hold target.
-    pub previous_target: Option<Target>,
     /// Evaluator.
     pub backend: BackendKind,
     /// Whether to evaluate every pair and return diagnostics.
@@ -595,14 +583,16 @@ impl SolveRequest {
             mode: self.mode,
             params,
             vehicle,
-            reference,
-            goal_r,
-            desired_heading,
-            obstacles,
-            velocity_samples,
-            heading_samples,
+            problem: OwnedProblem {
+                reference,
+                goal_r,
+                desired_heading,
+                obstacles,
+                velocity_samples,
+                heading_samples,
+                previous_target,
+            },
             time_step,
-            previous_target,
             backend: self.backend,
             diagnostics: self.diagnostics,
         })
@@ -624,17 +614,9 @@ impl Prepared {
             self.time_step,
         )
         .map_err(RequestError::from)?;
-        let problem = Problem {
-            reference: &self.reference,
-            goal_r: self.goal_r,
-            desired_heading: self.desired_heading,
-            obstacles: &self.obstacles,
-            velocity_samples: &self.velocity_samples,
-            heading_samples: &self.heading_samples,
-            previous_target: self.previous_target,
-        };
+        let problem = self.problem.problem();
         let (sol, used) = evaluator.solve(&mut guidance, &problem, self.diagnostics);
-        let mut resp = response(&sol, &self.heading_samples, &used);
+        let mut resp = response(&sol, &self.problem.heading_samples, &used);
         if !self.diagnostics {
             resp.diagnostics = None;
         }

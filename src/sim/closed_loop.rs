@@ -24,9 +24,10 @@ use crate::compute::backend::{BackendKind, Evaluator};
 use crate::control::command::Tilt;
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
+use crate::guidance::OwnedProblem;
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
-use crate::guidance::session::{ObservedObstacle, RecordedProblem, SampleSpec, Session};
+use crate::guidance::session::{ObservedObstacle, SampleSpec, Session};
 use crate::guidance::{GuidanceParams, Mode, Outcome};
 use crate::math::filter::ReferenceFilters;
 use crate::math::so3::{Euler123, rotation_angle};
@@ -154,7 +155,7 @@ pub struct RunOutput {
     /// Sum of the vehicle's and each obstacle's radius [m] (for plots).
     pub collision_distance: Vec<f64>,
     /// Every tick's problem when `record_ticks` was set.
-    pub ticks: Vec<RecordedProblem>,
+    pub ticks: Vec<OwnedProblem>,
 }
 
 /// The guidance stage of the loop.
