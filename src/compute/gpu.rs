@@ -5,8 +5,8 @@
 //!
 //! Adapter choice: the `CCOGUIDE_ADAPTER` environment variable (a case-insensitive substring of
 //! the adapter name) if set, else a hardware adapter (discrete, integrated or virtual GPU), else
-//! a CPU adapter (Mesa's lavapipe). `WGPU_BACKEND` restricts the backends searched, as wgpu
-//! reads it.
+//! a CPU adapter (Mesa's lavapipe). The backends searched are Vulkan, Metal and DX12, or those
+//! `WGPU_BACKEND` names (e.g. `gl`).
 
 use std::sync::mpsc;
 
@@ -68,7 +68,9 @@ impl AdapterReport {
 fn instance() -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     if std::env::var_os("WGPU_BACKEND").is_none() {
-        desc.backends = wgpu::Backends::all();
+        // Vulkan, Metal, DX12 (and WebGPU); GL only when WGPU_BACKEND asks for it (its probing
+        // prints EGL noise on machines without a display).
+        desc.backends = wgpu::Backends::PRIMARY;
     }
     wgpu::Instance::new(desc)
 }

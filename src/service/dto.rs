@@ -533,6 +533,9 @@ impl SolveRequest {
             time_step,
             bridge: s.bridge,
         };
+        // The grid must fit the horizon (checked here, before any backend is opened).
+        crate::guidance::prediction::GridTables::new(&params, time_step)
+            .map_err(RequestError::from)?;
         if s.bridge > 64 {
             return Err(RequestError::new(
                 "samples.bridge",
