@@ -52,6 +52,28 @@ pub struct GridTables {
 impl GridTables {
     /// Tables for `params` with grid step `step` [s] (K = round(τ/Δ) ≤ [`MAX_GRID_STEPS`]).
     pub fn new(params: &GuidanceParams, step: f64) -> Result<Self, ParamError> {
+        let k_max = Self::steps_for(params, step)?;
+        let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
+        let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
+        let delta: Vec<f64> = (0..=k_max).map(|k| k as f64 * step).collect();
+        let position_tr: Vec<Transition> = delta.iter().map(|&d| position.transition(d)).collect();
+        let heading_tr = delta.iter().map(|&d| heading.transition(d)).collect();
+        let accel_sup_coeff = accel_sup_coefficients(&position, params.horizon);
+        Ok(Self {
+            step,
+            delta,
+            position,
+            heading,
+            position_tr,
+            heading_tr,
+            accel_sup_coeff,
+        })
+    }
+
+    /// Validates `params` and the grid step `step` [s] (a divisor of the horizon giving at
+    /// most [`MAX_GRID_STEPS`] steps) and returns the number of steps K, without building the
+    /// tables.
+    pub fn steps_for(params: &GuidanceParams, step: f64) -> Result<usize, ParamError> {
         params.validate()?;
         ParamError::check_positive_at_most("samples.time_step", step, params.horizon)?;
         let k_max = (params.horizon / step).round() as usize;
@@ -77,21 +99,7 @@ impl GridTables {
                 ),
             });
         }
-        let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
-        let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
-        let delta: Vec<f64> = (0..=k_max).map(|k| k as f64 * step).collect();
-        let position_tr: Vec<Transition> = delta.iter().map(|&d| position.transition(d)).collect();
-        let heading_tr = delta.iter().map(|&d| heading.transition(d)).collect();
-        let accel_sup_coeff = accel_sup_coefficients(&position, params.horizon);
-        Ok(Self {
-            step,
-            delta,
-            position,
-            heading,
-            position_tr,
-            heading_tr,
-            accel_sup_coeff,
-        })
+        Ok(k_max)
     }
 
     /// Number of grid steps K (the grid has K + 1 points).
@@ -116,13 +124,24 @@ fn accel_sup_coefficients(position: &ChainFilter, horizon: f64) -> Vec<f64> {
     let steps = (horizon / fine).ceil() as usize;
     let mut sup2 = vec![0.0_f64; n];
     let mut sup3 = vec![0.0_f64; n];
-    for i in 0..=steps {
-        let tr = position.transition(i as f64 * fine);
+    // Φ(i δ) = Φ(δ)^i: one n×n product per step instead of a closed form per step.
+    let step = position.transition(fine).phi;
+    let mut phi: Vec<f64> = (0..n * n)
+        .map(|i| f64::from(u8::from(i % (n + 1) == 0)))
+        .collect();
+    let mut next = vec![0.0; n * n];
+    for _ in 0..=steps {
         for j in 0..n {
-            sup2[j] = sup2[j].max(tr.phi[2 * n + j].abs());
+            sup2[j] = sup2[j].max(phi[2 * n + j].abs());
             // Row 3 exists for h ≥ 1 (n = h + 2 ≥ 4).
-            sup3[j] = sup3[j].max(tr.phi[3 * n + j].abs());
+            sup3[j] = sup3[j].max(phi[3 * n + j].abs());
         }
+        for r in 0..n {
+            for c in 0..n {
+                next[r * n + c] = (0..n).map(|k| step[r * n + k] * phi[k * n + c]).sum();
+            }
+        }
+        std::mem::swap(&mut phi, &mut next);
     }
     sup2.iter()
         .zip(&sup3)
@@ -221,5 +240,29 @@ impl Prediction {
             .zip(&y.position)
             .map(|(c, r)| c * r.norm())
             .sum();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn free_acceleration_coefficients_bound_the_closed_form() {
+        // The products Φ(δ)^i track the closed form, so the coefficients bound |Φ_{2j}(δ)| at
+        // off-grid δ too (checked at 3 001 points not on the 1 ms grid, for h = 2, 3 and two
+        // time constants).
+        for (h, tau) in [(2, 0.15), (3, 0.15), (2, 0.6)] {
+            let chain = ChainFilter::new(ChainKind::Position, h, tau).unwrap();
+            let coeff = accel_sup_coefficients(&chain, 5.0);
+            let n = chain.len();
+            for i in 0..=3000 {
+                let d = 5.0 * (i as f64 + 0.37) / 3001.0;
+                let phi = chain.transition(d).phi;
+                for j in 0..n {
+                    assert!(phi[2 * n + j].abs() <= coeff[j], "h={h} τ={tau} δ={d} j={j}");
+                }
+            }
+        }
     }
 }

@@ -534,7 +534,7 @@ impl SolveRequest {
             bridge: s.bridge,
         };
         // The grid must fit the horizon (checked here, before any backend is opened).
-        crate::guidance::prediction::GridTables::new(&params, time_step)
+        crate::guidance::prediction::GridTables::steps_for(&params, time_step)
             .map_err(RequestError::from)?;
         if s.bridge > 64 {
             return Err(RequestError::new(
