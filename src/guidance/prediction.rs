@@ -32,6 +32,31 @@ pub struct Affine<T> {
     pub gain: f64,
 }
 
+/// The derivative after a chain's last state row at one grid point, `y^(n)(δ) = c·y(t₀) + g u`
+/// (the last-row equation applied to `Φ(δ) y + γ(δ) u`), precomputed so that a tick reads it like
+/// any other row.
+#[derive(Clone, Debug)]
+struct TopRow {
+    coeff: Vec<f64>,
+    gain: f64,
+}
+
+impl TopRow {
+    fn of(chain: &ChainFilter, tr: &Transition) -> Self {
+        let n = tr.n;
+        let coeff = (0..n)
+            .map(|c| {
+                let column: Vec<f64> = (0..n).map(|r| tr.phi[r * n + c]).collect();
+                chain.top_derivative(&column, 0.0)
+            })
+            .collect();
+        Self {
+            coeff,
+            gain: chain.top_derivative(&tr.gamma, 1.0),
+        }
+    }
+}
+
 /// Filter transitions over the grid: depend on the parameters only, so they are built once
 /// (per session or parameter set) and reused every tick.
 #[derive(Clone, Debug)]
@@ -41,9 +66,11 @@ pub struct GridTables {
     /// δ_k = k Δ, k = 0 … K [s].
     pub delta: Vec<f64>,
     position: ChainFilter,
-    heading: ChainFilter,
     position_tr: Vec<Transition>,
     heading_tr: Vec<Transition>,
+    /// The input-driven derivative after each chain's state on the grid (snap for h = 2, ψ̈).
+    position_top: Vec<TopRow>,
+    heading_top: Vec<TopRow>,
     /// For each position state j: sup over [0, τ] of |Φ_{2j}(δ)| (free acceleration from state
     /// j), used to bound the free acceleration in the CCO soundness bound.
     accel_sup_coeff: Vec<f64>,
@@ -57,15 +84,24 @@ impl GridTables {
         let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
         let delta: Vec<f64> = (0..=k_max).map(|k| k as f64 * step).collect();
         let position_tr: Vec<Transition> = delta.iter().map(|&d| position.transition(d)).collect();
-        let heading_tr = delta.iter().map(|&d| heading.transition(d)).collect();
+        let heading_tr: Vec<Transition> = delta.iter().map(|&d| heading.transition(d)).collect();
         let accel_sup_coeff = accel_sup_coefficients(&position, params.horizon);
+        let position_top = position_tr
+            .iter()
+            .map(|tr| TopRow::of(&position, tr))
+            .collect();
+        let heading_top = heading_tr
+            .iter()
+            .map(|tr| TopRow::of(&heading, tr))
+            .collect();
         Ok(Self {
             step,
             delta,
             position,
-            heading,
             position_tr,
             heading_tr,
+            position_top,
+            heading_top,
             accel_sup_coeff,
         })
     }
@@ -172,35 +208,36 @@ pub struct Prediction {
     pub free_accel_sup: f64,
 }
 
-/// Row `j` of a chain's state after a transition, with the derivative after the last row
-/// taken from the chain's last-row equation.
-fn row<T>(chain: &ChainFilter, tr: &Transition, y0: &[T], j: usize) -> Affine<T>
+/// `coeff · y0`.
+fn dot<T>(coeff: &[f64], y0: &[T]) -> T
+where
+    T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
+{
+    let mut acc = y0[0] * coeff[0];
+    for (y, c) in y0.iter().zip(coeff).skip(1) {
+        acc = acc + *y * *c;
+    }
+    acc
+}
+
+/// Row `j` of a chain's state after a transition (j < n), or the derivative after the last
+/// row (j = n, from the precomputed [`TopRow`]).
+fn row<T>(tr: &Transition, top: &TopRow, y0: &[T], j: usize) -> Affine<T>
 where
     T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
 {
     let n = tr.n;
-    let state_row = |i: usize| -> Affine<T> {
-        let r = &tr.phi[i * n..(i + 1) * n];
-        let mut free = y0[0] * r[0];
-        for (y, p) in y0.iter().zip(r).skip(1) {
-            free = free + *y * *p;
-        }
-        Affine {
-            free,
-            gain: tr.gamma[i],
-        }
-    };
     if j < n {
-        return state_row(j);
+        return Affine {
+            free: dot(&tr.phi[j * n..(j + 1) * n], y0),
+            gain: tr.gamma[j],
+        };
     }
     debug_assert_eq!(j, n, "only one derivative past the state");
-    // y^(n) = lag_row · y + b u: both the free part and the gain follow from the rows.
-    let rows: Vec<Affine<T>> = (0..n).map(state_row).collect();
-    let free_rows: Vec<T> = rows.iter().map(|a| a.free).collect();
-    let gain_rows: Vec<f64> = rows.iter().map(|a| a.gain).collect();
-    let free = chain.top_derivative(&free_rows, free_rows[0] * 0.0);
-    let gain = chain.top_derivative(&gain_rows, 1.0);
-    Affine { free, gain }
+    Affine {
+        free: dot(&top.coeff, y0),
+        gain: top.gain,
+    }
 }
 
 impl Prediction {
@@ -213,7 +250,8 @@ impl Prediction {
                 tables
                     .position_tr
                     .iter()
-                    .map(|tr| row(&tables.position, tr, &y.position, j)),
+                    .zip(&tables.position_top)
+                    .map(|(tr, top)| row(tr, top, &y.position, j)),
             );
         };
         fill3(&mut self.position, 0);
@@ -227,7 +265,8 @@ impl Prediction {
                 tables
                     .heading_tr
                     .iter()
-                    .map(|tr| row(&tables.heading, tr, &y.heading, j)),
+                    .zip(&tables.heading_top)
+                    .map(|(tr, top)| row(tr, top, &y.heading, j)),
             );
         };
         fill1(&mut self.heading, 0);
@@ -260,7 +299,10 @@ mod tests {
                 let d = 5.0 * (i as f64 + 0.37) / 3001.0;
                 let phi = chain.transition(d).phi;
                 for j in 0..n {
-                    assert!(phi[2 * n + j].abs() <= coeff[j], "h={h} τ={tau} δ={d} j={j}");
+                    assert!(
+                        phi[2 * n + j].abs() <= coeff[j],
+                        "h={h} τ={tau} δ={d} j={j}"
+                    );
                 }
             }
         }

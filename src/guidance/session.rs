@@ -119,15 +119,21 @@ impl SampleSpec {
             1.0,
             MAX_HEADING_SAMPLES as f64,
         )?;
-        let velocity = match &self.velocity {
-            SampleSet::Count(n) => velocity_ball(*n, radius, tick_seed(self.seed, tick)),
-            SampleSet::List(v) => v.clone(),
-        };
+        let velocity = self.velocity_samples(radius, tick);
         let heading = match &self.heading {
             SampleSet::Count(n) => headings(*n),
             SampleSet::List(h) => h.clone(),
         };
         Ok((velocity, heading))
+    }
+
+    /// The velocity samples of tick `tick` (drawn from [`tick_seed`], or the list as given).
+    #[must_use]
+    pub fn velocity_samples(&self, radius: f64, tick: u64) -> Vec<Vector3<f64>> {
+        match &self.velocity {
+            SampleSet::Count(n) => velocity_ball(*n, radius, tick_seed(self.seed, tick)),
+            SampleSet::List(v) => v.clone(),
+        }
     }
 }
 
@@ -333,22 +339,22 @@ impl Session {
         }
         self.t = t;
         if self.ticks > 0 && matches!(self.samples.velocity, SampleSet::Count(_)) {
-            self.velocity_samples = self.samples.build(self.speed_limit, self.ticks)?.0;
+            self.velocity_samples = self.samples.velocity_samples(self.speed_limit, self.ticks);
         }
         self.ticks += 1;
-        let (mut velocities, mut headings) =
-            (self.velocity_samples.clone(), self.heading_samples.clone());
+        // The bridge is appended for this tick only (truncated again after the solve).
+        let (n_v, n_h) = (self.velocity_samples.len(), self.heading_samples.len());
         if self.samples.bridge > 0 {
             let v_pref = self
                 .guidance
                 .preferred_velocity(&self.reference, &self.goal_r);
-            velocities.extend(bridge_velocities(
+            self.velocity_samples.extend(bridge_velocities(
                 &self.target.velocity_r,
                 &v_pref,
                 self.samples.bridge,
                 self.speed_limit,
             ));
-            headings.extend(bridge_headings(
+            self.heading_samples.extend(bridge_headings(
                 self.target.heading,
                 self.desired_heading,
                 self.samples.bridge,
@@ -385,8 +391,8 @@ impl Session {
             goal_r: self.goal_r,
             desired_heading: self.desired_heading,
             obstacles: &self.obstacles,
-            velocity_samples: &velocities,
-            heading_samples: &headings,
+            velocity_samples: &self.velocity_samples,
+            heading_samples: &self.heading_samples,
             previous_target: Some(self.target),
         };
         if let Some(rec) = &mut self.recorded {
@@ -395,12 +401,14 @@ impl Session {
                 goal_r: self.goal_r,
                 desired_heading: self.desired_heading,
                 obstacles: self.obstacles.clone(),
-                velocity_samples: velocities.clone(),
-                heading_samples: headings.clone(),
+                velocity_samples: self.velocity_samples.clone(),
+                heading_samples: self.heading_samples.clone(),
                 previous_target: Some(self.target),
             });
         }
         let (solution, used) = self.evaluator.solve(&mut self.guidance, &problem, false);
+        self.velocity_samples.truncate(n_v);
+        self.heading_samples.truncate(n_h);
         self.target = solution.target;
         Ok(TickOutput {
             solution,
