@@ -205,6 +205,9 @@ pub enum CommandError {
 /// Largest pitch command accepted [rad] (85°): (39) has 1/cos θ terms.
 pub const MAX_PITCH: f64 = 85.0 * std::f64::consts::PI / 180.0;
 
+/// sin([`MAX_PITCH`]) (for tests on the thrust axis without an asin).
+pub const SIN_MAX_PITCH: f64 = 0.996_194_698_091_745_5;
+
 /// Eqs (25)–(27) and (75): the attitude command and its body rates from the force and heading
 /// commands. Fails where the command generator is singular (see [`CommandError`]).
 pub fn attitude_command(
@@ -236,4 +239,12 @@ pub fn attitude_command(
         omega_b,
         omega_dot_b,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn sin_max_pitch_is_the_sine_of_max_pitch() {
+        assert!((super::MAX_PITCH.sin() - super::SIN_MAX_PITCH).abs() < 1e-15);
+    }
 }

@@ -27,7 +27,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::params::GuidanceParams;
 use super::prediction::Prediction;
 use crate::compute::layout::RotorRow;
-use crate::control::command::{MAX_PITCH, RateParts, Tilt};
+use crate::control::command::{RateParts, SIN_MAX_PITCH, Tilt};
 use crate::model::vehicle::Vehicle;
 
 /// Tightened rotor bounds and the matrices of the test.
@@ -201,7 +201,7 @@ pub fn velocity_step(
     // The controller's own validity test (`control::command::attitude_command`): an upright
     // specific force, and a pitch command below 85°.
     let a_norm = a.norm();
-    if a_norm <= 1e-6 || a.z <= 0.0 || a.x.abs() >= a_norm * MAX_PITCH.sin() {
+    if a_norm <= 1e-6 || a.z <= 0.0 || a.x.abs() >= a_norm * SIN_MAX_PITCH {
         return None;
     }
     let tilt = Tilt::from_force(&a, &j, &s);
