@@ -10,7 +10,7 @@ use ccoguide::guidance::thrust::{ThrustTables, heading_step, velocity_step};
 use ccoguide::math::filter::{ChainFilter, ChainKind, ReferenceState};
 use ccoguide::math::so3::Euler123;
 use ccoguide::model::vehicle::Vehicle;
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{DVector, Matrix3, Vector3};
 
 fn random_state(seed: u64, h: usize) -> ReferenceState {
     let mut rng = common::rng(seed);
@@ -30,22 +30,18 @@ fn random_state(seed: u64, h: usize) -> ReferenceState {
     s
 }
 
-/// RK4 of ẏ = A y + b u (scalar chain) from y0 to t with step 1e-4 s; returns y(t) and ẏ(t).
+/// RK4 of ẏ = A y + b u (scalar chain) from y0 to t with steps of 1e-4 s; y(t) and ẏ(t).
 fn integrate(chain: &ChainFilter, y0: &[f64], u: f64, t: f64) -> (DVector<f64>, DVector<f64>) {
-    let a: DMatrix<f64> = chain.state_matrix();
-    let b = chain.input_vector();
-    let f = |y: &DVector<f64>| &a * y + &b * u;
-    let mut y = DVector::from_column_slice(y0);
-    let steps = (t / 1e-4).round() as usize;
-    let h = if steps > 0 { t / steps as f64 } else { 0.0 };
-    for _ in 0..steps {
-        let k1 = f(&y);
-        let k2 = f(&(&y + &k1 * (h / 2.0)));
-        let k3 = f(&(&y + &k2 * (h / 2.0)));
-        let k4 = f(&(&y + &k3 * h));
-        y += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-    }
-    let yd = f(&y);
+    let (a, b) = (chain.state_matrix(), chain.input_vector());
+    let y = common::rk4_linear(
+        &a,
+        &b,
+        &DVector::from_column_slice(y0),
+        u,
+        t,
+        (t / 1e-4).round() as usize,
+    );
+    let yd = &a * &y + &b * u;
     (y, yd)
 }
 

@@ -1,6 +1,8 @@
 //! Reference filters (45)–(48): exact propagation against Appendix A's augmented matrix
 //! exponential and a fine RK4 integration; step response without overshoot; G1 = g0·I3.
 
+mod common;
+
 use approx::assert_relative_eq;
 use ccoguide::math::filter::{ChainFilter, ChainKind, ReferenceFilters, ReferenceState};
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -59,28 +61,6 @@ fn closed_form_equals_the_augmented_matrix_exponential() {
     }
 }
 
-/// Classical RK4 of ẏ = A y + b u with `steps` steps over `t`.
-fn rk4(
-    a: &DMatrix<f64>,
-    b: &DVector<f64>,
-    y0: &DVector<f64>,
-    u: f64,
-    t: f64,
-    steps: usize,
-) -> DVector<f64> {
-    let h = t / steps as f64;
-    let f = |y: &DVector<f64>| a * y + b * u;
-    let mut y = y0.clone();
-    for _ in 0..steps {
-        let k1 = f(&y);
-        let k2 = f(&(&y + &k1 * (h / 2.0)));
-        let k3 = f(&(&y + &k2 * (h / 2.0)));
-        let k4 = f(&(&y + &k3 * h));
-        y += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-    }
-    y
-}
-
 #[test]
 fn exact_propagation_equals_a_fine_rk4_integration() {
     // From a nonzero state with a constant input, Φ y0 + γ u equals RK4 with 20 000 steps over
@@ -95,7 +75,7 @@ fn exact_propagation_equals_a_fine_rk4_integration() {
         let mut exact = y0.iter().copied().collect::<Vec<_>>();
         let mut scratch = vec![0.0; n];
         tr.apply(&mut exact, u, &mut scratch);
-        let fine = rk4(
+        let fine = common::rk4_linear(
             &chain.state_matrix(),
             &chain.input_vector(),
             &y0,

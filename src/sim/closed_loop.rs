@@ -289,7 +289,8 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
                     v_star = preferred_velocity(
                         &reference.position[0],
                         &sc.goal_r,
-                        gp.v_max - gp.epsilon_v,
+                        // v_pref in V ⊖ B(0, ε^v), as the tightening modes use.
+                        gp.speed_limit(Mode::Robust),
                         gp.k_pref,
                     );
                     psi_star = unwrap_near(sc.desired_heading(t), reference.heading[0]);

@@ -5,7 +5,7 @@ use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
 use ccoguide::guidance::{GuidanceParams, Mode, Problem};
 use ccoguide::math::filter::ReferenceState;
-use nalgebra::Vector3;
+use nalgebra::{DMatrix, DVector, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -100,4 +100,29 @@ pub fn problem(p: &RandomProblem) -> Problem<'_> {
         heading_samples: &p.headings,
         previous_target: None,
     }
+}
+
+/// Classical RK4 of ẏ = A y + b u with `steps` equal steps over `t` (y0 for no steps).
+pub fn rk4_linear(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    y0: &DVector<f64>,
+    u: f64,
+    t: f64,
+    steps: usize,
+) -> DVector<f64> {
+    let mut y = y0.clone();
+    if steps == 0 {
+        return y;
+    }
+    let h = t / steps as f64;
+    let f = |y: &DVector<f64>| a * y + b * u;
+    for _ in 0..steps {
+        let k1 = f(&y);
+        let k2 = f(&(&y + &k1 * (h / 2.0)));
+        let k3 = f(&(&y + &k2 * (h / 2.0)));
+        let k4 = f(&(&y + &k3 * h));
+        y += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+    }
+    y
 }
