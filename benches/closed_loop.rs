@@ -10,6 +10,8 @@
 //! - 2026-12-13, 2-core x86_64 sandbox (this project's CI kind), rustc 1.95, first version:
 //!   track_20s 10.0 ms (2 000× real time), controller 233 ns, plant_rk4 124 ns,
 //!   filters_exact 28 ns.
+//! - 2026-12-13, same machine, with δω̄ and collision bookkeeping in every step: track_20s
+//!   13.5 ms (1 480× real time), controller 259 ns, plant_rk4 120 ns, filters_exact 28 ns.
 
 use std::hint::black_box;
 

@@ -6,11 +6,12 @@
 //! (velocity × heading samples), with 5 and 16 obstacles. The problems are seeded: a reference cruising at 2 m/s with small acceleration,
 //! obstacles within 12 m, acceleration bounds up to 2 m/s², robust mode.
 //!
-//! Work per pair-step of the thrust kernel (counted in `shaders/thrust.wgsl`): about 190 flops
-//! (tilt and its two derivatives ≈ 95 with 2 divisions, 1 asin, 1 sin/cos pair; body rates 20;
-//! J ω, J ω̇ and the cross product 33; 4 rotors × 8 = 32 with the compares); CCO ≈ 20 flops per
-//! obstacle-interval (two 3-vector affine updates, a dot product, the far test, sometimes two
-//! square roots).
+//! Work counted in `shaders/thrust.wgsl` and `shaders/cco.wgsl`: per pair-step the
+//! heading-dependent part is 88 flops and 8 compares (body rates 18, J ω and J ω̇ 30,
+//! (J ω) × ω and the difference 12, 4 rotors 28); a step past the first 4 adds the
+//! heading-independent part, 110 flops (10 divisions, a square root) and 3 transcendentals
+//! (asin, sin, cos); CCO: 18 flops per obstacle-interval, plus 2 square roots and 5 flops near
+//! the boundary.
 //!
 //! Results: see the README's "Performance" (`cargo bench --bench sampler`).
 

@@ -63,8 +63,8 @@ fn assert_tracks(s: &Summary, what: &str) {
 #[test]
 fn track_acceptance_run() {
     // Given the `track` scenario with the paper's disturbances (SPEC §5), when flown for 20 s,
-    // then every tracking bound holds. Measured (1 kHz): attitude 1.05e-4 rad, |s| 1.5e-3,
-    // position 2.7e-4 m, velocity 1.2e-3 m/s, final distance 2.5e-4 m.
+    // then every tracking bound holds. Measured (1 kHz): attitude 1.22e-4 rad, |s| 1.5e-3,
+    // position 2.7e-4 m, velocity 1.2e-3 m/s, final distance 2.6e-4 m.
     let out = run(&track()).unwrap();
     let s = &out.summary;
     eprintln!("{}", serde_json::to_string_pretty(s).unwrap());
