@@ -62,8 +62,8 @@ fn fly(
 #[test]
 fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
     // Given 300 random start states (hover or cruise up to 3 m/s, any heading, level) and a
-    // random pair near each (velocity within 0.3 m/s of the start; the heading kept, or
-    // turned by up to ±0.03 rad: quad-x's tightened rotor band allows only small steps),
+    // random pair near each (velocity within 0.3 m/s of the start, heading within ±0.15 rad:
+    // quad-x's tightened rotor band allows only small steps, so both kinds occur),
     // when the pair is checked by the robust thrust test (shipped ΔW̄) and then flown for the
     // horizon τ = 5 s under a random disturbance inside |f_d| ≤ 0.25 N, |f_d''| ≤ 1 N/s²,
     // |τ_d| ≤ 0.005 N·m, then no declared-feasible pair leaves F.
