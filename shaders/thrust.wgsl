@@ -2,32 +2,58 @@
 // with U minus Delta U as per-rotor tightened bounds). CPU twin: guidance::thrust::pair_feasible
 // with VelocitySteps (Tilt::from_force, RateParts::body_rates_cs, step_feasible).
 // Headings arrive in cost order, so the smallest feasible rank is the first feasible heading.
+//
+// Three passes: `thrust_first` tests grid step 0 (where the snap and psi'' jump and most pairs
+// fail) for every pair, one invocation per THRUST_SAMPLES velocity samples, computing each
+// sample's heading-independent part once for all its headings and loading each heading row once
+// for all its samples; for every (sample, chunk of 32 headings) with pairs left it appends the
+// chunk's bit mask to a survivor list. `survivor_args` sizes the indirect dispatch of
+// `thrust_rest`, which scans a survivor's remaining steps, once per step for all the pairs of
+// its mask. Results and atomics stay out of the inner loops: on a CPU driver such as lavapipe
+// every memory access in a branch costs a loop over the SIMD lanes, taken or not.
 // Prepended with types.wgsl.
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> velocity: array<vec4<f32>>;       // (v, |v|)
-@group(0) @binding(2) var<storage, read> pred: array<PredRow>;             // per k
-@group(0) @binding(3) var<storage, read> heading: array<vec4<f32>>;        // rank * n_steps + k: (cos, sin, rate, accel)
-@group(0) @binding(4) var<storage, read> rotors: array<RotorRow>;
-@group(0) @binding(5) var<storage, read_write> first_heading: array<atomic<u32>>; // per sample: min feasible rank
-@group(0) @binding(6) var<storage, read_write> feasible_pairs: array<atomic<u32>>; // [0]
-@group(0) @binding(7) var<storage, read_write> early_steps: array<vec4<f32>>;     // 2 per (sample, early step)
+@group(0) @binding(1) var<storage, read> problems: array<ProblemRow>;
+@group(0) @binding(2) var<storage, read> sample_problem: array<u32>;       // per sample
+@group(0) @binding(3) var<storage, read> velocity: array<vec4<f32>>;       // (v, |v|)
+@group(0) @binding(4) var<storage, read> pred: array<PredRow>;             // per grid point
+@group(0) @binding(5) var<storage, read> heading: array<vec4<f32>>;        // rank * n_steps + k: (cos, sin, rate, accel)
+@group(0) @binding(6) var<storage, read> rotors: array<RotorRow>;
+@group(0) @binding(7) var<storage, read_write> first_heading: array<atomic<u32>>; // per sample: min feasible rank
+@group(0) @binding(8) var<storage, read_write> feasible_pairs: array<atomic<u32>>; // per problem
+@group(0) @binding(9) var<storage, read_write> survivors: array<vec4<u32>>;       // (sample, first rank, mask, 0)
+@group(0) @binding(10) var<storage, read_write> counters: array<atomic<u32>>;     // [0] survivors
+@group(0) @binding(11) var<storage, read_write> dispatch: array<u32>;             // indirect args (x, y, z)
 
-// Grid steps whose heading-independent part pass 1 computes once per velocity sample.
-const EARLY_STEPS: u32 = 4u;
+// The problem's rotor rows and inertia, loaded once per invocation.
+var<private> rotor_alloc: array<vec4<f32>, MAX_ROTORS>;
+var<private> rotor_bounds: array<vec2<f32>, MAX_ROTORS>;
+var<private> n_rotors: u32;
+var<private> inertia: array<vec3<f32>, 3>;
 
-// The heading-independent part of the predicted command at grid step k for target velocity v
-// (CPU twin: guidance::thrust::velocity_step): (thrust, qx, qy, qdx) and (qdy, z, zd, valid).
-fn velocity_step(v: vec3<f32>, k: u32) -> array<vec4<f32>, 2> {
-    let row = pred[k];
-    let f = row.accel.xyz + row.accel.w * v + vec3<f32>(0.0, 0.0, params.gravity);
+fn load_vehicle(pr: ProblemRow) {
+    n_rotors = pr.counts.w;
+    for (var i = 0u; i < MAX_ROTORS; i = i + 1u) {
+        if (i < n_rotors) {
+            let rr = rotors[pr.bases.w + i];
+            rotor_alloc[i] = rr.alloc;
+            rotor_bounds[i] = rr.bounds.xy;
+        }
+    }
+    inertia = array<vec3<f32>, 3>(pr.inertia[0].xyz, pr.inertia[1].xyz, pr.inertia[2].xyz);
+}
+
+// The heading-independent part of the predicted command at grid row `row` for target velocity
+// v (CPU twin: guidance::thrust::velocity_step): (thrust, qx, qy, qdx) and (qdy, z, zd, valid).
+fn velocity_step(pr: ProblemRow, v: vec3<f32>, row_index: u32) -> array<vec4<f32>, 2> {
+    let row = pred[row_index];
+    let f = row.accel.xyz + row.accel.w * v + vec3<f32>(0.0, 0.0, pr.consts.y);
     let fd = row.jerk.xyz + row.jerk.w * v;
     let fdd = row.snap.xyz + row.snap.w * v;
     let big_f = length(f);
-    if (big_f <= 1e-6 || f.z <= 0.0 || abs(f.x) >= big_f * SIN_MAX_PITCH) {
-        // The controller's validity test: upright force, pitch below 85 degrees.
-        return array<vec4<f32>, 2>(vec4<f32>(0.0), vec4<f32>(0.0));
-    }
+    // The controller's validity test: upright force, pitch below 85 degrees.
+    let valid = big_f > 1e-6 && f.z > 0.0 && abs(f.x) < big_f * SIN_MAX_PITCH;
     // Tilt::from_force
     let n = f / big_f;
     let big_f_dot = dot(n, fd);
@@ -52,14 +78,14 @@ fn velocity_step(v: vec3<f32>, k: u32) -> array<vec4<f32>, 2> {
     let qdy = theta_ddot;
     let z = st * phi_dot;
     let zd = ct * theta_dot * phi_dot + st * phi_ddot;
-    return array<vec4<f32>, 2>(vec4<f32>(params.mass * big_f, qx, qy, qdx), vec4<f32>(qdy, z, zd, 1.0));
+    return array<vec4<f32>, 2>(
+        vec4<f32>(pr.consts.z * big_f, qx, qy, qdx),
+        vec4<f32>(qdy, z, zd, select(0.0, 1.0, valid)),
+    );
 }
 
-// Eq. (72) at one grid step from the heading-independent part `p` and heading rank r.
-fn step_feasible(p: array<vec4<f32>, 2>, k: u32, r: u32) -> bool {
-    if (p[1].w == 0.0) {
-        return false;
-    }
+// Eq. (72) at one grid step from the heading-independent part `p` and the heading row `h`.
+fn step_feasible(p: array<vec4<f32>, 2>, h: vec4<f32>) -> bool {
     let thrust = p[0].x;
     let qx = p[0].y;
     let qy = p[0].z;
@@ -68,7 +94,6 @@ fn step_feasible(p: array<vec4<f32>, 2>, k: u32, r: u32) -> bool {
     let z = p[1].y;
     let zd = p[1].z;
     // RateParts::body_rates_cs
-    let h = heading[r * params.n_steps + k];
     let cp = h.x;
     let sp = h.y;
     let omega = vec3<f32>(cp * qx + sp * qy, -sp * qx + cp * qy, z + h.z);
@@ -76,61 +101,107 @@ fn step_feasible(p: array<vec4<f32>, 2>, k: u32, r: u32) -> bool {
     let uy = qdy - h.z * qx;
     let omega_dot = vec3<f32>(cp * ux + sp * uy, -sp * ux + cp * uy, zd + h.w);
     // step_feasible: tau = J w' - (J w) x w, rotor thrusts from the inverse allocation.
-    let j0 = params.inertia[0].xyz;
-    let j1 = params.inertia[1].xyz;
-    let j2 = params.inertia[2].xyz;
-    let h_b = vec3<f32>(dot(j0, omega), dot(j1, omega), dot(j2, omega));
-    let tau = vec3<f32>(dot(j0, omega_dot), dot(j1, omega_dot), dot(j2, omega_dot)) - cross(h_b, omega);
-    for (var i = 0u; i < params.n_rotors; i = i + 1u) {
-        let rr = rotors[i];
-        let fi = rr.alloc.x * thrust + dot(rr.alloc.yzw, tau);
-        if (fi < rr.bounds.x || fi > rr.bounds.y) {
-            return false;
+    let h_b = vec3<f32>(dot(inertia[0], omega), dot(inertia[1], omega), dot(inertia[2], omega));
+    let tau = vec3<f32>(dot(inertia[0], omega_dot), dot(inertia[1], omega_dot), dot(inertia[2], omega_dot)) - cross(h_b, omega);
+    var ok = p[1].w != 0.0;
+    for (var i = 0u; i < MAX_ROTORS; i = i + 1u) {
+        let fi = rotor_alloc[i].x * thrust + dot(rotor_alloc[i].yzw, tau);
+        ok = ok && (i >= n_rotors || (fi >= rotor_bounds[i].x && fi <= rotor_bounds[i].y));
+    }
+    return ok;
+}
+
+// The pairs of sample s whose heading ranks are `base` + the set bits of `mask` passed every
+// grid step: the first is its first feasible heading candidate.
+fn record(s: u32, p: u32, base: u32, mask: u32) {
+    atomicMin(&first_heading[s], base + firstTrailingBit(mask));
+    atomicAdd(&feasible_pairs[p], countOneBits(mask));
+}
+
+// Pass 1: grid step 0 of every pair, one invocation per THRUST_SAMPLES velocity samples of one
+// problem.
+@compute @workgroup_size(64)
+fn thrust_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let s0 = invocation(gid, groups) * THRUST_SAMPLES;
+    if (s0 >= params.n_samples) {
+        return;
+    }
+    let p = sample_problem[s0];
+    let pr = problems[p];
+    // A problem without the thrust test.
+    if (pr.samples.z == 0u) {
+        return;
+    }
+    load_vehicle(pr);
+    var step0: array<array<vec4<f32>, 2>, THRUST_SAMPLES>;
+    var live: array<bool, THRUST_SAMPLES>;
+    for (var j = 0u; j < THRUST_SAMPLES; j = j + 1u) {
+        step0[j] = velocity_step(pr, velocity[s0 + j].xyz, pr.bases.x);
+        // Padding past the problem's samples takes no part.
+        live[j] = step0[j][1].w != 0.0 && s0 + j < pr.samples.x + pr.samples.y;
+    }
+    let n_heading = pr.counts.x;
+    let n_steps = pr.counts.z;
+    for (var base = 0u; base < n_heading; base = base + 32u) {
+        var mask: array<u32, THRUST_SAMPLES>;
+        let end = min(base + 32u, n_heading);
+        for (var r = base; r < end; r = r + 1u) {
+            let h = heading[pr.bases.z + r * n_steps];
+            let bit = 1u << (r - base);
+            for (var j = 0u; j < THRUST_SAMPLES; j = j + 1u) {
+                mask[j] = select(mask[j], mask[j] | bit, step_feasible(step0[j], h));
+            }
+        }
+        for (var j = 0u; j < THRUST_SAMPLES; j = j + 1u) {
+            if (live[j] && mask[j] != 0u) {
+                let slot = atomicAdd(&counters[0], 1u);
+                if (slot < params.capacity) {
+                    survivors[slot] = vec4<u32>(s0 + j, base, mask[j], 0u);
+                }
+            }
         }
     }
-    return true;
 }
 
-// Pass 1: the first EARLY_STEPS heading-independent parts of every velocity sample, shared by
-// all its heading samples (most pairs fail within them: the snap and psi'' jump at 0+).
-@compute @workgroup_size(64)
-fn velocity_steps(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let id = gid.y * groups.x * 64u + gid.x;
-    let early = min(EARLY_STEPS, params.n_steps);
-    if (id >= params.n_velocity * early) {
-        return;
-    }
-    let s = id / early;
-    let k = id % early;
-    let p = velocity_step(velocity[s].xyz, k);
-    early_steps[2u * id] = p[0];
-    early_steps[2u * id + 1u] = p[1];
+// Pass 2: the indirect dispatch size of pass 3 (workgroups of 64 over x and y).
+@compute @workgroup_size(1)
+fn survivor_args() {
+    let n = min(atomicLoad(&counters[0]), params.capacity);
+    let g = (n + 63u) / 64u;
+    let x = min(g, 65535u);
+    dispatch[0] = x;
+    dispatch[1] = select(1u, (g + x - 1u) / x, x > 0u);
+    dispatch[2] = 1u;
 }
 
-// Pass 2: every (velocity, heading rank) pair over the grid, stopping at its first violated
-// step; the smallest feasible rank per velocity is its first feasible heading.
+// Pass 3: grid steps 1 ... K of a survivor's pairs, the heading-independent part once per step
+// for all of them, until none is left.
 @compute @workgroup_size(64)
-fn thrust(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let id = gid.y * groups.x * 64u + gid.x;
-    if (id >= params.n_velocity * params.n_heading) {
+fn thrust_rest(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let id = invocation(gid, groups);
+    if (id >= min(atomicLoad(&counters[0]), params.capacity)) {
         return;
     }
-    let s = id / params.n_heading;
-    let r = id % params.n_heading;
+    let entry = survivors[id];
+    let s = entry.x;
+    let base = entry.y;
+    var alive = entry.z;
+    let p = sample_problem[s];
+    let pr = problems[p];
+    load_vehicle(pr);
     let v = velocity[s].xyz;
-    let early = min(EARLY_STEPS, params.n_steps);
-    for (var k = 0u; k < params.n_steps; k = k + 1u) {
-        var p: array<vec4<f32>, 2>;
-        if (k < early) {
-            let e = 2u * (s * early + k);
-            p = array<vec4<f32>, 2>(early_steps[e], early_steps[e + 1u]);
-        } else {
-            p = velocity_step(v, k);
-        }
-        if (!step_feasible(p, k, r)) {
-            return;
+    let n_steps = pr.counts.z;
+    for (var k = 1u; k < n_steps && alive != 0u; k = k + 1u) {
+        let step = velocity_step(pr, v, pr.bases.x + k);
+        var left = alive;
+        while (left != 0u) {
+            let b = firstTrailingBit(left);
+            left = left & (left - 1u);
+            let h = heading[pr.bases.z + (base + b) * n_steps + k];
+            alive = select(alive & ~(1u << b), alive, step_feasible(step, h));
         }
     }
-    atomicMin(&first_heading[s], r);
-    atomicAdd(&feasible_pairs[0], 1u);
+    if (alive != 0u) {
+        record(s, p, base, alive);
+    }
 }

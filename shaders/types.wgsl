@@ -1,15 +1,22 @@
 // Shared types of the sampler kernels: keep in sync with src/compute/layout.rs.
 // f32 only (lavapipe advertises f64, but its f64 sin and exp return wrong values).
+//
+// One dispatch evaluates a batch of independent problems: every velocity sample names its
+// problem (sample_problem), and each problem's tables sit at its own offsets in shared arrays.
 
 struct Params {
-    n_velocity: u32,
-    n_heading: u32,
-    n_obstacles: u32,
-    n_steps: u32,        // grid points K + 1
-    step: f32,           // grid step [s]
-    gravity: f32,        // [m/s^2]
-    mass: f32,           // [kg]
-    n_rotors: u32,
+    n_samples: u32,      // velocity samples of every problem (each padded to CCO_SAMPLES)
+    n_problems: u32,
+    capacity: u32,       // entries the survivor list holds
+    unused: u32,
+};
+
+// One problem of the batch.
+struct ProblemRow {
+    counts: vec4<u32>,   // n_heading, n_obstacles, n_steps (grid points K + 1), n_rotors
+    bases: vec4<u32>,    // first grid/prediction row, first obstacle row, first heading row, first rotor
+    samples: vec4<u32>,  // first sample, samples, check thrust (0/1), first obstacle
+    consts: vec4<f32>,   // grid step [s], gravity [m/s^2], mass [kg], unused
     inertia: array<vec4<f32>, 3>,  // rows of J_b (w unused) [kg m^2]
 };
 
@@ -33,5 +40,17 @@ struct RotorRow {
 };
 
 const NONE: u32 = 0xffffffffu;
+// Velocity samples per invocation of the CCO kernel and of the first thrust pass: they share
+// every table row the invocation loads (a row load costs more than the arithmetic on a CPU
+// driver such as lavapipe). Each problem's samples are padded to a multiple of both.
+const CCO_SAMPLES: u32 = 16u;
+const THRUST_SAMPLES: u32 = 16u;
+// The most rotors the thrust kernels take (their rows live in registers).
+const MAX_ROTORS: u32 = 8u;
 // sin(85 degrees): the largest pitch command the controller accepts (control::command::MAX_PITCH).
 const SIN_MAX_PITCH: f32 = 0.9961947;
+
+// The invocation index of a 1-D job spread over a 2-D grid of 64-wide workgroups.
+fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    return gid.y * groups.x * 64u + gid.x;
+}

@@ -44,21 +44,26 @@ fn wgsl_struct_sizes_match_the_rust_layouts() {
 
 #[test]
 fn wgsl_member_offsets_match_the_rust_layouts() {
-    use ccoguide::compute::layout::{GpuParams, ObstacleRow, PredRow, RotorRow};
+    use ccoguide::compute::layout::{GpuParams, ObstacleRow, PredRow, ProblemRow, RotorRow};
     use std::mem::offset_of;
-    let expected: [(&str, Vec<(&str, usize)>); 4] = [
+    let expected: [(&str, Vec<(&str, usize)>); 5] = [
         (
             "Params",
             vec![
-                ("n_velocity", offset_of!(GpuParams, n_velocity)),
-                ("n_heading", offset_of!(GpuParams, n_heading)),
-                ("n_obstacles", offset_of!(GpuParams, n_obstacles)),
-                ("n_steps", offset_of!(GpuParams, n_steps)),
-                ("step", offset_of!(GpuParams, step)),
-                ("gravity", offset_of!(GpuParams, gravity)),
-                ("mass", offset_of!(GpuParams, mass)),
-                ("n_rotors", offset_of!(GpuParams, n_rotors)),
-                ("inertia", offset_of!(GpuParams, inertia)),
+                ("n_samples", offset_of!(GpuParams, n_samples)),
+                ("n_problems", offset_of!(GpuParams, n_problems)),
+                ("capacity", offset_of!(GpuParams, capacity)),
+                ("unused", offset_of!(GpuParams, unused)),
+            ],
+        ),
+        (
+            "ProblemRow",
+            vec![
+                ("counts", offset_of!(ProblemRow, counts)),
+                ("bases", offset_of!(ProblemRow, bases)),
+                ("samples", offset_of!(ProblemRow, samples)),
+                ("consts", offset_of!(ProblemRow, consts)),
+                ("inertia", offset_of!(ProblemRow, inertia)),
             ],
         ),
         (

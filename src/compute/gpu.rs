@@ -1,7 +1,14 @@
 //! The wgpu host side of the sampler: one context created once (adapter choice logged and
-//! reported), both pipelines created once, buffers created once and grown when a larger problem
-//! arrives, one submission per evaluation (upload, CCO kernel, thrust kernel, copy to a staging
-//! buffer), then a compact readback (two u32 per velocity sample and one counter).
+//! reported), the pipelines created once, buffers created once and grown when a larger batch
+//! arrives, one submission per evaluation of a batch of problems (upload; the CCO kernel; the
+//! thrust kernels: step 0 of every pair, the survivors' indirect dispatch size, the survivors'
+//! remaining steps; a copy to a staging buffer), then a compact readback: two u32 per velocity
+//! sample (first flagged interval, first feasible heading rank) and a pair count per problem.
+//!
+//! Selection happens on the CPU from that readback: it is a scan over the samples in cost order
+//! with an early return (SPEC §2), 0.05 ms for 65 536 samples, while reading back per-sample
+//! results costs 8 bytes per sample; a GPU reduction would save that readback but not a
+//! submission.
 //!
 //! Adapter choice: the `CCOGUIDE_ADAPTER` environment variable (a case-insensitive substring of
 //! the adapter name) if set, else a hardware adapter (discrete, integrated or virtual GPU), else
@@ -15,12 +22,11 @@ use serde::Serialize;
 use tracing::info;
 use wgpu::util::DeviceExt;
 
-use super::layout::{GpuParams, NONE, ObstacleRow, PredRow, RotorRow};
+use super::layout::{
+    CCO_SAMPLES, GpuParams, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow, RotorRow,
+    SAMPLE_PADDING, THRUST_SAMPLES,
+};
 use super::{CCO_WGSL, THRUST_WGSL};
-
-/// Grid steps whose heading-independent part the first thrust pass computes once per velocity
-/// (`EARLY_STEPS` in `shaders/thrust.wgsl`).
-const EARLY_STEPS: u32 = 4;
 
 /// Why the GPU path could not answer.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -36,6 +42,10 @@ pub enum GpuError {
     /// A dispatch or readback failed (device lost, validation, mapping).
     #[error("GPU dispatch failed: {0}")]
     Dispatch(String),
+    /// The problem is outside what the kernels take (more than [`MAX_ROTORS`] rotors, tables
+    /// past the adapter's buffer limits); the CPU path answers it.
+    #[error("problem outside the GPU path: {0}")]
+    Unsupported(String),
 }
 
 /// What an adapter is, as `ccoguide info` reports it.
@@ -165,30 +175,38 @@ fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
         .or(if list.is_empty() { None } else { Some(0) })
 }
 
-/// One input of an evaluation: the per-tick tables in f32.
+/// One problem of an evaluation: the per-tick tables in f32.
 #[derive(Clone, Copy, Debug)]
 pub struct GpuInput<'a> {
-    /// Constants.
-    pub params: GpuParams,
+    /// Heading samples.
+    pub n_heading: u32,
+    /// Grid step Δ [s].
+    pub step: f32,
+    /// Gravity g [m/s²].
+    pub gravity: f32,
+    /// Mass m [kg].
+    pub mass: f32,
+    /// Inertia J_b rows (w unused) [kg·m²].
+    pub inertia: [[f32; 4]; 3],
     /// Velocity samples (v, ‖v‖).
     pub velocity: &'a [[f32; 4]],
-    /// (g0, g1, 0, 0) per grid point.
+    /// (g0, g1, 0, 0) per grid point (K + 1 of them).
     pub grid: &'a [[f32; 4]],
-    /// Obstacle rows, obstacle-major.
+    /// Obstacle rows, obstacle-major (K + 1 per obstacle).
     pub obstacles: &'a [ObstacleRow],
     /// First interval any sample can flag, per obstacle.
     pub obstacle_start: &'a [u32],
-    /// Prediction rows per grid point.
+    /// Prediction rows per grid point (may be empty without the thrust test).
     pub pred: &'a [PredRow],
-    /// Heading rows (cos, sin, rate, accel), rank-major (rank · n_steps + k).
+    /// Heading rows (cos, sin, rate, accel), rank-major (rank · (K + 1) + k).
     pub heading: &'a [[f32; 4]],
     /// Rotor rows.
     pub rotors: &'a [RotorRow],
-    /// Whether to run the thrust kernel (else every pair counts as feasible).
+    /// Whether to run the thrust test (else every pair counts as feasible).
     pub check_thrust: bool,
 }
 
-/// What an evaluation returns.
+/// What an evaluation returns for one problem.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GpuOutput {
     /// Per velocity sample: the first flagged interval k, [`NONE`] outside the CCO.
@@ -199,7 +217,7 @@ pub struct GpuOutput {
     pub feasible_pairs: u32,
 }
 
-/// A storage buffer that grows when a larger problem arrives.
+/// A storage buffer that grows when a larger batch arrives.
 struct Grown {
     buffer: wgpu::Buffer,
     capacity: u64,
@@ -223,11 +241,11 @@ impl Grown {
         }
     }
 
-    /// Makes room for `bytes` (at least 16) and returns whether the buffer was replaced.
-    fn ensure(&mut self, device: &wgpu::Device, bytes: u64) -> bool {
+    /// Makes room for `bytes` (at least 16).
+    fn ensure(&mut self, device: &wgpu::Device, bytes: u64) {
         let need = bytes.max(16);
         if need <= self.capacity {
-            return false;
+            return;
         }
         let capacity = need.next_power_of_two();
         self.buffer = device.create_buffer(&wgpu::BufferDescriptor {
@@ -237,7 +255,6 @@ impl Grown {
             mapped_at_creation: false,
         });
         self.capacity = capacity;
-        true
     }
 
     fn write<T: Pod>(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, data: &[T]) {
@@ -249,15 +266,174 @@ impl Grown {
     }
 }
 
+/// A batch's tables concatenated, with each problem's row in the shared arrays.
+#[derive(Default)]
+struct Batch {
+    problems: Vec<ProblemRow>,
+    sample_problem: Vec<u32>,
+    velocity: Vec<[f32; 4]>,
+    grid: Vec<[f32; 4]>,
+    obstacles: Vec<ObstacleRow>,
+    obstacle_start: Vec<u32>,
+    pred: Vec<PredRow>,
+    heading: Vec<[f32; 4]>,
+    rotors: Vec<RotorRow>,
+    /// Pairs of the problems with the thrust test.
+    thrust_pairs: u64,
+    /// Survivor entries the thrust kernels may append: (sample, chunk of 32 headings).
+    chunks: u64,
+    /// Per problem: the input sample at each of its uploaded positions.
+    order: Vec<Vec<u32>>,
+}
+
+/// Cells per axis of the spatial order.
+const CELLS: usize = 16;
+
+/// An order of the velocity samples in which neighbours in the list are neighbours in velocity
+/// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box.
+///
+/// The kernels process samples in SIMD groups that run until their slowest member is done (the
+/// CCO scan until the latest first flagged interval, the thrust scan until the longest
+/// survivor); samples drawn uniformly at random put far-apart velocities in one group, sorted
+/// ones put similar velocities there, which decide after similar numbers of steps.
+fn spatial_order(velocity: &[[f32; 4]]) -> Vec<u32> {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for v in velocity {
+        for a in 0..3 {
+            lo[a] = lo[a].min(v[a]);
+            hi[a] = hi[a].max(v[a]);
+        }
+    }
+    let scale: [f32; 3] = std::array::from_fn(|a| {
+        if hi[a] > lo[a] {
+            CELLS as f32 / (hi[a] - lo[a])
+        } else {
+            0.0
+        }
+    });
+    let cell = |v: &[f32; 4]| -> usize {
+        let c: [usize; 3] =
+            std::array::from_fn(|a| (((v[a] - lo[a]) * scale[a]) as usize).min(CELLS - 1));
+        // Interleave the 4 bits of each axis.
+        (0..4).fold(0, |m, bit| {
+            m | (0..3).fold(0, |acc, a| acc | (((c[a] >> bit) & 1) << (3 * bit + a)))
+        })
+    };
+    let keys: Vec<usize> = velocity.iter().map(cell).collect();
+    let mut start = vec![0u32; CELLS * CELLS * CELLS + 1];
+    for &k in &keys {
+        start[k + 1] += 1;
+    }
+    for i in 1..start.len() {
+        start[i] += start[i - 1];
+    }
+    let mut order = vec![0u32; velocity.len()];
+    for (i, &k) in keys.iter().enumerate() {
+        order[start[k] as usize] = i as u32;
+        start[k] += 1;
+    }
+    order
+}
+
+fn index(n: usize, what: &str) -> Result<u32, GpuError> {
+    u32::try_from(n).map_err(|_| GpuError::Unsupported(format!("{what} past u32 indices")))
+}
+
+impl Batch {
+    fn new(inputs: &[GpuInput]) -> Result<Self, GpuError> {
+        let mut b = Self::default();
+        for (p, inp) in inputs.iter().enumerate() {
+            let n_steps = inp.grid.len();
+            let n_h = inp.n_heading as usize;
+            let n_obs = inp.obstacle_start.len();
+            let shape_ok = n_steps >= 1
+                && inp.obstacles.len() == n_obs * n_steps
+                && (!inp.check_thrust
+                    || (inp.pred.len() == n_steps && inp.heading.len() == n_h * n_steps));
+            if !shape_ok {
+                return Err(GpuError::Unsupported(format!(
+                    "problem {p}: table lengths do not match its grid of {n_steps} points"
+                )));
+            }
+            if inp.check_thrust && inp.rotors.len() > MAX_ROTORS {
+                return Err(GpuError::Unsupported(format!(
+                    "problem {p}: {} rotors, the kernels take at most {MAX_ROTORS}",
+                    inp.rotors.len()
+                )));
+            }
+            let n_v = inp.velocity.len();
+            let sample_base = b.velocity.len();
+            let order = spatial_order(inp.velocity);
+            b.velocity
+                .extend(order.iter().map(|&i| inp.velocity[i as usize]));
+            b.order.push(order);
+            // Padding repeats the last sample (it costs the CCO kernel no extra intervals).
+            let padded = n_v.next_multiple_of(SAMPLE_PADDING);
+            if let Some(last) = b.velocity.last().copied()
+                && n_v > 0
+            {
+                b.velocity.resize(sample_base + padded, last);
+            }
+            b.sample_problem
+                .resize(sample_base + padded, index(p, "problems")?);
+            let step_base = b.grid.len();
+            b.grid.extend_from_slice(inp.grid);
+            if inp.pred.len() == n_steps {
+                b.pred.extend_from_slice(inp.pred);
+            } else {
+                b.pred.resize(step_base + n_steps, PredRow::default());
+            }
+            let problem = ProblemRow {
+                counts: [
+                    inp.n_heading,
+                    index(n_obs, "obstacles")?,
+                    index(n_steps, "grid points")?,
+                    index(inp.rotors.len(), "rotors")?,
+                ],
+                bases: [
+                    index(step_base, "grid rows")?,
+                    index(b.obstacles.len(), "obstacle rows")?,
+                    index(b.heading.len(), "heading rows")?,
+                    index(b.rotors.len(), "rotor rows")?,
+                ],
+                samples: [
+                    index(sample_base, "samples")?,
+                    index(n_v, "samples")?,
+                    u32::from(inp.check_thrust),
+                    index(b.obstacle_start.len(), "obstacles")?,
+                ],
+                consts: [inp.step, inp.gravity, inp.mass, 0.0],
+                inertia: inp.inertia,
+            };
+            b.obstacles.extend_from_slice(inp.obstacles);
+            b.obstacle_start.extend_from_slice(inp.obstacle_start);
+            b.heading.extend_from_slice(inp.heading);
+            b.rotors.extend_from_slice(inp.rotors);
+            b.problems.push(problem);
+            if inp.check_thrust {
+                b.thrust_pairs += (n_v * n_h) as u64;
+                b.chunks += (n_v * n_h.div_ceil(32)) as u64;
+            }
+        }
+        index(b.velocity.len(), "samples")?;
+        Ok(b)
+    }
+}
+
 /// The GPU sampler: context, pipelines and buffers, kept across evaluations.
 pub struct GpuSampler {
     device: wgpu::Device,
     queue: wgpu::Queue,
     report: AdapterReport,
+    max_binding: u64,
     cco: wgpu::ComputePipeline,
-    steps: wgpu::ComputePipeline,
-    thrust: wgpu::ComputePipeline,
+    thrust_first: wgpu::ComputePipeline,
+    survivor_args: wgpu::ComputePipeline,
+    thrust_rest: wgpu::ComputePipeline,
     params: wgpu::Buffer,
+    problems: Grown,
+    sample_problem: Grown,
     velocity: Grown,
     grid: Grown,
     obstacles: Grown,
@@ -268,7 +444,9 @@ pub struct GpuSampler {
     first_interval: Grown,
     first_heading: Grown,
     feasible: Grown,
-    early_steps: Grown,
+    survivors: Grown,
+    counters: Grown,
+    dispatch: wgpu::Buffer,
     staging: Grown,
 }
 
@@ -292,6 +470,26 @@ fn pipeline(device: &wgpu::Device, src: &str, entry: &str) -> wgpu::ComputePipel
         entry_point: Some(entry),
         compilation_options: wgpu::PipelineCompilationOptions::default(),
         cache: None,
+    })
+}
+
+/// A bind group for `pipeline`'s (automatic) layout from (binding, buffer) pairs.
+fn bind(
+    device: &wgpu::Device,
+    pipeline: &wgpu::ComputePipeline,
+    buffers: &[(u32, &wgpu::Buffer)],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .map(|&(binding, b)| wgpu::BindGroupEntry {
+            binding,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &entries,
     })
 }
 
@@ -321,8 +519,8 @@ impl GpuSampler {
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ccoguide"),
             required_features: wgpu::Features::empty(),
-            // The kernels bind up to 6 storage buffers and large sample tables.
-            required_limits: limits,
+            // The thrust kernels bind 11 storage buffers, and large sample tables.
+            required_limits: limits.clone(),
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
@@ -336,11 +534,21 @@ impl GpuSampler {
             contents: bytemuck::bytes_of(&GpuParams::default()),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
+        let dispatch = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("dispatch"),
+            size: 16,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
+            mapped_at_creation: false,
+        });
         Ok(Self {
             cco: pipeline(&device, CCO_WGSL, "cco"),
-            steps: pipeline(&device, THRUST_WGSL, "velocity_steps"),
-            thrust: pipeline(&device, THRUST_WGSL, "thrust"),
+            thrust_first: pipeline(&device, THRUST_WGSL, "thrust_first"),
+            survivor_args: pipeline(&device, THRUST_WGSL, "survivor_args"),
+            thrust_rest: pipeline(&device, THRUST_WGSL, "thrust_rest"),
+            max_binding: limits.max_storage_buffer_binding_size,
             params,
+            problems: Grown::new(&device, "problems", storage),
+            sample_problem: Grown::new(&device, "sample_problem", storage),
             velocity: Grown::new(&device, "velocity", storage),
             grid: Grown::new(&device, "grid", storage),
             obstacles: Grown::new(&device, "obstacles", storage),
@@ -351,7 +559,9 @@ impl GpuSampler {
             first_interval: Grown::new(&device, "first_interval", output),
             first_heading: Grown::new(&device, "first_heading", output),
             feasible: Grown::new(&device, "feasible", output),
-            early_steps: Grown::new(&device, "early_steps", wgpu::BufferUsages::STORAGE),
+            survivors: Grown::new(&device, "survivors", wgpu::BufferUsages::STORAGE),
+            counters: Grown::new(&device, "counters", storage),
+            dispatch,
             staging: Grown::new(
                 &device,
                 "staging",
@@ -369,88 +579,103 @@ impl GpuSampler {
         &self.report
     }
 
-    /// Evaluates every sample's CCO membership and every pair's thrust feasibility in one
-    /// submission.
+    /// Evaluates one problem: every sample's CCO membership and every pair's thrust
+    /// feasibility, in one submission.
     pub fn evaluate(&mut self, input: &GpuInput) -> Result<GpuOutput, GpuError> {
+        let mut out = self.evaluate_batch(std::slice::from_ref(input))?;
+        Ok(out.remove(0))
+    }
+
+    /// Evaluates a batch of independent problems (several vehicles, several Monte Carlo runs)
+    /// in one submission: one dispatch per kernel for the whole batch.
+    pub fn evaluate_batch(&mut self, inputs: &[GpuInput]) -> Result<Vec<GpuOutput>, GpuError> {
+        let b = Batch::new(inputs)?;
+        let n_s = b.velocity.len() as u64;
+        let n_p = b.problems.len() as u64;
+        let survivor_bytes = 16 * b.chunks;
+        if survivor_bytes > self.max_binding || 32 * b.obstacles.len() as u64 > self.max_binding {
+            return Err(GpuError::Unsupported(format!(
+                "{} survivor entries and {} obstacle rows exceed the adapter's {} byte buffers",
+                b.chunks,
+                b.obstacles.len(),
+                self.max_binding
+            )));
+        }
         let d = &self.device;
         let q = &self.queue;
-        let n_v = input.velocity.len();
-        let n_pairs = (n_v as u64) * u64::from(input.params.n_heading);
-        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&input.params));
-        self.velocity.write(d, q, input.velocity);
-        self.grid.write(d, q, input.grid);
-        self.obstacles.write(d, q, input.obstacles);
-        self.obstacle_start.write(d, q, input.obstacle_start);
-        self.pred.write(d, q, input.pred);
-        self.heading.write(d, q, input.heading);
-        self.rotors.write(d, q, input.rotors);
-        self.first_interval.ensure(d, 4 * n_v as u64);
-        self.first_heading.write(d, q, &vec![NONE; n_v.max(1)]);
-        self.feasible.write(d, q, &[0u32; 4]);
-        let early = u64::from(input.params.n_steps.min(EARLY_STEPS));
-        self.early_steps.ensure(d, 32 * n_v as u64 * early);
-        let out_bytes = 4 * (2 * n_v as u64 + 1);
+        let params = GpuParams {
+            n_samples: n_s as u32,
+            n_problems: n_p as u32,
+            capacity: u32::try_from(b.chunks)
+                .map_err(|_| GpuError::Unsupported("survivor entries past u32".into()))?,
+            unused: 0,
+        };
+        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        self.problems.write(d, q, &b.problems);
+        self.sample_problem.write(d, q, &b.sample_problem);
+        self.velocity.write(d, q, &b.velocity);
+        self.grid.write(d, q, &b.grid);
+        self.obstacles.write(d, q, &b.obstacles);
+        self.obstacle_start.write(d, q, &b.obstacle_start);
+        self.pred.write(d, q, &b.pred);
+        self.heading.write(d, q, &b.heading);
+        self.rotors.write(d, q, &b.rotors);
+        self.first_interval.ensure(d, 4 * n_s);
+        self.first_heading
+            .write(d, q, &vec![NONE; b.velocity.len()]);
+        self.feasible.write(d, q, &vec![0u32; b.problems.len()]);
+        self.counters.write(d, q, &[0u32; 4]);
+        self.survivors.ensure(d, survivor_bytes);
+        let out_bytes = 4 * (2 * n_s + n_p);
         self.staging.ensure(d, out_bytes);
 
-        fn entries<'a>(bufs: &[&'a wgpu::Buffer]) -> Vec<wgpu::BindGroupEntry<'a>> {
-            bufs.iter()
-                .enumerate()
-                .map(|(i, b)| wgpu::BindGroupEntry {
-                    binding: i as u32,
-                    resource: b.as_entire_binding(),
-                })
-                .collect()
-        }
-        let cco_bg = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("cco"),
-            layout: &self.cco.get_bind_group_layout(0),
-            entries: &entries(&[
-                &self.params,
-                &self.velocity.buffer,
-                &self.grid.buffer,
-                &self.obstacles.buffer,
-                &self.obstacle_start.buffer,
-                &self.first_interval.buffer,
-            ]),
-        });
-        let thrust_bgs = input.check_thrust.then(|| {
-            let steps = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("velocity_steps"),
-                layout: &self.steps.get_bind_group_layout(0),
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: self.params.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: self.velocity.buffer.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: self.pred.buffer.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 7,
-                        resource: self.early_steps.buffer.as_entire_binding(),
-                    },
-                ],
-            });
-            let pairs = d.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("thrust"),
-                layout: &self.thrust.get_bind_group_layout(0),
-                entries: &entries(&[
-                    &self.params,
-                    &self.velocity.buffer,
-                    &self.pred.buffer,
-                    &self.heading.buffer,
-                    &self.rotors.buffer,
-                    &self.first_heading.buffer,
-                    &self.feasible.buffer,
-                    &self.early_steps.buffer,
-                ]),
-            });
-            (steps, pairs)
+        let cco_bg = bind(
+            d,
+            &self.cco,
+            &[
+                (0, &self.params),
+                (1, &self.problems.buffer),
+                (2, &self.sample_problem.buffer),
+                (3, &self.velocity.buffer),
+                (4, &self.grid.buffer),
+                (5, &self.obstacles.buffer),
+                (6, &self.obstacle_start.buffer),
+                (7, &self.first_interval.buffer),
+            ],
+        );
+        let thrust = [
+            (0, &self.params),
+            (1, &self.problems.buffer),
+            (2, &self.sample_problem.buffer),
+            (3, &self.velocity.buffer),
+            (4, &self.pred.buffer),
+            (5, &self.heading.buffer),
+            (6, &self.rotors.buffer),
+            (7, &self.first_heading.buffer),
+            (8, &self.feasible.buffer),
+            (9, &self.survivors.buffer),
+            (10, &self.counters.buffer),
+        ];
+        let thrust_bgs = (b.thrust_pairs > 0).then(|| {
+            // The first pass appends survivors only (no results).
+            let first: Vec<(u32, &wgpu::Buffer)> = thrust
+                .iter()
+                .copied()
+                .filter(|(i, _)| !matches!(i, 7 | 8))
+                .collect();
+            (
+                bind(d, &self.thrust_first, &first),
+                bind(
+                    d,
+                    &self.survivor_args,
+                    &[
+                        (0, &self.params),
+                        (10, &self.counters.buffer),
+                        (11, &self.dispatch),
+                    ],
+                ),
+                bind(d, &self.thrust_rest, &thrust),
+            )
         });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("tick"),
@@ -460,48 +685,48 @@ impl GpuSampler {
                 label: Some("sampler"),
                 timestamp_writes: None,
             });
-            if n_v > 0 {
+            if n_s > 0 {
                 pass.set_pipeline(&self.cco);
                 pass.set_bind_group(0, &cco_bg, &[]);
-                let (x, y) = groups(n_v as u64);
+                let (x, y) = groups(n_s / CCO_SAMPLES as u64);
                 pass.dispatch_workgroups(x, y, 1);
             }
-            if let Some((steps_bg, pairs_bg)) = &thrust_bgs
-                && n_pairs > 0
-            {
-                pass.set_pipeline(&self.steps);
-                pass.set_bind_group(0, steps_bg, &[]);
-                let (x, y) = groups(n_v as u64 * early);
+            if let Some((first_bg, args_bg, rest_bg)) = &thrust_bgs {
+                pass.set_pipeline(&self.thrust_first);
+                pass.set_bind_group(0, first_bg, &[]);
+                let (x, y) = groups(n_s / THRUST_SAMPLES as u64);
                 pass.dispatch_workgroups(x, y, 1);
-                pass.set_pipeline(&self.thrust);
-                pass.set_bind_group(0, pairs_bg, &[]);
-                let (x, y) = groups(n_pairs);
-                pass.dispatch_workgroups(x, y, 1);
+                pass.set_pipeline(&self.survivor_args);
+                pass.set_bind_group(0, args_bg, &[]);
+                pass.dispatch_workgroups(1, 1, 1);
+                pass.set_pipeline(&self.thrust_rest);
+                pass.set_bind_group(0, rest_bg, &[]);
+                pass.dispatch_workgroups_indirect(&self.dispatch, 0);
             }
         }
-        let v_bytes = 4 * n_v as u64;
-        if n_v > 0 {
+        let s_bytes = 4 * n_s;
+        if n_s > 0 {
             enc.copy_buffer_to_buffer(
                 &self.first_interval.buffer,
                 0,
                 &self.staging.buffer,
                 0,
-                v_bytes,
+                s_bytes,
             );
             enc.copy_buffer_to_buffer(
                 &self.first_heading.buffer,
                 0,
                 &self.staging.buffer,
-                v_bytes,
-                v_bytes,
+                s_bytes,
+                s_bytes,
             );
         }
         enc.copy_buffer_to_buffer(
             &self.feasible.buffer,
             0,
             &self.staging.buffer,
-            2 * v_bytes,
-            4,
+            2 * s_bytes,
+            4 * n_p,
         );
         q.submit(Some(enc.finish()));
 
@@ -515,29 +740,45 @@ impl GpuSampler {
         rx.recv()
             .map_err(|e| GpuError::Dispatch(e.to_string()))?
             .map_err(|e| GpuError::Dispatch(e.to_string()))?;
-        let out = {
+        let outputs = {
             let view = slice
                 .get_mapped_range()
                 .map_err(|e| GpuError::Dispatch(e.to_string()))?;
             let words: &[u32] = bytemuck::cast_slice(&view);
-            let (first_interval, rest) = words.split_at(n_v);
-            let (first_heading, feasible) = rest.split_at(n_v);
-            let first_heading_rank = if input.check_thrust {
-                first_heading.to_vec()
-            } else {
-                vec![if input.params.n_heading > 0 { 0 } else { NONE }; n_v]
-            };
-            GpuOutput {
-                first_interval: first_interval.to_vec(),
-                first_heading_rank,
-                feasible_pairs: if input.check_thrust {
-                    feasible[0]
-                } else {
-                    u32::try_from(n_pairs).unwrap_or(u32::MAX)
-                },
-            }
+            let (first_interval, rest) = words.split_at(n_s as usize);
+            let (first_heading, feasible) = rest.split_at(n_s as usize);
+            inputs
+                .iter()
+                .zip(&b.problems)
+                .enumerate()
+                .map(|(p, (inp, row))| {
+                    let base = row.samples[0] as usize;
+                    let n_pairs = inp.velocity.len() as u64 * u64::from(inp.n_heading);
+                    // Back from the spatial order to the input's.
+                    let unsort = |uploaded: &[u32]| {
+                        let mut out = vec![NONE; inp.velocity.len()];
+                        for (pos, &i) in b.order[p].iter().enumerate() {
+                            out[i as usize] = uploaded[base + pos];
+                        }
+                        out
+                    };
+                    GpuOutput {
+                        first_interval: unsort(first_interval),
+                        first_heading_rank: if inp.check_thrust {
+                            unsort(first_heading)
+                        } else {
+                            vec![if inp.n_heading > 0 { 0 } else { NONE }; inp.velocity.len()]
+                        },
+                        feasible_pairs: if inp.check_thrust {
+                            feasible[p]
+                        } else {
+                            u32::try_from(n_pairs).unwrap_or(u32::MAX)
+                        },
+                    }
+                })
+                .collect()
         };
         self.staging.buffer.unmap();
-        Ok(out)
+        Ok(outputs)
     }
 }

@@ -13,27 +13,57 @@ pub const NONE: u32 = u32::MAX;
 
 /// Per-dispatch constants (`Params` in WGSL, a uniform).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct GpuParams {
-    /// Velocity samples.
-    pub n_velocity: u32,
-    /// Heading samples.
-    pub n_heading: u32,
-    /// Obstacles.
-    pub n_obstacles: u32,
-    /// Grid points K + 1.
-    pub n_steps: u32,
-    /// Grid step Δ [s].
-    pub step: f32,
-    /// Gravity g [m/s²].
-    pub gravity: f32,
-    /// Mass m [kg].
-    pub mass: f32,
-    /// Rotors n_r.
-    pub n_rotors: u32,
+    /// Velocity samples of every problem of the batch (each problem padded to
+    /// [`LANE_SAMPLES`]).
+    pub n_samples: u32,
+    /// Problems in the batch.
+    pub n_problems: u32,
+    /// Entries the survivor list of the thrust kernels holds (one per velocity sample and chunk
+    /// of 32 headings).
+    pub capacity: u32,
+    /// Unused (padding to 16 bytes).
+    pub unused: u32,
+}
+
+/// One problem of a batch (`ProblemRow` in WGSL): its sizes, where its rows start in the
+/// batch's shared arrays, and its vehicle constants.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ProblemRow {
+    /// (n_heading, n_obstacles, n_steps = K + 1, n_rotors).
+    pub counts: [u32; 4],
+    /// First (grid and prediction row, obstacle row, heading row, rotor row).
+    pub bases: [u32; 4],
+    /// (first sample, samples, thrust test 0/1, first obstacle).
+    pub samples: [u32; 4],
+    /// (grid step Δ [s], gravity g [m/s²], mass m [kg], unused).
+    pub consts: [f32; 4],
     /// Inertia J_b rows (w unused) [kg·m²].
     pub inertia: [[f32; 4]; 3],
 }
+
+/// Velocity samples per invocation of the CCO kernel (`CCO_SAMPLES` in WGSL).
+pub const CCO_SAMPLES: usize = 16;
+
+/// Velocity samples per invocation of the first thrust pass (`THRUST_SAMPLES` in WGSL).
+pub const THRUST_SAMPLES: usize = 16;
+
+/// Each problem's samples are padded to a multiple of this (so that no invocation mixes
+/// problems).
+pub const SAMPLE_PADDING: usize = if CCO_SAMPLES > THRUST_SAMPLES {
+    CCO_SAMPLES
+} else {
+    THRUST_SAMPLES
+};
+
+const _: () = assert!(
+    SAMPLE_PADDING.is_multiple_of(CCO_SAMPLES) && SAMPLE_PADDING.is_multiple_of(THRUST_SAMPLES)
+);
+
+/// The most rotors the thrust kernels take (`MAX_ROTORS` in WGSL).
+pub const MAX_ROTORS: usize = 8;
 
 /// One obstacle at one grid point (`ObstacleRow`): `offset_radius` = (d = r̂_free − r_i − δ v_i,
 /// ρ⁺) [m], `slope.x` = L_k without the g1‖v‖ term [m/s].
@@ -69,14 +99,16 @@ pub struct RotorRow {
     pub bounds: [f32; 4],
 }
 
-const _: () = assert!(size_of::<GpuParams>() == 80);
+const _: () = assert!(size_of::<GpuParams>() == 16);
+const _: () = assert!(size_of::<ProblemRow>() == 112);
 const _: () = assert!(size_of::<ObstacleRow>() == 32);
 const _: () = assert!(size_of::<PredRow>() == 48);
 const _: () = assert!(size_of::<RotorRow>() == 32);
 
 /// The WGSL struct names and the Rust sizes they must have (for the naga layout test).
-pub const LAYOUTS: [(&str, usize); 4] = [
+pub const LAYOUTS: [(&str, usize); 5] = [
     ("Params", size_of::<GpuParams>()),
+    ("ProblemRow", size_of::<ProblemRow>()),
     ("ObstacleRow", size_of::<ObstacleRow>()),
     ("PredRow", size_of::<PredRow>()),
     ("RotorRow", size_of::<RotorRow>()),

@@ -19,8 +19,9 @@ pub const THRUST_WGSL: &str = concat!(
 );
 
 /// Every kernel: (name, entry point, source).
-pub const KERNELS: [(&str, &str, &str); 3] = [
+pub const KERNELS: [(&str, &str, &str); 4] = [
     ("cco", "cco", CCO_WGSL),
-    ("velocity_steps", "velocity_steps", THRUST_WGSL),
-    ("thrust", "thrust", THRUST_WGSL),
+    ("thrust_first", "thrust_first", THRUST_WGSL),
+    ("survivor_args", "survivor_args", THRUST_WGSL),
+    ("thrust_rest", "thrust_rest", THRUST_WGSL),
 ];

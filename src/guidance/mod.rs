@@ -22,4 +22,6 @@ pub mod solver;
 pub mod thrust;
 
 pub use params::{GuidanceParams, Mode};
-pub use solver::{Guidance, Outcome, OwnedProblem, Problem, Solution, Target};
+pub use solver::{
+    Guidance, Outcome, OwnedProblem, Problem, Solution, Target, solve_batch, solve_gpu_batch,
+};

@@ -27,8 +27,8 @@ use super::prediction::{GridTables, Prediction};
 use super::preferred::{preferred_velocity, unwrap_near};
 use super::samples::{heading_order, velocity_order};
 use super::thrust::{HeadingStep, ThrustTables, VelocitySteps, heading_steps, pair_feasible};
-use crate::compute::gpu::{GpuError, GpuInput, GpuSampler};
-use crate::compute::layout::{GpuParams, NONE, ObstacleRow, PredRow, RotorRow};
+use crate::compute::gpu::{GpuError, GpuInput, GpuOutput, GpuSampler};
+use crate::compute::layout::{NONE, ObstacleRow, PredRow, RotorRow};
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -173,7 +173,12 @@ pub struct Solution {
 
 /// The f32 tables of one tick for the GPU kernels.
 struct GpuTables {
-    params: GpuParams,
+    n_heading: u32,
+    step: f32,
+    gravity: f32,
+    mass: f32,
+    inertia: [[f32; 4]; 3],
+    check_thrust: bool,
     velocity: Vec<[f32; 4]>,
     grid: Vec<[f32; 4]>,
     obstacles: Vec<ObstacleRow>,
@@ -181,6 +186,34 @@ struct GpuTables {
     pred: Vec<PredRow>,
     heading: Vec<[f32; 4]>,
     rotors: Vec<RotorRow>,
+}
+
+impl GpuTables {
+    fn input(&self) -> GpuInput<'_> {
+        GpuInput {
+            n_heading: self.n_heading,
+            step: self.step,
+            gravity: self.gravity,
+            mass: self.mass,
+            inertia: self.inertia,
+            velocity: &self.velocity,
+            grid: &self.grid,
+            obstacles: &self.obstacles,
+            obstacle_start: &self.start,
+            pred: &self.pred,
+            heading: &self.heading,
+            rotors: &self.rotors,
+            check_thrust: self.check_thrust,
+        }
+    }
+}
+
+/// A tick prepared for the GPU: its tables and what the selection needs afterwards.
+struct GpuTick {
+    started: Instant,
+    v_pref: Vector3<f64>,
+    order_h: Vec<usize>,
+    tables: GpuTables,
 }
 
 /// The guidance for one vehicle, mode and parameter set; keeps its tables and scratch space
@@ -344,15 +377,19 @@ impl Guidance {
     pub fn solve(&mut self, p: &Problem, exhaustive: bool) -> Solution {
         let started = Instant::now();
         let v_pref = self.prepare(p);
-        let order_v = velocity_order(&self.samples, &v_pref);
         let order_h = heading_order(p.heading_samples, p.desired_heading);
         let (choice, evaluation) = if exhaustive {
             let eval = self.evaluate_all(&order_h);
             (
-                select(&order_v, &eval.t_col, &eval.first_feasible_heading),
+                select(
+                    &costs(&self.samples, &v_pref),
+                    &eval.t_col,
+                    &eval.first_feasible_heading,
+                ),
                 Some(eval),
             )
         } else {
+            let order_v = velocity_order(&self.samples, &v_pref);
             (self.scan(&order_v, &order_h), None)
         };
         self.solution(p, v_pref, choice, evaluation, started)
@@ -362,22 +399,27 @@ impl Guidance {
     /// this tick), then the same selection as [`Self::solve`]. On an error the caller falls back
     /// to the CPU.
     pub fn solve_gpu(&mut self, p: &Problem, gpu: &mut GpuSampler) -> Result<Solution, GpuError> {
+        let tick = self.gpu_begin(p);
+        let out = gpu.evaluate(&tick.tables.input())?;
+        Ok(self.gpu_finish(p, tick, &out))
+    }
+
+    /// Prepares a tick for the GPU.
+    fn gpu_begin(&mut self, p: &Problem) -> GpuTick {
         let started = Instant::now();
         let v_pref = self.prepare(p);
-        let order_v = velocity_order(&self.samples, &v_pref);
         let order_h = heading_order(p.heading_samples, p.desired_heading);
-        let t = self.gpu_tables(&order_h);
-        let out = gpu.evaluate(&GpuInput {
-            params: t.params,
-            velocity: &t.velocity,
-            grid: &t.grid,
-            obstacles: &t.obstacles,
-            obstacle_start: &t.start,
-            pred: &t.pred,
-            heading: &t.heading,
-            rotors: &t.rotors,
-            check_thrust: self.mode.checks_thrust(),
-        })?;
+        let tables = self.gpu_tables(&order_h);
+        GpuTick {
+            started,
+            v_pref,
+            order_h,
+            tables,
+        }
+    }
+
+    /// The solution of a tick from the GPU's per-sample results.
+    fn gpu_finish(&self, p: &Problem, tick: GpuTick, out: &GpuOutput) -> Solution {
         let step = self.grid.step;
         let t_col: Vec<Option<f64>> = out
             .first_interval
@@ -387,9 +429,9 @@ impl Guidance {
         let first: Vec<Option<usize>> = out
             .first_heading_rank
             .iter()
-            .map(|&r| (r != NONE).then(|| order_h[r as usize]))
+            .map(|&r| (r != NONE).then(|| tick.order_h[r as usize]))
             .collect();
-        let choice = select(&order_v, &t_col, &first);
+        let choice = select(&costs(&self.samples, &tick.v_pref), &t_col, &first);
         let eval = Evaluation {
             velocity_samples: self.samples.clone(),
             in_cco: t_col.iter().map(Option::is_some).collect(),
@@ -397,7 +439,7 @@ impl Guidance {
             first_feasible_heading: first,
             feasible_pairs: out.feasible_pairs as usize,
         };
-        Ok(self.solution(p, v_pref, choice, Some(eval), started))
+        self.solution(p, tick.v_pref, choice, Some(eval), tick.started)
     }
 
     /// The f32 tables of the prepared tick for the GPU kernels (headings in cost order).
@@ -435,17 +477,12 @@ impl Guidance {
         };
         let (rotors, mass, gravity, inertia) = self.thrust.gpu_rows();
         GpuTables {
-            params: GpuParams {
-                n_velocity: self.samples.len() as u32,
-                n_heading: order_h.len() as u32,
-                n_obstacles: self.cco.obstacles() as u32,
-                n_steps: self.grid.delta.len() as u32,
-                step: f(self.grid.step),
-                gravity,
-                mass,
-                n_rotors: rotors.len() as u32,
-                inertia,
-            },
+            n_heading: order_h.len() as u32,
+            step: f(self.grid.step),
+            gravity,
+            mass,
+            inertia,
+            check_thrust: self.mode.checks_thrust(),
             velocity,
             grid,
             obstacles,
@@ -595,27 +632,65 @@ impl Guidance {
 /// alone).
 pub const PARALLEL_PAIRS: usize = 50_000;
 
-/// The selection of SPEC §2 from per-sample results (what the GPU path does after evaluating
-/// everything): `(velocity index, heading index, t_col)`.
+/// The selection of SPEC §2 from per-sample results (what the exhaustive and GPU paths do after
+/// evaluating everything): `(velocity index, heading index, t_col)`. `cost` is each sample's
+/// ‖v_pref − v‖; the cost order of SPEC §2 (ascending cost, ties by index) is the lexicographic
+/// order of (cost, index), so the choice is a minimum over the samples and needs no sort: the
+/// cheapest sample outside the CCO with a feasible heading, else the largest t_col among those
+/// with one (ties: the cheaper) — exactly the first of the ordered scan.
 #[must_use]
 pub fn select(
-    order_v: &[usize],
+    cost: &[f64],
     t_col: &[Option<f64>],
     first_feasible_heading: &[Option<usize>],
 ) -> Option<(usize, usize, Option<f64>)> {
-    let mut best: Option<(usize, usize, f64)> = None;
-    for &vi in order_v {
-        let Some(hj) = first_feasible_heading[vi] else {
-            continue;
-        };
-        match t_col[vi] {
-            None => return Some((vi, hj, None)),
-            Some(t) => {
-                if best.is_none_or(|(_, _, bt)| t > bt) {
-                    best = Some((vi, hj, t));
-                }
-            }
+    // Key order: outside the CCO before inside; inside, larger t_col first; then cost, index.
+    let better = |a: (usize, Option<f64>), b: (usize, Option<f64>)| -> bool {
+        match (a.1, b.1) {
+            (None, Some(_)) => true,
+            (Some(_), None) => false,
+            (Some(ta), Some(tb)) if ta != tb => ta > tb,
+            _ => cost[a.0].total_cmp(&cost[b.0]).then(a.0.cmp(&b.0)).is_lt(),
+        }
+    };
+    let mut best: Option<(usize, usize, Option<f64>)> = None;
+    for (vi, (t, h)) in t_col.iter().zip(first_feasible_heading).enumerate() {
+        let Some(hj) = *h else { continue };
+        if best.is_none_or(|(bv, _, bt)| better((vi, *t), (bv, bt))) {
+            best = Some((vi, hj, *t));
         }
     }
-    best.map(|(vi, hj, t)| (vi, hj, Some(t)))
+    best
+}
+
+/// Each sample's cost ‖v_pref − v‖ [m/s].
+fn costs(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<f64> {
+    samples.iter().map(|v| (v_pref - v).norm()).collect()
+}
+
+/// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) with one GPU
+/// submission: every tick is prepared on the CPU, all are evaluated in one dispatch per kernel,
+/// and each is selected as [`Guidance::solve_gpu`] would. The solutions come in `jobs` order.
+pub fn solve_gpu_batch(
+    jobs: &mut [(&mut Guidance, Problem<'_>)],
+    gpu: &mut GpuSampler,
+) -> Result<Vec<Solution>, GpuError> {
+    let ticks: Vec<GpuTick> = jobs.iter_mut().map(|(g, p)| g.gpu_begin(p)).collect();
+    let inputs: Vec<GpuInput> = ticks.iter().map(|t| t.tables.input()).collect();
+    let outputs = gpu.evaluate_batch(&inputs)?;
+    drop(inputs);
+    Ok(jobs
+        .iter()
+        .zip(ticks.into_iter().zip(&outputs))
+        .map(|((g, p), (tick, out))| g.gpu_finish(p, tick, out))
+        .collect())
+}
+
+/// The CPU twin of [`solve_gpu_batch`]: every tick of the batch solved on the CPU (the ticks
+/// spread over every core), early exit or exhaustive as [`Guidance::solve`].
+pub fn solve_batch(jobs: &mut [(&mut Guidance, Problem<'_>)], exhaustive: bool) -> Vec<Solution> {
+    use rayon::prelude::*;
+    jobs.par_iter_mut()
+        .map(|(g, p)| g.solve(p, exhaustive))
+        .collect()
 }
