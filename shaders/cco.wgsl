@@ -67,7 +67,7 @@ fn latest(a: vec4<u32>, b: vec4<u32>) -> u32 {
     return max(max(m.x, m.y), max(m.z, m.w));
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn cco(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let s0 = invocation(gid, groups) * CCO_SAMPLES;
     if (s0 >= params.n_samples) {

@@ -26,20 +26,20 @@
 @group(0) @binding(10) var<storage, read_write> counters: array<atomic<u32>>;     // [0] survivors
 @group(0) @binding(11) var<storage, read_write> dispatch: array<u32>;             // indirect args (x, y, z)
 
+// Rotor rows per problem, set when the pipeline is created (the batch's most rotors; a vehicle
+// with fewer has rows that always pass): the rotor loops then have a constant trip count.
+override ROTORS: u32 = 4u;
+
 // The problem's rotor rows and inertia, loaded once per invocation.
 var<private> rotor_alloc: array<vec4<f32>, MAX_ROTORS>;
 var<private> rotor_bounds: array<vec2<f32>, MAX_ROTORS>;
-var<private> n_rotors: u32;
 var<private> inertia: array<vec3<f32>, 3>;
 
 fn load_vehicle(pr: ProblemRow) {
-    n_rotors = pr.counts.w;
-    for (var i = 0u; i < MAX_ROTORS; i = i + 1u) {
-        if (i < n_rotors) {
-            let rr = rotors[pr.bases.w + i];
-            rotor_alloc[i] = rr.alloc;
-            rotor_bounds[i] = rr.bounds.xy;
-        }
+    for (var i = 0u; i < ROTORS; i = i + 1u) {
+        let rr = rotors[pr.bases.w + i];
+        rotor_alloc[i] = rr.alloc;
+        rotor_bounds[i] = rr.bounds.xy;
     }
     inertia = array<vec3<f32>, 3>(pr.inertia[0].xyz, pr.inertia[1].xyz, pr.inertia[2].xyz);
 }
@@ -104,9 +104,9 @@ fn step_feasible(p: array<vec4<f32>, 2>, h: vec4<f32>) -> bool {
     let h_b = vec3<f32>(dot(inertia[0], omega), dot(inertia[1], omega), dot(inertia[2], omega));
     let tau = vec3<f32>(dot(inertia[0], omega_dot), dot(inertia[1], omega_dot), dot(inertia[2], omega_dot)) - cross(h_b, omega);
     var ok = p[1].w != 0.0;
-    for (var i = 0u; i < MAX_ROTORS; i = i + 1u) {
+    for (var i = 0u; i < ROTORS; i = i + 1u) {
         let fi = rotor_alloc[i].x * thrust + dot(rotor_alloc[i].yzw, tau);
-        ok = ok && (i >= n_rotors || (fi >= rotor_bounds[i].x && fi <= rotor_bounds[i].y));
+        ok = ok && fi >= rotor_bounds[i].x && fi <= rotor_bounds[i].y;
     }
     return ok;
 }
@@ -120,7 +120,7 @@ fn record(s: u32, p: u32, base: u32, mask: u32) {
 
 // Pass 1: grid step 0 of every pair, one invocation per THRUST_SAMPLES velocity samples of one
 // problem.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn thrust_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let s0 = invocation(gid, groups) * THRUST_SAMPLES;
     if (s0 >= params.n_samples) {
@@ -167,7 +167,7 @@ fn thrust_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
 @compute @workgroup_size(1)
 fn survivor_args() {
     let n = min(atomicLoad(&counters[0]), params.capacity);
-    let g = (n + 63u) / 64u;
+    let g = (n + WORKGROUP - 1u) / WORKGROUP;
     let x = min(g, 65535u);
     dispatch[0] = x;
     dispatch[1] = select(1u, (g + x - 1u) / x, x > 0u);
@@ -176,7 +176,7 @@ fn survivor_args() {
 
 // Pass 3: grid steps 1 ... K of a survivor's pairs, the heading-independent part once per step
 // for all of them, until none is left.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn thrust_rest(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let id = invocation(gid, groups);
     if (id >= min(atomicLoad(&counters[0]), params.capacity)) {

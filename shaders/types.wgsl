@@ -13,7 +13,7 @@ struct Params {
 
 // One problem of the batch.
 struct ProblemRow {
-    counts: vec4<u32>,   // n_heading, n_obstacles, n_steps (grid points K + 1), n_rotors
+    counts: vec4<u32>,   // n_heading, n_obstacles, n_steps (grid points K + 1), rotor rows
     bases: vec4<u32>,    // first grid/prediction row, first obstacle row, first heading row, first rotor
     samples: vec4<u32>,  // first sample, samples, check thrust (0/1), first obstacle
     consts: vec4<f32>,   // grid step [s], gravity [m/s^2], mass [kg], unused
@@ -45,12 +45,16 @@ const NONE: u32 = 0xffffffffu;
 // driver such as lavapipe). Each problem's samples are padded to a multiple of both.
 const CCO_SAMPLES: u32 = 16u;
 const THRUST_SAMPLES: u32 = 16u;
-// The most rotors the thrust kernels take (their rows live in registers).
+// The most rotors the thrust kernels take (their rows live in registers; see ROTORS).
 const MAX_ROTORS: u32 = 8u;
 // sin(85 degrees): the largest pitch command the controller accepts (control::command::MAX_PITCH).
 const SIN_MAX_PITCH: f32 = 0.9961947;
 
-// The invocation index of a 1-D job spread over a 2-D grid of 64-wide workgroups.
+// Invocations per workgroup, set when the pipeline is created: 64 on GPUs; on a CPU driver
+// (lavapipe) one SIMD group, so that small problems still spread over every core.
+override WORKGROUP: u32 = 64u;
+
+// The invocation index of a 1-D job spread over a 2-D grid of workgroups.
 fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
-    return gid.y * groups.x * 64u + gid.x;
+    return gid.y * groups.x * WORKGROUP + gid.x;
 }

@@ -302,3 +302,108 @@ fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
     eprintln!("shadow: {ticks} ticks, {near_ticks} with a near-boundary selection difference");
     assert!(ticks >= 6000);
 }
+
+#[test]
+fn a_batch_decides_as_its_problems_one_by_one() {
+    // Given 24 problems of the three modes on quad-x and a hexarotor (the batch pads the quad's
+    // rotor rows to six), 64–4 096 samples, 8–64 headings, 0–16 obstacles: one batched
+    // dispatch returns for each problem exactly what the problem alone returns on the GPU (the
+    // same f32 kernels on the same rows: exact equality), the CPU batch returns exactly each
+    // CPU solve, and the two paths agree except near a boundary.
+    let Some(mut gpu) = gpu() else { return };
+    use ccoguide::guidance::{solve_batch, solve_gpu_batch};
+    let vehicles = [
+        Vehicle::quad_x(),
+        Vehicle::new(&common::multirotor(6)).unwrap(),
+    ];
+    let mut rng = common::rng(77);
+    let mut guidance = Vec::new();
+    let mut problems = Vec::new();
+    for i in 0..24 {
+        let mode = Mode::ALL[i % 3];
+        let vehicle = &vehicles[(i / 3) % 2];
+        guidance.push(Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap());
+        let nv = common::uniform(&mut rng, 64.0, 4_097.0) as usize;
+        let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
+        let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
+        problems.push(random_problem_with(&mut rng, mode, nv, nh, n_obs));
+    }
+    let alone: Vec<Solution> = guidance
+        .iter_mut()
+        .zip(&problems)
+        .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu).unwrap())
+        .collect();
+    let (batch, cpu_batch) = {
+        let mut jobs: Vec<(&mut Guidance, Problem)> = guidance
+            .iter_mut()
+            .zip(&problems)
+            .map(|(g, p)| (g, problem(p)))
+            .collect();
+        (
+            solve_gpu_batch(&mut jobs, &mut gpu).unwrap(),
+            solve_batch(&mut jobs, true),
+        )
+    };
+    let mut totals = Tally::default();
+    for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
+        let (b, a) = (&batch[i], &alone[i]);
+        assert_eq!(b.chosen, a.chosen, "problem {i}");
+        assert_eq!(b.outcome, a.outcome, "problem {i}");
+        assert_eq!(b.counts, a.counts, "problem {i}");
+        let (eb, ea) = (
+            b.evaluation.as_ref().unwrap(),
+            a.evaluation.as_ref().unwrap(),
+        );
+        assert_eq!(eb.t_col, ea.t_col, "problem {i}");
+        assert_eq!(
+            eb.first_feasible_heading, ea.first_feasible_heading,
+            "problem {i}"
+        );
+        let cpu = g.solve(&problem(p), true);
+        assert_eq!(cpu_batch[i].chosen, cpu.chosen, "problem {i}");
+        assert_eq!(cpu_batch[i].counts, cpu.counts, "problem {i}");
+        let t = compare(
+            g,
+            &p.headings,
+            p.desired_heading,
+            &cpu,
+            b,
+            &format!("batch problem {i}"),
+        );
+        totals.cco += t.cco;
+        totals.heading += t.heading;
+        totals.selection += t.selection;
+    }
+    eprintln!(
+        "batch of 24: near-boundary disagreements with the CPU: {} CCO flags, {} first headings, {} selections",
+        totals.cco, totals.heading, totals.selection
+    );
+}
+
+#[test]
+fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
+    // Given a ten-rotor vehicle (the kernels take at most eight), the GPU path refuses the
+    // problem with a reason, and the `gpu` evaluator answers it on the CPU, as the CPU would.
+    let Some(mut gpu) = gpu() else { return };
+    use ccoguide::compute::backend::{BackendKind, Evaluator};
+    use ccoguide::compute::gpu::GpuError;
+    let vehicle = Vehicle::new(&common::multirotor(10)).unwrap();
+    let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut rng = common::rng(1010);
+    let p = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
+    match g.solve_gpu(&problem(&p), &mut gpu) {
+        Err(GpuError::Unsupported(why)) => assert!(why.contains("10 rotors"), "{why}"),
+        other => panic!("expected Unsupported, got {other:?}"),
+    }
+    let mut eval = Evaluator::new(BackendKind::Gpu).unwrap();
+    let (s, used) = eval.solve(&mut g, &problem(&p), true);
+    assert_eq!(used.backend, "cpu");
+    let cpu = g.solve(&problem(&p), true);
+    assert_eq!(s.chosen, cpu.chosen);
+    assert_eq!(s.counts, cpu.counts);
+    // The evaluator stays usable for a quad on the GPU.
+    let quad = Vehicle::quad_x();
+    let mut gq = Guidance::new(Mode::Robust, GuidanceParams::default(), &quad, 0.05).unwrap();
+    let (_, used) = eval.solve(&mut gq, &problem(&p), true);
+    assert_eq!(used.backend, "gpu");
+}

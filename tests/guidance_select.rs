@@ -413,3 +413,51 @@ fn impossible_thrust_limits_give_no_feasible_sample_and_hold() {
     assert_eq!(s.target, held);
     assert_eq!(s.counts.feasible_pairs, Some(0));
 }
+
+#[test]
+fn selection_from_costs_equals_the_ordered_scan_with_ties() {
+    // Given samples on a lattice around v_pref (many equal costs) and t_col from a few values
+    // (many equal times), the sort-free selection returns what the scan in SPEC §2's order
+    // returns (exact equality: both compare the same f64 values).
+    use ccoguide::guidance::samples::velocity_order;
+    use ccoguide::guidance::solver::select;
+    let mut rng = common::rng(5150);
+    let v_pref = Vector3::new(0.5, -0.5, 0.0);
+    let lattice: Vec<Vector3<f64>> = (0..343)
+        .map(|i| Vector3::new((i % 7) as f64, ((i / 7) % 7) as f64, (i / 49) as f64) * 0.5)
+        .map(|v| v - Vector3::repeat(1.5) + v_pref)
+        .collect();
+    for case in 0..200 {
+        let n = lattice.len();
+        let t_col: Vec<Option<f64>> = (0..n)
+            .map(|_| {
+                let r = common::uniform(&mut rng, 0.0, 1.0);
+                (r > 0.02 * (case % 5) as f64)
+                    .then(|| (common::uniform(&mut rng, 0.0, 4.0) as u32) as f64 * 0.5)
+            })
+            .collect();
+        let first: Vec<Option<usize>> = (0..n)
+            .map(|_| (common::uniform(&mut rng, 0.0, 1.0) > 0.3).then_some(7))
+            .collect();
+        // The reference: scan in cost order, first outside wins, else the largest t_col seen
+        // first.
+        let mut want: Option<(usize, usize, Option<f64>)> = None;
+        let mut best: Option<(usize, f64)> = None;
+        for &vi in &velocity_order(&lattice, &v_pref) {
+            let Some(h) = first[vi] else { continue };
+            match t_col[vi] {
+                None => {
+                    want = Some((vi, h, None));
+                    break;
+                }
+                Some(t) if best.is_none_or(|(_, bt)| t > bt) => best = Some((vi, t)),
+                Some(_) => {}
+            }
+        }
+        if want.is_none() {
+            want = best.map(|(vi, t)| (vi, 7, Some(t)));
+        }
+        let cost: Vec<f64> = lattice.iter().map(|v| (v_pref - v).norm()).collect();
+        assert_eq!(select(&cost, &t_col, &first), want, "case {case}");
+    }
+}

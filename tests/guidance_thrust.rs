@@ -140,3 +140,48 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
         "both kinds occur: {feasible} / {infeasible}"
     );
 }
+
+#[test]
+fn the_column_form_decides_every_heading_as_the_per_pair_test() {
+    // Given random ticks (quad-x and a hexarotor with a full inertia matrix), the vectorized
+    // column test of one grid step equals the per-pair test for every heading, velocity sample
+    // and grid step (exact equality: both run the same f64 arithmetic).
+    use ccoguide::guidance::thrust::{
+        ColumnScratch, HeadingColumns, HeadingStep, step_feasible, step_feasible_columns,
+        velocity_step,
+    };
+    let vehicles = [
+        Vehicle::quad_x(),
+        Vehicle::new(&common::multirotor(6)).unwrap(),
+    ];
+    let mut rng = common::rng(31);
+    let mut scratch = ColumnScratch::default();
+    let mut checked = [0usize; 2];
+    for vehicle in &vehicles {
+        let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), vehicle, 0.05).unwrap();
+        for _ in 0..20 {
+            let p = common::random_problem_with(&mut rng, Mode::Robust, 64, 24, 0);
+            g.solve(&common::problem(&p), false);
+            let tables: Vec<Vec<HeadingStep>> = (0..p.headings.len())
+                .map(|j| g.heading_table(j).to_vec())
+                .collect();
+            let order: Vec<usize> = (0..p.headings.len()).rev().collect();
+            for k in [0, 1, 7, tables[0].len() - 1] {
+                let columns = HeadingColumns::at_step(&tables, &order, k);
+                for v in &p.velocities {
+                    let Some(s) = velocity_step(g.thrust_tables(), g.prediction(), v, k) else {
+                        continue;
+                    };
+                    let all = step_feasible_columns(g.thrust_tables(), &s, &columns, &mut scratch);
+                    for (i, &j) in order.iter().enumerate() {
+                        let one = step_feasible(g.thrust_tables(), &s, &tables[j][k]);
+                        assert_eq!(all[i], one, "k {k} heading {j}");
+                        checked[usize::from(one)] += 1;
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("(infeasible, feasible) pair-steps checked: {checked:?}");
+    assert!(checked[0] > 0 && checked[1] > 0, "{checked:?}");
+}

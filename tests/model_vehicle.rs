@@ -3,30 +3,11 @@
 mod common;
 
 use approx::assert_relative_eq;
-use ccoguide::model::vehicle::{
-    Inertia, PerRotor, Rotor, Vehicle, VehicleParams, allocation_from_geometry,
-};
+use ccoguide::model::vehicle::{Inertia, PerRotor, Vehicle, VehicleParams};
 use nalgebra::{DMatrix, Vector3};
 
 fn hexarotor() -> VehicleParams {
-    let rotors: Vec<Rotor> = (0..6)
-        .map(|i| {
-            let a = (30.0 + 60.0 * i as f64).to_radians();
-            Rotor {
-                position_b: [0.3 * a.cos(), 0.3 * a.sin()],
-                yaw_sign: if i % 2 == 0 { 1.0 } else { -1.0 },
-            }
-        })
-        .collect();
-    let g = allocation_from_geometry(&rotors, 0.02);
-    VehicleParams {
-        mass: 2.0,
-        inertia: Inertia::Matrix([[0.03, 0.001, 0.0], [0.001, 0.03, 0.0], [0.0, 0.0, 0.05]]),
-        allocation: (0..4).map(|i| g.row(i).iter().copied().collect()).collect(),
-        rotor_min: PerRotor::All(0.5),
-        rotor_max: PerRotor::Each(vec![6.0; 6]),
-        radius: 0.6,
-    }
+    common::multirotor(6)
 }
 
 #[test]

@@ -1,13 +1,14 @@
 //! Backend choice for the sampler: `auto` (the GPU when an adapter exists, else the CPU), `cpu`
 //! or `gpu`. A failed GPU dispatch (device lost, validation) falls back to the CPU for that tick
-//! with a warning, and the GPU is tried again after [`RETRY_AFTER`] ticks; the caller always
-//! gets an answer.
+//! with a warning, and the GPU is tried again after [`RETRY_AFTER`] ticks; a problem outside the
+//! kernels (more rotors than they take, tables past the adapter's limits) is answered on the
+//! CPU with a warning the first time. The caller always gets an answer.
 
 use serde::{Deserialize, Serialize};
 use tracing::warn;
 
 use super::gpu::{GpuError, GpuSampler};
-use crate::guidance::{Guidance, Problem, Solution};
+use crate::guidance::{Guidance, Problem, Solution, solve_batch, solve_gpu_batch};
 
 /// Ticks on the CPU after a GPU failure before the GPU is tried again.
 pub const RETRY_AFTER: u32 = 50;
@@ -42,6 +43,8 @@ pub struct Evaluator {
     cooldown: u32,
     /// Whether the GPU failed and must be reopened before it is tried again (a lost device).
     reopen: bool,
+    /// Whether a problem outside the GPU path was reported already.
+    warned_unsupported: bool,
 }
 
 impl Evaluator {
@@ -63,6 +66,7 @@ impl Evaluator {
             gpu,
             cooldown: 0,
             reopen: false,
+            warned_unsupported: false,
         })
     }
 
@@ -73,6 +77,7 @@ impl Evaluator {
             gpu: None,
             cooldown: 0,
             reopen: false,
+            warned_unsupported: false,
         }
     }
 
@@ -85,6 +90,19 @@ impl Evaluator {
     /// Solves one tick: on the GPU (every pair) when one is in use and not cooling down after a
     /// failure, else on the CPU (early exit, or every pair with `exhaustive`).
     pub fn solve(&mut self, g: &mut Guidance, p: &Problem, exhaustive: bool) -> (Solution, Used) {
+        let mut jobs = [(g, *p)];
+        let (mut s, used) = self.solve_batch(&mut jobs, exhaustive);
+        (s.remove(0), used)
+    }
+
+    /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs): on the
+    /// GPU in one submission ([`solve_gpu_batch`]) when one is in use and not cooling down, else
+    /// on the CPU ([`solve_batch`]); the solutions come in `jobs` order.
+    pub fn solve_batch(
+        &mut self,
+        jobs: &mut [(&mut Guidance, Problem<'_>)],
+        exhaustive: bool,
+    ) -> (Vec<Solution>, Used) {
         if self.gpu.is_some() && self.cooldown == 0 && self.reopen {
             match GpuSampler::new() {
                 Ok(fresh) => {
@@ -99,7 +117,7 @@ impl Evaluator {
         }
         if let Some(gpu) = &mut self.gpu {
             if self.cooldown == 0 {
-                match g.solve_gpu(p, gpu) {
+                match solve_gpu_batch(jobs, gpu) {
                     Ok(s) => {
                         let adapter = Some(gpu.adapter().name.clone());
                         return (
@@ -109,6 +127,12 @@ impl Evaluator {
                                 adapter,
                             },
                         );
+                    }
+                    Err(GpuError::Unsupported(why)) => {
+                        if !self.warned_unsupported {
+                            warn!("answering on the CPU: {why}");
+                            self.warned_unsupported = true;
+                        }
                     }
                     Err(e) => {
                         warn!(
@@ -123,7 +147,7 @@ impl Evaluator {
             }
         }
         (
-            g.solve(p, exhaustive),
+            solve_batch(jobs, exhaustive),
             Used {
                 backend: "cpu",
                 adapter: None,

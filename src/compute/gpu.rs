@@ -284,6 +284,8 @@ struct Batch {
     chunks: u64,
     /// Per problem: the input sample at each of its uploaded positions.
     order: Vec<Vec<u32>>,
+    /// Rotor rows per problem (the thrust pipelines' `ROTORS`).
+    rotor_rows: usize,
 }
 
 /// Cells per axis of the spatial order.
@@ -342,7 +344,16 @@ fn index(n: usize, what: &str) -> Result<u32, GpuError> {
 
 impl Batch {
     fn new(inputs: &[GpuInput]) -> Result<Self, GpuError> {
-        let mut b = Self::default();
+        let mut b = Self {
+            // Rotor rows per problem: the most of any problem with the thrust test.
+            rotor_rows: inputs
+                .iter()
+                .filter(|i| i.check_thrust)
+                .map(|i| i.rotors.len())
+                .max()
+                .unwrap_or(0),
+            ..Self::default()
+        };
         for (p, inp) in inputs.iter().enumerate() {
             let n_steps = inp.grid.len();
             let n_h = inp.n_heading as usize;
@@ -389,7 +400,7 @@ impl Batch {
                     inp.n_heading,
                     index(n_obs, "obstacles")?,
                     index(n_steps, "grid points")?,
-                    index(inp.rotors.len(), "rotors")?,
+                    index(b.rotor_rows, "rotors")?,
                 ],
                 bases: [
                     index(step_base, "grid rows")?,
@@ -409,7 +420,16 @@ impl Batch {
             b.obstacles.extend_from_slice(inp.obstacles);
             b.obstacle_start.extend_from_slice(inp.obstacle_start);
             b.heading.extend_from_slice(inp.heading);
-            b.rotors.extend_from_slice(inp.rotors);
+            if inp.check_thrust {
+                // Rows past the vehicle's rotors always pass (f = 0 within ±f32::MAX).
+                let always = RotorRow {
+                    alloc: [0.0; 4],
+                    bounds: [-f32::MAX, f32::MAX, 0.0, 0.0],
+                };
+                b.rotors.extend_from_slice(inp.rotors);
+                b.rotors
+                    .resize(b.rotors.len() + b.rotor_rows - inp.rotors.len(), always);
+            }
             b.problems.push(problem);
             if inp.check_thrust {
                 b.thrust_pairs += (n_v * n_h) as u64;
@@ -417,6 +437,11 @@ impl Batch {
             }
         }
         index(b.velocity.len(), "samples")?;
+        if b.thrust_pairs > 0 && b.rotor_rows == 0 {
+            return Err(GpuError::Unsupported(
+                "a thrust test without rotor rows".into(),
+            ));
+        }
         Ok(b)
     }
 }
@@ -428,9 +453,11 @@ pub struct GpuSampler {
     report: AdapterReport,
     max_binding: u64,
     cco: wgpu::ComputePipeline,
-    thrust_first: wgpu::ComputePipeline,
+    /// Invocations per workgroup (`WORKGROUP`).
+    workgroup: u32,
     survivor_args: wgpu::ComputePipeline,
-    thrust_rest: wgpu::ComputePipeline,
+    /// The two thrust pipelines per rotor count (index `ROTORS − 1`), created on first use.
+    thrust: [Option<(wgpu::ComputePipeline, wgpu::ComputePipeline)>; MAX_ROTORS],
     params: wgpu::Buffer,
     problems: Grown,
     sample_problem: Grown,
@@ -458,7 +485,12 @@ impl std::fmt::Debug for GpuSampler {
     }
 }
 
-fn pipeline(device: &wgpu::Device, src: &str, entry: &str) -> wgpu::ComputePipeline {
+fn pipeline(
+    device: &wgpu::Device,
+    src: &str,
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(entry),
         source: wgpu::ShaderSource::Wgsl(src.into()),
@@ -468,7 +500,10 @@ fn pipeline(device: &wgpu::Device, src: &str, entry: &str) -> wgpu::ComputePipel
         layout: None,
         module: &module,
         entry_point: Some(entry),
-        compilation_options: wgpu::PipelineCompilationOptions::default(),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants,
+            ..Default::default()
+        },
         cache: None,
     })
 }
@@ -494,8 +529,8 @@ fn bind(
 }
 
 /// Workgroups of 64 for `n` invocations, split over x and y (x ≤ 65 535).
-fn groups(n: u64) -> (u32, u32) {
-    let g = n.div_ceil(64).max(1);
+fn groups(n: u64, workgroup: u32) -> (u32, u32) {
+    let g = n.div_ceil(u64::from(workgroup)).max(1);
     let x = g.min(65_535);
     let y = g.div_ceil(x);
     (x as u32, y as u32)
@@ -525,6 +560,10 @@ impl GpuSampler {
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
         info!(adapter = %report.name, backend = %report.backend, device_type = %report.device_type, driver = %report.driver, "GPU sampler");
+        // A CPU driver runs a workgroup as SIMD groups of 8 (256-bit lanes) on one thread:
+        // workgroups of one SIMD group spread small problems over every core (measured at 801 x 50 on
+        // lavapipe).
+        let workgroup: u32 = if report.device_type == "Cpu" { 8 } else { 64 };
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
         let output = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_SRC
@@ -541,10 +580,20 @@ impl GpuSampler {
             mapped_at_creation: false,
         });
         Ok(Self {
-            cco: pipeline(&device, CCO_WGSL, "cco"),
-            thrust_first: pipeline(&device, THRUST_WGSL, "thrust_first"),
-            survivor_args: pipeline(&device, THRUST_WGSL, "survivor_args"),
-            thrust_rest: pipeline(&device, THRUST_WGSL, "thrust_rest"),
+            cco: pipeline(
+                &device,
+                CCO_WGSL,
+                "cco",
+                &[("WORKGROUP", f64::from(workgroup))],
+            ),
+            survivor_args: pipeline(
+                &device,
+                THRUST_WGSL,
+                "survivor_args",
+                &[("WORKGROUP", f64::from(workgroup))],
+            ),
+            workgroup,
+            thrust: Default::default(),
             max_binding: limits.max_storage_buffer_binding_size,
             params,
             problems: Grown::new(&device, "problems", storage),
@@ -656,27 +705,43 @@ impl GpuSampler {
             (9, &self.survivors.buffer),
             (10, &self.counters.buffer),
         ];
-        let thrust_bgs = (b.thrust_pairs > 0).then(|| {
-            // The first pass appends survivors only (no results).
-            let first: Vec<(u32, &wgpu::Buffer)> = thrust
-                .iter()
-                .copied()
-                .filter(|(i, _)| !matches!(i, 7 | 8))
-                .collect();
-            (
-                bind(d, &self.thrust_first, &first),
-                bind(
-                    d,
-                    &self.survivor_args,
-                    &[
-                        (0, &self.params),
-                        (10, &self.counters.buffer),
-                        (11, &self.dispatch),
-                    ],
-                ),
-                bind(d, &self.thrust_rest, &thrust),
-            )
-        });
+        if b.thrust_pairs > 0 && self.thrust[b.rotor_rows - 1].is_none() {
+            let rotors = [
+                ("ROTORS", b.rotor_rows as f64),
+                ("WORKGROUP", f64::from(self.workgroup)),
+            ];
+            self.thrust[b.rotor_rows - 1] = Some((
+                pipeline(d, THRUST_WGSL, "thrust_first", &rotors),
+                pipeline(d, THRUST_WGSL, "thrust_rest", &rotors),
+            ));
+        }
+        let thrust_pipes = self.thrust[b.rotor_rows.max(1) - 1].as_ref();
+        let thrust_bgs =
+            thrust_pipes
+                .filter(|_| b.thrust_pairs > 0)
+                .map(|(first_pipe, rest_pipe)| {
+                    // The first pass appends survivors only (no results).
+                    let first: Vec<(u32, &wgpu::Buffer)> = thrust
+                        .iter()
+                        .copied()
+                        .filter(|(i, _)| !matches!(i, 7 | 8))
+                        .collect();
+                    (
+                        bind(d, first_pipe, &first),
+                        bind(
+                            d,
+                            &self.survivor_args,
+                            &[
+                                (0, &self.params),
+                                (10, &self.counters.buffer),
+                                (11, &self.dispatch),
+                            ],
+                        ),
+                        bind(d, rest_pipe, &thrust),
+                        first_pipe,
+                        rest_pipe,
+                    )
+                });
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("tick"),
         });
@@ -688,18 +753,18 @@ impl GpuSampler {
             if n_s > 0 {
                 pass.set_pipeline(&self.cco);
                 pass.set_bind_group(0, &cco_bg, &[]);
-                let (x, y) = groups(n_s / CCO_SAMPLES as u64);
+                let (x, y) = groups(n_s / CCO_SAMPLES as u64, self.workgroup);
                 pass.dispatch_workgroups(x, y, 1);
             }
-            if let Some((first_bg, args_bg, rest_bg)) = &thrust_bgs {
-                pass.set_pipeline(&self.thrust_first);
+            if let Some((first_bg, args_bg, rest_bg, first_pipe, rest_pipe)) = &thrust_bgs {
+                pass.set_pipeline(first_pipe);
                 pass.set_bind_group(0, first_bg, &[]);
-                let (x, y) = groups(n_s / THRUST_SAMPLES as u64);
+                let (x, y) = groups(n_s / THRUST_SAMPLES as u64, self.workgroup);
                 pass.dispatch_workgroups(x, y, 1);
                 pass.set_pipeline(&self.survivor_args);
                 pass.set_bind_group(0, args_bg, &[]);
                 pass.dispatch_workgroups(1, 1, 1);
-                pass.set_pipeline(&self.thrust_rest);
+                pass.set_pipeline(rest_pipe);
                 pass.set_bind_group(0, rest_bg, &[]);
                 pass.dispatch_workgroups_indirect(&self.dispatch, 0);
             }

@@ -32,7 +32,7 @@ pub struct GpuParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct ProblemRow {
-    /// (n_heading, n_obstacles, n_steps = K + 1, n_rotors).
+    /// (n_heading, n_obstacles, n_steps = K + 1, rotor rows: the batch's most rotors).
     pub counts: [u32; 4],
     /// First (grid and prediction row, obstacle row, heading row, rotor row).
     pub bases: [u32; 4],

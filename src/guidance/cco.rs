@@ -66,6 +66,10 @@ pub struct CcoTables {
     /// Per obstacle: the first interval that any sample with ‖v‖ ≤ the speed bound can flag
     /// (earlier ones are safe for all: `m ≥ ‖d‖ − g0 V − ρ⁺` there, bounded as for one sample).
     start: Vec<usize>,
+    /// The obstacles by ascending `start` (ties by index): the scan order of the membership
+    /// test. The near ones first flag early and cut every later obstacle's scan short; the
+    /// first flagged interval, a minimum over the obstacles, does not depend on the order.
+    order: Vec<usize>,
 }
 
 impl CcoTables {
@@ -126,10 +130,13 @@ impl CcoTables {
                 .unwrap_or(k1);
             self.start.push(start);
         }
+        self.order.clear();
+        self.order.extend(0..obstacles.len());
+        self.order.sort_by_key(|&i| self.start[i]);
     }
 
     /// The tables in the GPU kernels' f32 layout: (g0, g1, 0, 0) per grid point, obstacle rows
-    /// obstacle-major, and each obstacle's first interval.
+    /// obstacle-major in the scan order, and each obstacle's first interval (same order).
     #[must_use]
     pub fn gpu_rows(&self) -> (Vec<[f32; 4]>, Vec<ObstacleRow>, Vec<u32>) {
         let f = |x: f64| x as f32;
@@ -140,7 +147,7 @@ impl CcoTables {
             .map(|(a, b)| [f(*a), f(*b), 0.0, 0.0])
             .collect();
         let mut rows = Vec::with_capacity(self.offset.len() * self.g0.len());
-        for i in 0..self.offset.len() {
+        for &i in &self.order {
             for k in 0..self.g0.len() {
                 let d = &self.offset[i][k];
                 rows.push(ObstacleRow {
@@ -149,7 +156,7 @@ impl CcoTables {
                 });
             }
         }
-        let start = self.start.iter().map(|&s| s as u32).collect();
+        let start = self.order.iter().map(|&i| self.start[i] as u32).collect();
         (grid, rows, start)
     }
 
@@ -166,7 +173,7 @@ impl CcoTables {
         let speed = v.norm();
         let k1 = self.g0.len();
         let mut first: Option<usize> = None;
-        for i in 0..self.offset.len() {
+        for &i in &self.order {
             let (off, rad, slope) = (&self.offset[i], &self.radius[i], &self.slope[i]);
             let limit = first.unwrap_or(k1);
             let start = self.start[i];

@@ -26,7 +26,10 @@ use super::params::{GuidanceParams, Mode};
 use super::prediction::{GridTables, Prediction};
 use super::preferred::{preferred_velocity, unwrap_near};
 use super::samples::{heading_order, velocity_order};
-use super::thrust::{HeadingStep, ThrustTables, VelocitySteps, heading_steps, pair_feasible};
+use super::thrust::{
+    ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
+    pair_feasible, pair_feasible_from, step_feasible_columns,
+};
 use crate::compute::gpu::{GpuError, GpuInput, GpuOutput, GpuSampler};
 use crate::compute::layout::{NONE, ObstacleRow, PredRow, RotorRow};
 use crate::error::ParamError;
@@ -580,41 +583,65 @@ impl Guidance {
         best.map(|(vi, hj, t)| (vi, hj, Some(t)))
     }
 
-    /// Every sample's CCO membership and every pair's feasibility.
+    /// Every sample's CCO membership and every pair's feasibility: per velocity sample, grid
+    /// step 0 of every heading at once ([`step_feasible_columns`], vectorized across headings;
+    /// most pairs fail there, where the snap and ψ̈ jump), then the remaining steps of the pairs
+    /// that passed.
     fn evaluate_all(&mut self, order_h: &[usize]) -> Evaluation {
         use rayon::prelude::*;
         let possible = self.mode.checks_thrust() && !self.thrust.impossible();
+        let columns = if possible && !self.grid.delta.is_empty() {
+            HeadingColumns::at_step(&self.heading_tables, order_h, 0)
+        } else {
+            HeadingColumns::default()
+        };
         // One velocity sample: (t_col, first feasible heading, feasible pairs).
-        let one =
-            |steps: &mut VelocitySteps, v: &Vector3<f64>| -> (Option<f64>, Option<usize>, usize) {
-                let t = self.cco.time_to_collision(v);
-                if !self.mode.checks_thrust() {
-                    return (t, order_h.first().copied(), order_h.len());
-                }
-                if !possible {
-                    return (t, None, 0);
-                }
-                steps.reset(v);
-                let mut best: Option<usize> = None;
-                let mut count = 0;
-                for (rank, &j) in order_h.iter().enumerate() {
-                    if pair_feasible(&self.thrust, &self.pred, steps, &self.heading_tables[j]) {
-                        count += 1;
-                        best.get_or_insert(rank);
-                    }
-                }
-                (t, best.map(|r| order_h[r]), count)
+        let one = |(steps, scratch): &mut (VelocitySteps, ColumnScratch),
+                   v: &Vector3<f64>|
+         -> (Option<f64>, Option<usize>, usize) {
+            let t = self.cco.time_to_collision(v);
+            if !self.mode.checks_thrust() {
+                return (t, order_h.first().copied(), order_h.len());
+            }
+            if !possible || order_h.is_empty() {
+                return (t, None, 0);
+            }
+            steps.reset(v);
+            let Some(s0) = steps.get(&self.thrust, &self.pred, 0) else {
+                return (t, None, 0);
             };
+            let at_0 = step_feasible_columns(&self.thrust, &s0, &columns, scratch);
+            let mut best: Option<usize> = None;
+            let mut count = 0;
+            for (rank, &j) in order_h.iter().enumerate() {
+                if at_0[rank]
+                    && pair_feasible_from(
+                        &self.thrust,
+                        &self.pred,
+                        steps,
+                        &self.heading_tables[j],
+                        1,
+                    )
+                {
+                    count += 1;
+                    best.get_or_insert(rank);
+                }
+            }
+            (t, best.map(|r| order_h[r]), count)
+        };
         let results: Vec<(Option<f64>, Option<usize>, usize)> =
             if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
                 self.samples
                     .par_iter()
-                    .map_init(VelocitySteps::default, |steps, v| one(steps, v))
+                    .map_init(
+                        || (VelocitySteps::default(), ColumnScratch::default()),
+                        |scratch, v| one(scratch, v),
+                    )
                     .collect()
             } else {
-                let mut steps = std::mem::take(&mut self.steps);
-                let r = self.samples.iter().map(|v| one(&mut steps, v)).collect();
-                self.steps = steps;
+                let mut scratch = (std::mem::take(&mut self.steps), ColumnScratch::default());
+                let r = self.samples.iter().map(|v| one(&mut scratch, v)).collect();
+                self.steps = scratch.0;
                 r
             };
         Evaluation {
@@ -690,6 +717,9 @@ pub fn solve_gpu_batch(
 /// spread over every core), early exit or exhaustive as [`Guidance::solve`].
 pub fn solve_batch(jobs: &mut [(&mut Guidance, Problem<'_>)], exhaustive: bool) -> Vec<Solution> {
     use rayon::prelude::*;
+    if let [(g, p)] = jobs {
+        return vec![g.solve(p, exhaustive)];
+    }
     jobs.par_iter_mut()
         .map(|(g, p)| g.solve(p, exhaustive))
         .collect()

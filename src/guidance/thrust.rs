@@ -233,23 +233,136 @@ pub fn heading_step(pred: &Prediction, psi_star: f64, k: usize) -> HeadingStep {
     }
 }
 
+/// The torque of eq. (72), τ = J ω̂̇ − (J ω̂) × ω̂, for the body rates of (75) from the rate
+/// parts and the heading's cos ψ̂, sin ψ̂, ψ̂', ψ̂'' (written out in scalars: the per-pair test
+/// and the per-heading columns run exactly this arithmetic, so they decide identically).
+#[inline(always)]
+fn torque(
+    j: &Matrix3<f64>,
+    parts: &RateParts,
+    cp: f64,
+    sp: f64,
+    rate: f64,
+    accel: f64,
+) -> [f64; 3] {
+    let (w, wd) = parts.body_rates_cs(cp, sp, rate, accel);
+    let j: &[f64; 9] = j.as_slice().try_into().expect("3x3");
+    // Column-major: J_rc = j[r + 3c].
+    let row = |r: usize, x: &Vector3<f64>| j[r] * x.x + j[r + 3] * x.y + j[r + 6] * x.z;
+    let hb = [row(0, &w), row(1, &w), row(2, &w)];
+    let cross = [
+        hb[1] * w.z - hb[2] * w.y,
+        hb[2] * w.x - hb[0] * w.z,
+        hb[0] * w.y - hb[1] * w.x,
+    ];
+    [
+        row(0, &wd) - cross[0],
+        row(1, &wd) - cross[1],
+        row(2, &wd) - cross[2],
+    ]
+}
+
 /// Eq. (72) at one grid step: whether every predicted rotor thrust lies in the tightened
 /// bounds.
 #[must_use]
 #[inline]
 pub fn step_feasible(tables: &ThrustTables, s: &VelocityStep, h: &HeadingStep) -> bool {
-    let j = &tables.inertia_b;
-    let (omega, omega_dot) = s.parts.body_rates_cs(h.cos, h.sin, h.rate, h.accel);
-    let h_b = j * omega;
-    let tau = j * omega_dot - h_b.cross(&omega);
+    let tau = torque(&tables.inertia_b, &s.parts, h.cos, h.sin, h.rate, h.accel);
     tables
         .alloc
         .iter()
         .zip(tables.lower.iter().zip(&tables.upper))
         .all(|(row, (lo, hi))| {
-            let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
+            let f = row[0] * s.thrust + row[1] * tau[0] + row[2] * tau[1] + row[3] * tau[2];
             f >= *lo && f <= *hi
         })
+}
+
+/// The heading samples at one grid step as columns (structure of arrays, in cost order), for
+/// [`step_feasible_columns`].
+#[derive(Clone, Debug, Default)]
+pub struct HeadingColumns {
+    cos: Vec<f64>,
+    sin: Vec<f64>,
+    rate: Vec<f64>,
+    accel: Vec<f64>,
+}
+
+impl HeadingColumns {
+    /// Grid step `k` of the heading tables `tables` (indexed by heading sample) taken in
+    /// `order`.
+    #[must_use]
+    pub fn at_step(tables: &[Vec<HeadingStep>], order: &[usize], k: usize) -> Self {
+        let col = |f: fn(&HeadingStep) -> f64| order.iter().map(|&j| f(&tables[j][k])).collect();
+        Self {
+            cos: col(|h| h.cos),
+            sin: col(|h| h.sin),
+            rate: col(|h| h.rate),
+            accel: col(|h| h.accel),
+        }
+    }
+
+    /// Heading samples.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.cos.len()
+    }
+
+    /// Whether there are none.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.cos.is_empty()
+    }
+}
+
+/// Scratch space of [`step_feasible_columns`].
+#[derive(Clone, Debug, Default)]
+pub struct ColumnScratch {
+    tau: [Vec<f64>; 3],
+    ok: Vec<bool>,
+}
+
+/// Eq. (72) at one grid step for one velocity sample and every heading column at once: entry
+/// i is [`step_feasible`] of heading column i. Written as straight loops over the columns (first
+/// the torques, then one pass per rotor) so that the compiler vectorizes them across headings
+/// (SPEC §2's factoring: the heading-independent part `s` is computed once per velocity).
+pub fn step_feasible_columns<'a>(
+    tables: &ThrustTables,
+    s: &VelocityStep,
+    h: &HeadingColumns,
+    scratch: &'a mut ColumnScratch,
+) -> &'a [bool] {
+    let n = h.len();
+    let [tx, ty, tz] = &mut scratch.tau;
+    for t in [&mut *tx, &mut *ty, &mut *tz] {
+        t.resize(n, 0.0);
+    }
+    // Equal-length slices: the loops carry no bounds checks and vectorize.
+    let (cos, sin, rate, accel) = (&h.cos[..n], &h.sin[..n], &h.rate[..n], &h.accel[..n]);
+    let (tx, ty, tz) = (&mut tx[..n], &mut ty[..n], &mut tz[..n]);
+    let j = &tables.inertia_b;
+    for i in 0..n {
+        let t = torque(j, &s.parts, cos[i], sin[i], rate[i], accel[i]);
+        tx[i] = t[0];
+        ty[i] = t[1];
+        tz[i] = t[2];
+    }
+    let ok = &mut scratch.ok;
+    ok.clear();
+    ok.resize(n, true);
+    let ok = &mut ok[..n];
+    for (row, (&lo, &hi)) in tables
+        .alloc
+        .iter()
+        .zip(tables.lower.iter().zip(&tables.upper))
+    {
+        let base = row[0] * s.thrust;
+        for i in 0..n {
+            let f = base + row[1] * tx[i] + row[2] * ty[i] + row[3] * tz[i];
+            ok[i] &= (f >= lo) & (f <= hi);
+        }
+    }
+    ok
 }
 
 /// The signed rotor slack of one pair at every grid step, without early exit: entry k is
@@ -262,7 +375,6 @@ pub fn pair_margins(
     v: &Vector3<f64>,
     heading: &[HeadingStep],
 ) -> Vec<f64> {
-    let j = &tables.inertia_b;
     heading
         .iter()
         .enumerate()
@@ -270,14 +382,13 @@ pub fn pair_margins(
             let Some(s) = velocity_step(tables, pred, v, k) else {
                 return f64::NEG_INFINITY;
             };
-            let (omega, omega_dot) = s.parts.body_rates_cs(h.cos, h.sin, h.rate, h.accel);
-            let tau = j * omega_dot - (j * omega).cross(&omega);
+            let tau = torque(&tables.inertia_b, &s.parts, h.cos, h.sin, h.rate, h.accel);
             tables
                 .alloc
                 .iter()
                 .zip(tables.lower.iter().zip(&tables.upper))
                 .map(|(row, (lo, hi))| {
-                    let f = row[0] * s.thrust + row[1] * tau.x + row[2] * tau.y + row[3] * tau.z;
+                    let f = row[0] * s.thrust + row[1] * tau[0] + row[2] * tau[1] + row[3] * tau[2];
                     (f - lo).min(hi - f)
                 })
                 .fold(f64::INFINITY, f64::min)
@@ -292,7 +403,18 @@ pub fn pair_feasible(
     steps: &mut VelocitySteps,
     heading: &[HeadingStep],
 ) -> bool {
-    heading.iter().enumerate().all(|(k, h)| {
+    pair_feasible_from(tables, pred, steps, heading, 0)
+}
+
+/// [`pair_feasible`] over the grid steps from `from` on (the steps before passed elsewhere).
+pub fn pair_feasible_from(
+    tables: &ThrustTables,
+    pred: &Prediction,
+    steps: &mut VelocitySteps,
+    heading: &[HeadingStep],
+    from: usize,
+) -> bool {
+    heading.iter().enumerate().skip(from).all(|(k, h)| {
         steps
             .get(tables, pred, k)
             .is_some_and(|s| step_feasible(tables, &s, h))

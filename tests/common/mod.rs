@@ -5,6 +5,7 @@ use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
 use ccoguide::guidance::{GuidanceParams, Mode, Problem};
 use ccoguide::math::filter::ReferenceState;
+use ccoguide::model::vehicle::{Inertia, PerRotor, Rotor, VehicleParams, allocation_from_geometry};
 use nalgebra::{DMatrix, DVector, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -125,4 +126,27 @@ pub fn rk4_linear(
         y += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
     }
     y
+}
+
+/// A flat multirotor with `n` rotors evenly spaced on a 0.3 m circle (the first at 180°/n from
+/// x_b), alternating yaw signs, a full inertia matrix, F = [0.5, 6] N per rotor.
+pub fn multirotor(n: usize) -> VehicleParams {
+    let rotors: Vec<Rotor> = (0..n)
+        .map(|i| {
+            let a = (180.0 / n as f64 + 360.0 / n as f64 * i as f64).to_radians();
+            Rotor {
+                position_b: [0.3 * a.cos(), 0.3 * a.sin()],
+                yaw_sign: if i % 2 == 0 { 1.0 } else { -1.0 },
+            }
+        })
+        .collect();
+    let g = allocation_from_geometry(&rotors, 0.02);
+    VehicleParams {
+        mass: 2.0,
+        inertia: Inertia::Matrix([[0.03, 0.001, 0.0], [0.001, 0.03, 0.0], [0.0, 0.0, 0.05]]),
+        allocation: (0..4).map(|i| g.row(i).iter().copied().collect()).collect(),
+        rotor_min: PerRotor::All(0.5),
+        rotor_max: PerRotor::Each(vec![6.0; n]),
+        radius: 0.6,
+    }
 }
