@@ -3,28 +3,19 @@
 // with VelocitySteps (Tilt::from_force, RateParts::body_rates_cs, step_feasible).
 // Headings arrive in cost order, so the smallest feasible rank is the first feasible heading.
 //
-// Three passes: `thrust_first` tests grid step 0 (where the snap and psi'' jump and most pairs
-// fail) for every pair, one invocation per THRUST_SAMPLES velocity samples, computing each
-// sample's heading-independent part once for all its headings and loading each heading row once
-// for all its samples; for every (sample, chunk of 32 headings) with pairs left it appends the
-// chunk's bit mask to a survivor list. `survivor_args` sizes the indirect dispatch of
-// `thrust_rest`, which scans a survivor's remaining steps, once per step for all the pairs of
-// its mask. Results and atomics stay out of the inner loops: on a CPU driver such as lavapipe
-// every memory access in a branch costs a loop over the SIMD lanes, taken or not.
-// Prepended with types.wgsl.
+// Two passes: `thrust_first` (in the `evaluate` kernel, sampler.wgsl) tests grid step 0 (where
+// the snap and psi'' jump and most pairs fail) for every pair, INVOCATION_SAMPLES velocity samples
+// per invocation, computing each sample's heading-independent part once for all its headings
+// and loading each heading row once for all its samples; for every (sample, chunk of 32
+// headings) with pairs left it appends the chunk's bit mask to a survivor list. `thrust_rest`
+// scans the survivors' remaining steps, once per step for all the pairs of a mask. Results and
+// atomics stay out of the inner loops: on a CPU driver such as lavapipe every memory access in
+// a branch costs a loop over the SIMD lanes, taken or not.
 
-@group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> problems: array<ProblemRow>;
-@group(0) @binding(2) var<storage, read> sample_problem: array<u32>;       // per sample
-@group(0) @binding(3) var<storage, read> velocity: array<vec4<f32>>;       // (v, |v|)
-@group(0) @binding(4) var<storage, read> pred: array<PredRow>;             // per grid point
-@group(0) @binding(5) var<storage, read> heading: array<vec4<f32>>;        // rank * n_steps + k: (cos, sin, rate, accel)
-@group(0) @binding(6) var<storage, read> rotors: array<RotorRow>;
-@group(0) @binding(7) var<storage, read_write> first_heading: array<atomic<u32>>; // per sample: min feasible rank
-@group(0) @binding(8) var<storage, read_write> feasible_pairs: array<atomic<u32>>; // per problem
-@group(0) @binding(9) var<storage, read_write> survivors: array<vec4<u32>>;       // (sample, first rank, mask, 0)
-@group(0) @binding(10) var<storage, read_write> counters: array<atomic<u32>>;     // [0] survivors
-@group(0) @binding(11) var<storage, read_write> dispatch: array<u32>;             // indirect args (x, y, z)
+@group(0) @binding(7) var<storage, read> pred: array<PredRow>;             // per grid point
+@group(0) @binding(8) var<storage, read> heading: array<vec4<f32>>;        // rank * n_steps + k: (cos, sin, rate, accel)
+@group(0) @binding(9) var<storage, read> rotors: array<RotorRow>;
+@group(0) @binding(10) var<storage, read_write> survivors: array<vec4<u32>>;  // (sample, first rank, mask, 0)
 
 // Rotor rows per problem, set when the pipeline is created (the batch's most rotors; a vehicle
 // with fewer has rows that always pass): the rotor loops then have a constant trip count.
@@ -114,75 +105,128 @@ fn step_feasible(p: array<vec4<f32>, 2>, h: vec4<f32>) -> bool {
 // The pairs of sample s whose heading ranks are `base` + the set bits of `mask` passed every
 // grid step: the first is its first feasible heading candidate.
 fn record(s: u32, p: u32, base: u32, mask: u32) {
-    atomicMin(&first_heading[s], base + firstTrailingBit(mask));
-    atomicAdd(&feasible_pairs[p], countOneBits(mask));
+    atomicMax(&results[first_heading_slot(s)], NONE - (base + firstTrailingBit(mask)));
+    atomicAdd(&results[feasible_slot(p)], countOneBits(mask));
 }
 
-// Pass 1: grid step 0 of every pair, one invocation per THRUST_SAMPLES velocity samples of one
-// problem.
-@compute @workgroup_size(WORKGROUP)
-fn thrust_first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let s0 = invocation(gid, groups) * THRUST_SAMPLES;
-    if (s0 >= params.n_samples) {
-        return;
+// The heading-independent parts of four samples at one grid step, one per vec4 component.
+struct StepFour {
+    thrust: vec4<f32>,
+    qx: vec4<f32>,
+    qy: vec4<f32>,
+    qdx: vec4<f32>,
+    qdy: vec4<f32>,
+    z: vec4<f32>,
+    zd: vec4<f32>,
+    live: vec4<bool>,   // an attitude command exists, and the sample is not padding
+};
+
+fn step_four(pr: ProblemRow, s: u32) -> StepFour {
+    let a = velocity_step(pr, velocity[s].xyz, pr.bases.x);
+    let b = velocity_step(pr, velocity[s + 1u].xyz, pr.bases.x);
+    let c = velocity_step(pr, velocity[s + 2u].xyz, pr.bases.x);
+    let d = velocity_step(pr, velocity[s + 3u].xyz, pr.bases.x);
+    // Padding past the problem's samples takes no part.
+    let end = pr.samples.x + pr.samples.y;
+    let inside = vec4<u32>(s, s + 1u, s + 2u, s + 3u) < vec4<u32>(end);
+    return StepFour(
+        vec4<f32>(a[0].x, b[0].x, c[0].x, d[0].x),
+        vec4<f32>(a[0].y, b[0].y, c[0].y, d[0].y),
+        vec4<f32>(a[0].z, b[0].z, c[0].z, d[0].z),
+        vec4<f32>(a[0].w, b[0].w, c[0].w, d[0].w),
+        vec4<f32>(a[1].x, b[1].x, c[1].x, d[1].x),
+        vec4<f32>(a[1].y, b[1].y, c[1].y, d[1].y),
+        vec4<f32>(a[1].z, b[1].z, c[1].z, d[1].z),
+        (vec4<f32>(a[1].w, b[1].w, c[1].w, d[1].w) != vec4<f32>(0.0)) & inside,
+    );
+}
+
+// step_feasible for four samples and one heading row (the same arithmetic, per component).
+fn feasible_four(p: StepFour, h: vec4<f32>) -> vec4<bool> {
+    let cp = h.x;
+    let sp = h.y;
+    let wx = cp * p.qx + sp * p.qy;
+    let wy = -sp * p.qx + cp * p.qy;
+    let wz = p.z + h.z;
+    let ux = p.qdx + h.z * p.qy;
+    let uy = p.qdy - h.z * p.qx;
+    let dx = cp * ux + sp * uy;
+    let dy = -sp * ux + cp * uy;
+    let dz = p.zd + h.w;
+    let j0 = inertia[0];
+    let j1 = inertia[1];
+    let j2 = inertia[2];
+    let hx = j0.x * wx + j0.y * wy + j0.z * wz;
+    let hy = j1.x * wx + j1.y * wy + j1.z * wz;
+    let hz = j2.x * wx + j2.y * wy + j2.z * wz;
+    let tx = (j0.x * dx + j0.y * dy + j0.z * dz) - (hy * wz - hz * wy);
+    let ty = (j1.x * dx + j1.y * dy + j1.z * dz) - (hz * wx - hx * wz);
+    let tz = (j2.x * dx + j2.y * dy + j2.z * dz) - (hx * wy - hy * wx);
+    var ok = p.live;
+    for (var i = 0u; i < ROTORS; i = i + 1u) {
+        let a = rotor_alloc[i];
+        let fi = a.x * p.thrust + (a.y * tx + a.z * ty + a.w * tz);
+        ok = ok & (fi >= vec4<f32>(rotor_bounds[i].x)) & (fi <= vec4<f32>(rotor_bounds[i].y));
     }
-    let p = sample_problem[s0];
-    let pr = problems[p];
-    // A problem without the thrust test.
-    if (pr.samples.z == 0u) {
-        return;
+    return ok;
+}
+
+// Appends the four samples' masks of the heading chunk at `base` that have pairs left.
+fn push_four(s: u32, base: u32, mask: vec4<u32>) {
+    for (var j = 0u; j < 4u; j = j + 1u) {
+        if (mask[j] != 0u) {
+            let slot = atomicAdd(&results[0], 1u);
+            if (slot < params.capacity) {
+                survivors[slot] = vec4<u32>(s + j, base, mask[j], 0u);
+            }
+        }
     }
+}
+
+// Grid step 0 of every pair of samples s0 ... s0 + 15 of problem p (= `pr`), as four groups
+// of four.
+fn thrust_first(s0: u32, p: u32, pr: ProblemRow) {
     load_vehicle(pr);
-    var step0: array<array<vec4<f32>, 2>, THRUST_SAMPLES>;
-    var live: array<bool, THRUST_SAMPLES>;
-    for (var j = 0u; j < THRUST_SAMPLES; j = j + 1u) {
-        step0[j] = velocity_step(pr, velocity[s0 + j].xyz, pr.bases.x);
-        // Padding past the problem's samples takes no part.
-        live[j] = step0[j][1].w != 0.0 && s0 + j < pr.samples.x + pr.samples.y;
-    }
+    let q0 = step_four(pr, s0);
+    let q1 = step_four(pr, s0 + 4u);
+    let q2 = step_four(pr, s0 + 8u);
+    let q3 = step_four(pr, s0 + 12u);
     let n_heading = pr.counts.x;
     let n_steps = pr.counts.z;
     for (var base = 0u; base < n_heading; base = base + 32u) {
-        var mask: array<u32, THRUST_SAMPLES>;
+        var m0 = vec4<u32>(0u);
+        var m1 = vec4<u32>(0u);
+        var m2 = vec4<u32>(0u);
+        var m3 = vec4<u32>(0u);
         let end = min(base + 32u, n_heading);
         for (var r = base; r < end; r = r + 1u) {
             let h = heading[pr.bases.z + r * n_steps];
-            let bit = 1u << (r - base);
-            for (var j = 0u; j < THRUST_SAMPLES; j = j + 1u) {
-                mask[j] = select(mask[j], mask[j] | bit, step_feasible(step0[j], h));
-            }
+            let bit = vec4<u32>(1u << (r - base));
+            m0 = select(m0, m0 | bit, feasible_four(q0, h));
+            m1 = select(m1, m1 | bit, feasible_four(q1, h));
+            m2 = select(m2, m2 | bit, feasible_four(q2, h));
+            m3 = select(m3, m3 | bit, feasible_four(q3, h));
         }
-        for (var j = 0u; j < THRUST_SAMPLES; j = j + 1u) {
-            if (live[j] && mask[j] != 0u) {
-                let slot = atomicAdd(&counters[0], 1u);
-                if (slot < params.capacity) {
-                    survivors[slot] = vec4<u32>(s0 + j, base, mask[j], 0u);
-                }
-            }
-        }
+        push_four(s0, base, m0);
+        push_four(s0 + 4u, base, m1);
+        push_four(s0 + 8u, base, m2);
+        push_four(s0 + 12u, base, m3);
     }
 }
 
-// Pass 2: the indirect dispatch size of pass 3 (workgroups of 64 over x and y).
-@compute @workgroup_size(1)
-fn survivor_args() {
-    let n = min(atomicLoad(&counters[0]), params.capacity);
-    let g = (n + WORKGROUP - 1u) / WORKGROUP;
-    let x = min(g, 65535u);
-    dispatch[0] = x;
-    dispatch[1] = select(1u, (g + x - 1u) / x, x > 0u);
-    dispatch[2] = 1u;
-}
-
-// Pass 3: grid steps 1 ... K of a survivor's pairs, the heading-independent part once per step
-// for all of them, until none is left.
+// Pass 2: grid steps 1 ... K of the survivors' pairs, the heading-independent part once per
+// step for all the pairs of an entry, until none is left; the invocations stride over the
+// entries (their number is known only on the device).
 @compute @workgroup_size(WORKGROUP)
 fn thrust_rest(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let id = invocation(gid, groups);
-    if (id >= min(atomicLoad(&counters[0]), params.capacity)) {
-        return;
+    let n = min(atomicLoad(&results[0]), params.capacity);
+    let stride = groups.x * groups.y * WORKGROUP;
+    for (var id = invocation(gid, groups); id < n; id = id + stride) {
+        rest(survivors[id]);
     }
-    let entry = survivors[id];
+}
+
+fn rest(entry: vec4<u32>) {
     let s = entry.x;
     let base = entry.y;
     var alive = entry.z;

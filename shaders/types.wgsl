@@ -1,11 +1,11 @@
-// Shared types of the sampler kernels: keep in sync with src/compute/layout.rs.
+// Shared types and bindings of the sampler kernels: keep in sync with src/compute/layout.rs.
 // f32 only (lavapipe advertises f64, but its f64 sin and exp return wrong values).
 //
 // One dispatch evaluates a batch of independent problems: every velocity sample names its
 // problem (sample_problem), and each problem's tables sit at its own offsets in shared arrays.
 
 struct Params {
-    n_samples: u32,      // velocity samples of every problem (each padded to CCO_SAMPLES)
+    n_samples: u32,      // velocity samples of every problem (each padded to INVOCATION_SAMPLES)
     n_problems: u32,
     capacity: u32,       // entries the survivor list holds
     unused: u32,
@@ -40,11 +40,11 @@ struct RotorRow {
 };
 
 const NONE: u32 = 0xffffffffu;
-// Velocity samples per invocation of the CCO kernel and of the first thrust pass: they share
-// every table row the invocation loads (a row load costs more than the arithmetic on a CPU
-// driver such as lavapipe). Each problem's samples are padded to a multiple of both.
-const CCO_SAMPLES: u32 = 16u;
-const THRUST_SAMPLES: u32 = 16u;
+// Velocity samples per invocation of the `evaluate` kernel, as four groups of four in vec4
+// components: they share every table row the invocation loads (a row load costs more than the
+// arithmetic on a CPU driver such as lavapipe). Each problem's samples are padded to a
+// multiple of it, so that no invocation mixes problems.
+const INVOCATION_SAMPLES: u32 = 16u;
 // The most rotors the thrust kernels take (their rows live in registers; see ROTORS).
 const MAX_ROTORS: u32 = 8u;
 // sin(85 degrees): the largest pitch command the controller accepts (control::command::MAX_PITCH).
@@ -57,4 +57,29 @@ override WORKGROUP: u32 = 64u;
 // The invocation index of a 1-D job spread over a 2-D grid of workgroups.
 fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
     return gid.y * groups.x * WORKGROUP + gid.x;
+}
+
+// Bindings every kernel shares.
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> problems: array<ProblemRow>;
+@group(0) @binding(2) var<storage, read> sample_problem: array<u32>;     // per sample
+@group(0) @binding(3) var<storage, read> velocity: array<vec4<f32>>;      // (v, |v|)
+// Every result, read back in one copy: [0] survivor entries, [RESULTS_HEAD + s] the first
+// flagged interval of sample s (NONE: outside), [RESULTS_HEAD + n + s] NONE minus the first
+// feasible heading rank (0: none; a maximum, so that the buffer starts cleared to zero),
+// [RESULTS_HEAD + 2n + p] the feasible pairs of problem p.
+@group(0) @binding(11) var<storage, read_write> results: array<atomic<u32>>;
+
+const RESULTS_HEAD: u32 = 4u;
+
+fn first_interval_slot(s: u32) -> u32 {
+    return RESULTS_HEAD + s;
+}
+
+fn first_heading_slot(s: u32) -> u32 {
+    return RESULTS_HEAD + params.n_samples + s;
+}
+
+fn feasible_slot(p: u32) -> u32 {
+    return RESULTS_HEAD + 2u * params.n_samples + p;
 }

@@ -22,11 +22,10 @@ use serde::Serialize;
 use tracing::info;
 use wgpu::util::DeviceExt;
 
+use super::SAMPLER_WGSL;
 use super::layout::{
-    CCO_SAMPLES, GpuParams, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow, RotorRow,
-    SAMPLE_PADDING, THRUST_SAMPLES,
+    GpuParams, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow, RotorRow,
 };
-use super::{CCO_WGSL, THRUST_WGSL};
 
 /// Why the GPU path could not answer.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -241,11 +240,11 @@ impl Grown {
         }
     }
 
-    /// Makes room for `bytes` (at least 16).
-    fn ensure(&mut self, device: &wgpu::Device, bytes: u64) {
+    /// Makes room for `bytes` (at least 16); whether the buffer was replaced.
+    fn ensure(&mut self, device: &wgpu::Device, bytes: u64) -> bool {
         let need = bytes.max(16);
         if need <= self.capacity {
-            return;
+            return false;
         }
         let capacity = need.next_power_of_two();
         self.buffer = device.create_buffer(&wgpu::BufferDescriptor {
@@ -255,14 +254,17 @@ impl Grown {
             mapped_at_creation: false,
         });
         self.capacity = capacity;
+        true
     }
 
-    fn write<T: Pod>(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, data: &[T]) {
+    /// Uploads `data`; whether the buffer was replaced.
+    fn write<T: Pod>(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, data: &[T]) -> bool {
         let bytes: &[u8] = bytemuck::cast_slice(data);
-        self.ensure(device, bytes.len() as u64);
+        let replaced = self.ensure(device, bytes.len() as u64);
         if !bytes.is_empty() {
             queue.write_buffer(&self.buffer, 0, bytes);
         }
+        replaced
     }
 }
 
@@ -380,7 +382,7 @@ impl Batch {
                 .extend(order.iter().map(|&i| inp.velocity[i as usize]));
             b.order.push(order);
             // Padding repeats the last sample (it costs the CCO kernel no extra intervals).
-            let padded = n_v.next_multiple_of(SAMPLE_PADDING);
+            let padded = n_v.next_multiple_of(INVOCATION_SAMPLES);
             if let Some(last) = b.velocity.last().copied()
                 && n_v > 0
             {
@@ -452,12 +454,13 @@ pub struct GpuSampler {
     queue: wgpu::Queue,
     report: AdapterReport,
     max_binding: u64,
-    cco: wgpu::ComputePipeline,
     /// Invocations per workgroup (`WORKGROUP`).
     workgroup: u32,
-    survivor_args: wgpu::ComputePipeline,
-    /// The two thrust pipelines per rotor count (index `ROTORS − 1`), created on first use.
-    thrust: [Option<(wgpu::ComputePipeline, wgpu::ComputePipeline)>; MAX_ROTORS],
+    /// Invocations of `thrust_rest` (they stride over the survivor entries).
+    rest_invocations: u64,
+    /// The pipelines (`evaluate`, `thrust_rest`) per rotor count (index `ROTORS − 1`), created
+    /// on first use.
+    pipelines: [Option<Pipelines>; MAX_ROTORS],
     params: wgpu::Buffer,
     problems: Grown,
     sample_problem: Grown,
@@ -468,13 +471,17 @@ pub struct GpuSampler {
     pred: Grown,
     heading: Grown,
     rotors: Grown,
-    first_interval: Grown,
-    first_heading: Grown,
-    feasible: Grown,
     survivors: Grown,
-    counters: Grown,
-    dispatch: wgpu::Buffer,
+    results: Grown,
     staging: Grown,
+}
+
+/// The two pipelines of one rotor count, with their bind groups over the current buffers.
+struct Pipelines {
+    evaluate: wgpu::ComputePipeline,
+    rest: wgpu::ComputePipeline,
+    /// (evaluate, thrust_rest) bind groups, rebuilt when a buffer is replaced.
+    bound: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
 }
 
 impl std::fmt::Debug for GpuSampler {
@@ -485,15 +492,17 @@ impl std::fmt::Debug for GpuSampler {
     }
 }
 
+/// Storage buffers per shader stage the `evaluate` kernel binds.
+const STORAGE_BUFFERS: u32 = 11;
+
 fn pipeline(
     device: &wgpu::Device,
-    src: &str,
     entry: &str,
     constants: &[(&str, f64)],
 ) -> wgpu::ComputePipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(entry),
-        source: wgpu::ShaderSource::Wgsl(src.into()),
+        source: wgpu::ShaderSource::Wgsl(SAMPLER_WGSL.into()),
     });
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(entry),
@@ -528,13 +537,16 @@ fn bind(
     })
 }
 
-/// Workgroups of 64 for `n` invocations, split over x and y (x ≤ 65 535).
+/// Workgroups of `workgroup` for `n` invocations, split over x and y (x ≤ 65 535).
 fn groups(n: u64, workgroup: u32) -> (u32, u32) {
     let g = n.div_ceil(u64::from(workgroup)).max(1);
     let x = g.min(65_535);
     let y = g.div_ceil(x);
     (x as u32, y as u32)
 }
+
+/// Words before the per-sample results in the results buffer (`RESULTS_HEAD` in WGSL).
+const RESULTS_HEAD: u64 = 4;
 
 impl GpuSampler {
     /// Opens the adapter of the module docs' choice and builds the pipelines.
@@ -551,50 +563,37 @@ impl GpuSampler {
         let adapter = &list[i];
         let report = AdapterReport::of(&adapter.get_info());
         let limits = adapter.limits();
+        if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS {
+            return Err(GpuError::Device(format!(
+                "{} offers {} storage buffers per shader stage, the sampler binds {STORAGE_BUFFERS}",
+                report.name, limits.max_storage_buffers_per_shader_stage
+            )));
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ccoguide"),
             required_features: wgpu::Features::empty(),
-            // The thrust kernels bind 11 storage buffers, and large sample tables.
+            // The kernels bind 11 storage buffers, and large sample tables.
             required_limits: limits.clone(),
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
         info!(adapter = %report.name, backend = %report.backend, device_type = %report.device_type, driver = %report.driver, "GPU sampler");
         // A CPU driver runs a workgroup as SIMD groups of 8 (256-bit lanes) on one thread:
-        // workgroups of one SIMD group spread small problems over every core (measured at 801 x 50 on
-        // lavapipe).
-        let workgroup: u32 = if report.device_type == "Cpu" { 8 } else { 64 };
+        // workgroups of one SIMD group spread small problems over every core, and a few
+        // invocations striding over the survivors keep both cores busy without idle ones.
+        let cpu = report.device_type == "Cpu";
+        let workgroup: u32 = if cpu { 8 } else { 64 };
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
-        let output = wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST;
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
             contents: bytemuck::bytes_of(&GpuParams::default()),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let dispatch = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("dispatch"),
-            size: 16,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
-            mapped_at_creation: false,
-        });
         Ok(Self {
-            cco: pipeline(
-                &device,
-                CCO_WGSL,
-                "cco",
-                &[("WORKGROUP", f64::from(workgroup))],
-            ),
-            survivor_args: pipeline(
-                &device,
-                THRUST_WGSL,
-                "survivor_args",
-                &[("WORKGROUP", f64::from(workgroup))],
-            ),
-            workgroup,
-            thrust: Default::default(),
             max_binding: limits.max_storage_buffer_binding_size,
+            workgroup,
+            rest_invocations: if cpu { 256 } else { 65_536 },
+            pipelines: Default::default(),
             params,
             problems: Grown::new(&device, "problems", storage),
             sample_problem: Grown::new(&device, "sample_problem", storage),
@@ -605,12 +604,14 @@ impl GpuSampler {
             pred: Grown::new(&device, "pred", storage),
             heading: Grown::new(&device, "heading", storage),
             rotors: Grown::new(&device, "rotors", storage),
-            first_interval: Grown::new(&device, "first_interval", output),
-            first_heading: Grown::new(&device, "first_heading", output),
-            feasible: Grown::new(&device, "feasible", output),
             survivors: Grown::new(&device, "survivors", wgpu::BufferUsages::STORAGE),
-            counters: Grown::new(&device, "counters", storage),
-            dispatch,
+            results: Grown::new(
+                &device,
+                "results",
+                wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_SRC
+                    | wgpu::BufferUsages::COPY_DST,
+            ),
             staging: Grown::new(
                 &device,
                 "staging",
@@ -636,7 +637,7 @@ impl GpuSampler {
     }
 
     /// Evaluates a batch of independent problems (several vehicles, several Monte Carlo runs)
-    /// in one submission: one dispatch per kernel for the whole batch.
+    /// in one submission: two dispatches for the whole batch.
     pub fn evaluate_batch(&mut self, inputs: &[GpuInput]) -> Result<Vec<GpuOutput>, GpuError> {
         let b = Batch::new(inputs)?;
         let n_s = b.velocity.len() as u64;
@@ -650,8 +651,6 @@ impl GpuSampler {
                 self.max_binding
             )));
         }
-        let d = &self.device;
-        let q = &self.queue;
         let params = GpuParams {
             n_samples: n_s as u32,
             n_problems: n_p as u32,
@@ -659,143 +658,94 @@ impl GpuSampler {
                 .map_err(|_| GpuError::Unsupported("survivor entries past u32".into()))?,
             unused: 0,
         };
+        let rotors = b.rotor_rows.max(1);
+        let result_bytes = 4 * (RESULTS_HEAD + 2 * n_s + n_p);
+        let (d, q) = (&self.device, &self.queue);
         q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        self.problems.write(d, q, &b.problems);
-        self.sample_problem.write(d, q, &b.sample_problem);
-        self.velocity.write(d, q, &b.velocity);
-        self.grid.write(d, q, &b.grid);
-        self.obstacles.write(d, q, &b.obstacles);
-        self.obstacle_start.write(d, q, &b.obstacle_start);
-        self.pred.write(d, q, &b.pred);
-        self.heading.write(d, q, &b.heading);
-        self.rotors.write(d, q, &b.rotors);
-        self.first_interval.ensure(d, 4 * n_s);
-        self.first_heading
-            .write(d, q, &vec![NONE; b.velocity.len()]);
-        self.feasible.write(d, q, &vec![0u32; b.problems.len()]);
-        self.counters.write(d, q, &[0u32; 4]);
-        self.survivors.ensure(d, survivor_bytes);
-        let out_bytes = 4 * (2 * n_s + n_p);
-        self.staging.ensure(d, out_bytes);
-
-        let cco_bg = bind(
-            d,
-            &self.cco,
-            &[
-                (0, &self.params),
-                (1, &self.problems.buffer),
-                (2, &self.sample_problem.buffer),
-                (3, &self.velocity.buffer),
-                (4, &self.grid.buffer),
-                (5, &self.obstacles.buffer),
-                (6, &self.obstacle_start.buffer),
-                (7, &self.first_interval.buffer),
-            ],
-        );
-        let thrust = [
+        // Any replaced buffer invalidates every bind group.
+        let replaced = [
+            self.problems.write(d, q, &b.problems),
+            self.sample_problem.write(d, q, &b.sample_problem),
+            self.velocity.write(d, q, &b.velocity),
+            self.grid.write(d, q, &b.grid),
+            self.obstacles.write(d, q, &b.obstacles),
+            self.obstacle_start.write(d, q, &b.obstacle_start),
+            self.pred.write(d, q, &b.pred),
+            self.heading.write(d, q, &b.heading),
+            self.rotors.write(d, q, &b.rotors),
+            self.survivors.ensure(d, survivor_bytes),
+            self.results.ensure(d, result_bytes),
+        ]
+        .contains(&true);
+        if replaced {
+            for p in self.pipelines.iter_mut().flatten() {
+                p.bound = None;
+            }
+        }
+        self.staging.ensure(d, result_bytes);
+        let constants = [
+            ("ROTORS", rotors as f64),
+            ("WORKGROUP", f64::from(self.workgroup)),
+        ];
+        let pipes = self.pipelines[rotors - 1].get_or_insert_with(|| Pipelines {
+            evaluate: pipeline(d, "evaluate", &constants),
+            rest: pipeline(d, "thrust_rest", &constants),
+            bound: None,
+        });
+        let shared = [
             (0, &self.params),
             (1, &self.problems.buffer),
             (2, &self.sample_problem.buffer),
             (3, &self.velocity.buffer),
-            (4, &self.pred.buffer),
-            (5, &self.heading.buffer),
-            (6, &self.rotors.buffer),
-            (7, &self.first_heading.buffer),
-            (8, &self.feasible.buffer),
-            (9, &self.survivors.buffer),
-            (10, &self.counters.buffer),
+            (7, &self.pred.buffer),
+            (8, &self.heading.buffer),
+            (9, &self.rotors.buffer),
+            (10, &self.survivors.buffer),
+            (11, &self.results.buffer),
         ];
-        if b.thrust_pairs > 0 && self.thrust[b.rotor_rows - 1].is_none() {
-            let rotors = [
-                ("ROTORS", b.rotor_rows as f64),
-                ("WORKGROUP", f64::from(self.workgroup)),
-            ];
-            self.thrust[b.rotor_rows - 1] = Some((
-                pipeline(d, THRUST_WGSL, "thrust_first", &rotors),
-                pipeline(d, THRUST_WGSL, "thrust_rest", &rotors),
-            ));
-        }
-        let thrust_pipes = self.thrust[b.rotor_rows.max(1) - 1].as_ref();
-        let thrust_bgs =
-            thrust_pipes
-                .filter(|_| b.thrust_pairs > 0)
-                .map(|(first_pipe, rest_pipe)| {
-                    // The first pass appends survivors only (no results).
-                    let first: Vec<(u32, &wgpu::Buffer)> = thrust
-                        .iter()
-                        .copied()
-                        .filter(|(i, _)| !matches!(i, 7 | 8))
-                        .collect();
-                    (
-                        bind(d, first_pipe, &first),
-                        bind(
-                            d,
-                            &self.survivor_args,
-                            &[
-                                (0, &self.params),
-                                (10, &self.counters.buffer),
-                                (11, &self.dispatch),
-                            ],
-                        ),
-                        bind(d, rest_pipe, &thrust),
-                        first_pipe,
-                        rest_pipe,
-                    )
-                });
+        let (eval_bg, rest_bg) = pipes.bound.get_or_insert_with(|| {
+            let mut all = shared.to_vec();
+            all.extend([
+                (4, &self.grid.buffer),
+                (5, &self.obstacles.buffer),
+                (6, &self.obstacle_start.buffer),
+            ]);
+            (
+                bind(d, &pipes.evaluate, &all),
+                bind(d, &pipes.rest, &shared),
+            )
+        });
+
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("tick"),
         });
-        {
+        enc.clear_buffer(&self.results.buffer, 0, Some(result_bytes));
+        if n_s > 0 {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("sampler"),
                 timestamp_writes: None,
             });
-            if n_s > 0 {
-                pass.set_pipeline(&self.cco);
-                pass.set_bind_group(0, &cco_bg, &[]);
-                let (x, y) = groups(n_s / CCO_SAMPLES as u64, self.workgroup);
+            pass.set_pipeline(&pipes.evaluate);
+            pass.set_bind_group(0, &*eval_bg, &[]);
+            let (x, y) = groups(n_s / INVOCATION_SAMPLES as u64, self.workgroup);
+            pass.dispatch_workgroups(x, y, 1);
+            if b.thrust_pairs > 0 {
+                pass.set_pipeline(&pipes.rest);
+                pass.set_bind_group(0, &*rest_bg, &[]);
+                let (x, y) = groups(self.rest_invocations.min(b.chunks), self.workgroup);
                 pass.dispatch_workgroups(x, y, 1);
             }
-            if let Some((first_bg, args_bg, rest_bg, first_pipe, rest_pipe)) = &thrust_bgs {
-                pass.set_pipeline(first_pipe);
-                pass.set_bind_group(0, first_bg, &[]);
-                let (x, y) = groups(n_s / THRUST_SAMPLES as u64, self.workgroup);
-                pass.dispatch_workgroups(x, y, 1);
-                pass.set_pipeline(&self.survivor_args);
-                pass.set_bind_group(0, args_bg, &[]);
-                pass.dispatch_workgroups(1, 1, 1);
-                pass.set_pipeline(rest_pipe);
-                pass.set_bind_group(0, rest_bg, &[]);
-                pass.dispatch_workgroups_indirect(&self.dispatch, 0);
-            }
-        }
-        let s_bytes = 4 * n_s;
-        if n_s > 0 {
-            enc.copy_buffer_to_buffer(
-                &self.first_interval.buffer,
-                0,
-                &self.staging.buffer,
-                0,
-                s_bytes,
-            );
-            enc.copy_buffer_to_buffer(
-                &self.first_heading.buffer,
-                0,
-                &self.staging.buffer,
-                s_bytes,
-                s_bytes,
-            );
         }
         enc.copy_buffer_to_buffer(
-            &self.feasible.buffer,
+            &self.results.buffer,
             0,
             &self.staging.buffer,
-            2 * s_bytes,
-            4 * n_p,
+            0,
+            result_bytes,
         );
         q.submit(Some(enc.finish()));
 
-        let slice = self.staging.buffer.slice(0..out_bytes);
+        let slice = self.staging.buffer.slice(0..result_bytes);
         let (tx, rx) = mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -810,7 +760,7 @@ impl GpuSampler {
                 .get_mapped_range()
                 .map_err(|e| GpuError::Dispatch(e.to_string()))?;
             let words: &[u32] = bytemuck::cast_slice(&view);
-            let (first_interval, rest) = words.split_at(n_s as usize);
+            let (first_interval, rest) = words[RESULTS_HEAD as usize..].split_at(n_s as usize);
             let (first_heading, feasible) = rest.split_at(n_s as usize);
             inputs
                 .iter()
@@ -820,17 +770,18 @@ impl GpuSampler {
                     let base = row.samples[0] as usize;
                     let n_pairs = inp.velocity.len() as u64 * u64::from(inp.n_heading);
                     // Back from the spatial order to the input's.
-                    let unsort = |uploaded: &[u32]| {
+                    let unsort = |uploaded: &[u32], decode: fn(u32) -> u32| {
                         let mut out = vec![NONE; inp.velocity.len()];
                         for (pos, &i) in b.order[p].iter().enumerate() {
-                            out[i as usize] = uploaded[base + pos];
+                            out[i as usize] = decode(uploaded[base + pos]);
                         }
                         out
                     };
                     GpuOutput {
-                        first_interval: unsort(first_interval),
+                        first_interval: unsort(first_interval, |k| k),
+                        // Stored as NONE − rank (a maximum over the feasible ranks; 0: none).
                         first_heading_rank: if inp.check_thrust {
-                            unsort(first_heading)
+                            unsort(first_heading, |w| NONE - w)
                         } else {
                             vec![if inp.n_heading > 0 { 0 } else { NONE }; inp.velocity.len()]
                         },

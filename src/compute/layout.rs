@@ -44,23 +44,9 @@ pub struct ProblemRow {
     pub inertia: [[f32; 4]; 3],
 }
 
-/// Velocity samples per invocation of the CCO kernel (`CCO_SAMPLES` in WGSL).
-pub const CCO_SAMPLES: usize = 16;
-
-/// Velocity samples per invocation of the first thrust pass (`THRUST_SAMPLES` in WGSL).
-pub const THRUST_SAMPLES: usize = 16;
-
-/// Each problem's samples are padded to a multiple of this (so that no invocation mixes
-/// problems).
-pub const SAMPLE_PADDING: usize = if CCO_SAMPLES > THRUST_SAMPLES {
-    CCO_SAMPLES
-} else {
-    THRUST_SAMPLES
-};
-
-const _: () = assert!(
-    SAMPLE_PADDING.is_multiple_of(CCO_SAMPLES) && SAMPLE_PADDING.is_multiple_of(THRUST_SAMPLES)
-);
+/// Velocity samples per invocation of the `evaluate` kernel (`INVOCATION_SAMPLES` in WGSL, four
+/// groups of four); each problem's samples are padded to a multiple of it.
+pub const INVOCATION_SAMPLES: usize = 16;
 
 /// The most rotors the thrust kernels take (`MAX_ROTORS` in WGSL).
 pub const MAX_ROTORS: usize = 8;

@@ -6,22 +6,17 @@ pub mod backend;
 pub mod gpu;
 pub mod layout;
 
-/// WGSL source of the CCO kernel (types prepended).
-pub const CCO_WGSL: &str = concat!(
+/// WGSL source of the sampler: the shared types and bindings, the CCO test, the thrust test
+/// and the kernels' entry points (`evaluate`: CCO and thrust step 0; `thrust_rest`).
+pub const SAMPLER_WGSL: &str = concat!(
     include_str!("../../shaders/types.wgsl"),
-    include_str!("../../shaders/cco.wgsl")
-);
-
-/// WGSL source of the thrust kernel (types prepended).
-pub const THRUST_WGSL: &str = concat!(
-    include_str!("../../shaders/types.wgsl"),
-    include_str!("../../shaders/thrust.wgsl")
+    include_str!("../../shaders/cco.wgsl"),
+    include_str!("../../shaders/thrust.wgsl"),
+    include_str!("../../shaders/sampler.wgsl")
 );
 
 /// Every kernel: (name, entry point, source).
-pub const KERNELS: [(&str, &str, &str); 4] = [
-    ("cco", "cco", CCO_WGSL),
-    ("thrust_first", "thrust_first", THRUST_WGSL),
-    ("survivor_args", "survivor_args", THRUST_WGSL),
-    ("thrust_rest", "thrust_rest", THRUST_WGSL),
+pub const KERNELS: [(&str, &str, &str); 2] = [
+    ("evaluate", "evaluate", SAMPLER_WGSL),
+    ("thrust_rest", "thrust_rest", SAMPLER_WGSL),
 ];
