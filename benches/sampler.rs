@@ -6,12 +6,16 @@
 //! (velocity × heading samples), with 5 and 16 obstacles. The problems are seeded: a reference cruising at 2 m/s with small acceleration,
 //! obstacles within 12 m, acceleration bounds up to 2 m/s², robust mode.
 //!
-//! Work counted in `shaders/thrust.wgsl` and `shaders/cco.wgsl`: per pair-step the
-//! heading-dependent part is 88 flops and 8 compares (body rates 18, J ω and J ω̇ 30,
-//! (J ω) × ω and the difference 12, 4 rotors 28); a step past the first 4 adds the
-//! heading-independent part, 110 flops (10 divisions, a square root) and 3 transcendentals
-//! (asin, sin, cos); CCO: 18 flops per obstacle-interval, plus 2 square roots and 5 flops near
-//! the boundary.
+//! Also: a batch of 8 paper-size problems (801×50, 5 obstacles; e.g. 8 vehicles or 8 Monte
+//! Carlo runs) in one GPU submission against the CPU batch on all cores, and the selection
+//! alone over 65 536 per-sample results (what a GPU reduction could save).
+//!
+//! Work counted in `shaders/thrust.wgsl` and `shaders/cco.wgsl` (quad-x, 4 rotors): per
+//! pair-step the heading-dependent part is 88 flops and 8 compares (body rates 18, J ω and J ω̇
+//! 30, (J ω) × ω and the difference 12, 4 rotors 28); the heading-independent part, once per
+//! velocity sample and step, is 110 flops (10 divisions, a square root) and 3 transcendentals
+//! (asin, sin, cos); CCO: 19 flops and one square root per sample-obstacle-interval (each grid
+//! point's margin is carried to the next interval).
 //!
 //! Results: see the README's "Performance" (`cargo bench --bench sampler`).
 
@@ -20,7 +24,8 @@ use std::hint::black_box;
 use ccoguide::compute::gpu::GpuSampler;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
-use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
+use ccoguide::guidance::solver::select;
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, solve_batch, solve_gpu_batch};
 use ccoguide::math::filter::ReferenceState;
 use ccoguide::model::vehicle::Vehicle;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -109,6 +114,50 @@ fn sampler(c: &mut Criterion) {
             }
         }
     }
+    // Eight paper-size ticks in one call.
+    let cases: Vec<Case> = (0..8).map(|_| case(801, 50, 5)).collect();
+    let mut guidance: Vec<Guidance> = (0..8)
+        .map(|_| Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap())
+        .collect();
+    group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
+        b.iter(|| {
+            let mut jobs: Vec<(&mut Guidance, Problem)> = guidance
+                .iter_mut()
+                .zip(&cases)
+                .map(|(g, c)| (g, problem(c)))
+                .collect();
+            black_box(solve_batch(&mut jobs, true).len())
+        })
+    });
+    if let Some(gpu) = gpu.as_mut() {
+        group.bench_function("batch_8x801x50/5obs/gpu_one_submission", |b| {
+            b.iter(|| {
+                let mut jobs: Vec<(&mut Guidance, Problem)> = guidance
+                    .iter_mut()
+                    .zip(&cases)
+                    .map(|(g, c)| (g, problem(c)))
+                    .collect();
+                black_box(solve_gpu_batch(&mut jobs, gpu).unwrap().len())
+            })
+        });
+        group.bench_function("batch_8x801x50/5obs/gpu_one_by_one", |b| {
+            b.iter(|| {
+                for (g, c) in guidance.iter_mut().zip(&cases) {
+                    black_box(g.solve_gpu(&problem(c), gpu).unwrap().target);
+                }
+            })
+        });
+    }
+    // The selection over 65 536 per-sample results (a third of them outside the CCO).
+    let n = 65_536;
+    let cost: Vec<f64> = (0..n).map(|i| ((i * 7919) % n) as f64).collect();
+    let t_col: Vec<Option<f64>> = (0..n)
+        .map(|i| (i % 3 != 0).then_some((i % 101) as f64 * 0.05))
+        .collect();
+    let first: Vec<Option<usize>> = (0..n).map(|i| (i % 5 != 0).then_some(i % 64)).collect();
+    group.bench_function("select/65536", |b| {
+        b.iter(|| black_box(select(black_box(&cost), &t_col, &first)))
+    });
     group.finish();
 }
 

@@ -702,13 +702,15 @@ pub fn solve_gpu_batch(
     jobs: &mut [(&mut Guidance, Problem<'_>)],
     gpu: &mut GpuSampler,
 ) -> Result<Vec<Solution>, GpuError> {
-    let ticks: Vec<GpuTick> = jobs.iter_mut().map(|(g, p)| g.gpu_begin(p)).collect();
+    use rayon::prelude::*;
+    // The CPU-side preparation and selection of the ticks spread over every core.
+    let ticks: Vec<GpuTick> = jobs.par_iter_mut().map(|(g, p)| g.gpu_begin(p)).collect();
     let inputs: Vec<GpuInput> = ticks.iter().map(|t| t.tables.input()).collect();
     let outputs = gpu.evaluate_batch(&inputs)?;
     drop(inputs);
     Ok(jobs
-        .iter()
-        .zip(ticks.into_iter().zip(&outputs))
+        .par_iter()
+        .zip(ticks.into_par_iter().zip(outputs.par_iter()))
         .map(|((g, p), (tick, out))| g.gpu_finish(p, tick, out))
         .collect())
 }
