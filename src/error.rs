@@ -112,7 +112,7 @@ pub enum SimError {
     /// non-finite value); the run stops with the time it happened.
     #[error("simulation diverged at t = {t:.3} s: {reason}")]
     Diverged {
-        /// Simulated time [s].
+        /// Simulated time \[s\].
         t: f64,
         /// What was found.
         reason: String,

@@ -70,7 +70,7 @@ enum Command {
         /// (see `ccoguide vehicle`).
         #[arg(long, default_value = "quad-x")]
         vehicle: String,
-        /// Override the scenario's duration [s].
+        /// Override the scenario's duration \[s\].
         #[arg(long)]
         duration: Option<f64>,
         /// Write one CSV row (and plot point) every N control steps (1 = every 1 ms).
@@ -98,7 +98,7 @@ enum Command {
         /// Master seed (run i uses SplitMix64(seed, i + 1)).
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Simulated time per run [s].
+        /// Simulated time per run \[s\].
         #[arg(long, default_value_t = 20.0)]
         duration: f64,
         /// Factor applied to the measured maxima for the recommendation.

@@ -1,14 +1,15 @@
 //! The wgpu host side of the sampler: one context created once (adapter choice logged and
-//! reported), the pipelines created once, buffers created once and grown when a larger batch
-//! arrives, one submission per evaluation of a batch of problems (upload; the CCO kernel; the
-//! thrust kernels: step 0 of every pair, the survivors' indirect dispatch size, the survivors'
-//! remaining steps; a copy to a staging buffer), then a compact readback: two u32 per velocity
-//! sample (first flagged interval, first feasible heading rank) and a pair count per problem.
+//! reported), the pipelines created once per rotor count, buffers created once and grown when a
+//! larger batch arrives (bind groups rebuilt only then), and one submission per evaluation of a
+//! batch of problems: the upload, the `evaluate` kernel (CCO test and thrust step 0), the
+//! `thrust_rest` kernel (the survivors' remaining steps), and one copy of the results buffer to
+//! a staging buffer; then a compact readback: two u32 per velocity sample (first flagged
+//! interval, first feasible heading rank) and a pair count per problem.
 //!
-//! Selection happens on the CPU from that readback: it is a scan over the samples in cost order
-//! with an early return (SPEC §2), 0.05 ms for 65 536 samples, while reading back per-sample
-//! results costs 8 bytes per sample; a GPU reduction would save that readback but not a
-//! submission.
+//! The selection runs on the CPU from that readback (`guidance::solver::select`, a minimum over
+//! the samples, about 0.1 ms for 65 536 in `cargo bench --bench sampler -- select`); the
+//! per-sample results are part of the answer anyway, so a GPU reduction would save at most the
+//! selection, for a third dispatch.
 //!
 //! Adapter choice: the `CCOGUIDE_ADAPTER` environment variable (a case-insensitive substring of
 //! the adapter name) if set, else a hardware adapter (discrete, integrated or virtual GPU), else
@@ -114,9 +115,9 @@ pub struct Info {
 /// The adapter limits that bound the sampler's problem sizes.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct LimitsReport {
-    /// Largest storage buffer binding [bytes].
+    /// Largest storage buffer binding \[bytes\].
     pub max_storage_buffer_binding_size: u64,
-    /// Largest buffer [bytes].
+    /// Largest buffer \[bytes\].
     pub max_buffer_size: u64,
     /// Workgroups per dispatch dimension.
     pub max_compute_workgroups_per_dimension: u32,
@@ -179,11 +180,11 @@ fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
 pub struct GpuInput<'a> {
     /// Heading samples.
     pub n_heading: u32,
-    /// Grid step Δ [s].
+    /// Grid step Δ \[s\].
     pub step: f32,
     /// Gravity g [m/s²].
     pub gravity: f32,
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     pub mass: f32,
     /// Inertia J_b rows (w unused) [kg·m²].
     pub inertia: [[f32; 4]; 3],
@@ -381,7 +382,7 @@ impl Batch {
             b.velocity
                 .extend(order.iter().map(|&i| inp.velocity[i as usize]));
             b.order.push(order);
-            // Padding repeats the last sample (it costs the CCO kernel no extra intervals).
+            // Padding repeats the last sample (it costs the CCO test no extra intervals).
             let padded = n_v.next_multiple_of(INVOCATION_SAMPLES);
             if let Some(last) = b.velocity.last().copied()
                 && n_v > 0

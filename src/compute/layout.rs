@@ -16,7 +16,7 @@ pub const NONE: u32 = u32::MAX;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct GpuParams {
     /// Velocity samples of every problem of the batch (each problem padded to
-    /// [`LANE_SAMPLES`]).
+    /// [`INVOCATION_SAMPLES`]).
     pub n_samples: u32,
     /// Problems in the batch.
     pub n_problems: u32,
@@ -38,7 +38,7 @@ pub struct ProblemRow {
     pub bases: [u32; 4],
     /// (first sample, samples, thrust test 0/1, first obstacle).
     pub samples: [u32; 4],
-    /// (grid step Δ [s], gravity g [m/s²], mass m [kg], unused).
+    /// (grid step Δ \[s\], gravity g [m/s²], mass m \[kg\], unused).
     pub consts: [f32; 4],
     /// Inertia J_b rows (w unused) [kg·m²].
     pub inertia: [[f32; 4]; 3],
@@ -52,11 +52,11 @@ pub const INVOCATION_SAMPLES: usize = 16;
 pub const MAX_ROTORS: usize = 8;
 
 /// One obstacle at one grid point (`ObstacleRow`): `offset_radius` = (d = r̂_free − r_i − δ v_i,
-/// ρ⁺) [m], `slope.x` = L_k without the g1‖v‖ term [m/s].
+/// ρ⁺) \[m\], `slope.x` = L_k without the g1‖v‖ term [m/s].
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct ObstacleRow {
-    /// (d.x, d.y, d.z, ρ⁺) [m].
+    /// (d.x, d.y, d.z, ρ⁺) \[m\].
     pub offset_radius: [f32; 4],
     /// (L_k, 0, 0, 0) [m/s].
     pub slope: [f32; 4],
@@ -75,13 +75,13 @@ pub struct PredRow {
     pub snap: [f32; 4],
 }
 
-/// One rotor (`RotorRow`): its row of Γ⁻¹ and its tightened bounds (lo, hi, 0, 0) [N].
+/// One rotor (`RotorRow`): its row of Γ⁻¹ and its tightened bounds (lo, hi, 0, 0) \[N\].
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct RotorRow {
     /// Row of Γ⁻¹ (or Γ⁺): (f, τx, τy, τz) coefficients.
     pub alloc: [f32; 4],
-    /// (f_i⁻ + m_i, f_i⁺ − m_i, 0, 0) [N].
+    /// (f_i⁻ + m_i, f_i⁺ − m_i, 0, 0) \[N\].
     pub bounds: [f32; 4],
 }
 

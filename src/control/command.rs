@@ -22,10 +22,10 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::math::so3::Euler123;
 
-/// A force command f̄_c [N] and its first two time derivatives, in the reference frame.
+/// A force command f̄_c \[N\] and its first two time derivatives, in the reference frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ForceCommand {
-    /// f̄_c [N].
+    /// f̄_c \[N\].
     pub f_r: Vector3<f64>,
     /// d/dt f̄_c [N/s].
     pub f_dot_r: Vector3<f64>,
@@ -33,10 +33,10 @@ pub struct ForceCommand {
     pub f_ddot_r: Vector3<f64>,
 }
 
-/// The heading command ψ̄ [rad] and its first two derivatives.
+/// The heading command ψ̄ \[rad\] and its first two derivatives.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HeadingCommand {
-    /// ψ̄ [rad].
+    /// ψ̄ \[rad\].
     pub psi: f64,
     /// ψ̄' [rad/s].
     pub psi_dot: f64,
@@ -47,11 +47,11 @@ pub struct HeadingCommand {
 /// Output of the attitude command generator.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AttitudeCommand {
-    /// Commanded total thrust f̄ = ‖f̄_c‖ [N] (eq. 12).
+    /// Commanded total thrust f̄ = ‖f̄_c‖ \[N\] (eq. 12).
     pub thrust: f64,
     /// n̄_r = f̄_c/‖f̄_c‖, the commanded body z axis in the reference frame.
     pub n_r: Vector3<f64>,
-    /// Commanded Euler angles (φ̄, θ̄, ψ̄) [rad].
+    /// Commanded Euler angles (φ̄, θ̄, ψ̄) \[rad\].
     pub euler: Euler123,
     /// D̄^{b/r} of eq. (25).
     pub d_br: Matrix3<f64>,
@@ -71,9 +71,9 @@ pub struct Tilt {
     pub magnitude: f64,
     /// n = f/‖f‖.
     pub n: Vector3<f64>,
-    /// φ of (26) [rad].
+    /// φ of (26) \[rad\].
     pub phi: f64,
-    /// θ of (27) [rad].
+    /// θ of (27) \[rad\].
     pub theta: f64,
     /// (φ', θ') [rad/s].
     pub rates: [f64; 2],
@@ -150,7 +150,7 @@ impl Tilt {
 }
 
 impl RateParts {
-    /// Eq. (75) and its derivative for heading ψ [rad] with rates ψ', ψ'':
+    /// Eq. (75) and its derivative for heading ψ \[rad\] with rates ψ', ψ'':
     /// returns (ω_b [rad/s], ω_b' [rad/s²]).
     #[must_use]
     #[inline]
@@ -191,18 +191,18 @@ pub enum CommandError {
     /// command generator (26) is singular there, and an upside-down command is not flyable.
     #[error("force command {f:?} N has no upright thrust axis")]
     NoUprightAxis {
-        /// The force command [N].
+        /// The force command \[N\].
         f: [f64; 3],
     },
     /// The pitch command reaches the 1-2-3 singularity (|θ̄| ≥ 85°).
     #[error("pitch command {theta:.3} rad is at the 1-2-3 Euler singularity (|θ| < 1.48 rad)")]
     GimbalLock {
-        /// The pitch command [rad].
+        /// The pitch command \[rad\].
         theta: f64,
     },
 }
 
-/// Largest pitch command accepted [rad] (85°): (39) has 1/cos θ terms.
+/// Largest pitch command accepted \[rad\] (85°): (39) has 1/cos θ terms.
 pub const MAX_PITCH: f64 = 85.0 * std::f64::consts::PI / 180.0;
 
 /// sin([`MAX_PITCH`]) (for tests on the thrust axis without an asin).

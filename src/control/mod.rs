@@ -30,7 +30,7 @@ pub struct ReferenceSignals {
     pub heading: HeadingCommand,
     /// Target velocity v* the position filter is driven by [m/s].
     pub v_star_r: Vector3<f64>,
-    /// Target heading ψ* the heading filter is driven by [rad].
+    /// Target heading ψ* the heading filter is driven by \[rad\].
     pub psi_star: f64,
 }
 
@@ -132,7 +132,7 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// A controller for `vehicle` stepped every `dt` [s], started at `t0` with the plant at
+    /// A controller for `vehicle` stepped every `dt` \[s\], started at `t0` with the plant at
     /// `x0` and the reference at `reference0` (see [`initial_reference`]).
     pub fn new(
         params: ControlParams,
@@ -182,13 +182,13 @@ impl Controller {
         &self.attitude
     }
 
-    /// The control step [s].
+    /// The control step \[s\].
     #[must_use]
     pub fn dt(&self) -> f64 {
         self.dt
     }
 
-    /// Computes the rotor thrust commands for state `x` at time `t` [s] against `reference`;
+    /// Computes the rotor thrust commands for state `x` at time `t` \[s\] against `reference`;
     /// read them with [`Self::rotor_commands`]. Fails where no attitude command exists (the
     /// force command points down or the pitch command reaches the Euler singularity).
     ///
@@ -222,13 +222,13 @@ impl Controller {
         })
     }
 
-    /// Rotor thrust commands f̄^r [N] of the last [`Self::command`].
+    /// Rotor thrust commands f̄^r \[N\] of the last [`Self::command`].
     #[must_use]
     pub fn rotor_commands(&self) -> &[f64] {
         &self.rotor
     }
 
-    /// Tells the observer the total thrust [N] the plant actually produced over the last step.
+    /// Tells the observer the total thrust \[N\] the plant actually produced over the last step.
     pub fn applied(&mut self, thrust: f64) {
         self.position.applied(thrust);
     }

@@ -23,7 +23,7 @@ pub struct ControlParams {
     pub k2: [f64; 3],
     /// K̄3, final velocity gain of (32)/(43) [1/s].
     pub k3: [f64; 3],
-    /// t_s, ramp time of the K3 schedule (43) [s].
+    /// t_s, ramp time of the K3 schedule (43) \[s\].
     pub t_s: f64,
     /// Gains Λ₀^p … Λ_h^p and Lipschitz bound γ_p of the disturbance observer (35).
     pub observer: DifferentiatorGains,

@@ -46,7 +46,7 @@ use crate::model::plant::PlantState;
 /// The reference signals the position law reads at one instant, all in the reference frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PositionReference {
-    /// r̄ [m].
+    /// r̄ \[m\].
     pub r: Vector3<f64>,
     /// r̄' [m/s].
     pub v: Vector3<f64>,
@@ -89,7 +89,7 @@ pub struct PositionController {
     h: usize,
     observer: Differentiator,
     beta: Vector3<f64>,
-    /// What the trapezoidal β update needs from the previous instant: the applied thrust [N]
+    /// What the trapezoidal β update needs from the previous instant: the applied thrust \[N\]
     /// (set after the plant step), that instant's measured axis and reference acceleration.
     pending: Option<(f64, Vector3<f64>, Vector3<f64>)>,
     last_axis_r: Vector3<f64>,
@@ -102,16 +102,16 @@ pub struct PositionController {
 pub struct PositionOutput {
     /// f̄_c and its derivatives.
     pub force: ForceCommand,
-    /// Disturbance force estimate f̂_d [N].
+    /// Disturbance force estimate f̂_d \[N\].
     pub fd_hat_r: Vector3<f64>,
-    /// Position error r̃ = r − r̄ [m].
+    /// Position error r̃ = r − r̄ \[m\].
     pub r_err: Vector3<f64>,
     /// Velocity error ṽ = v − v̄ [m/s].
     pub v_err: Vector3<f64>,
 }
 
 impl PositionController {
-    /// A position law for mass `mass` [kg] started at t = 0 with velocity error `v_err0`
+    /// A position law for mass `mass` \[kg\] started at t = 0 with velocity error `v_err0`
     /// (β(0) = −m ṽ(0) so σ(0) = 0, eq. 33; z₀(0) = σ(0), z_i(0) = 0).
     pub fn new(p: &ControlParams, mass: f64, v_err0: Vector3<f64>) -> Result<Self, ParamError> {
         p.validate()?;
@@ -133,13 +133,13 @@ impl PositionController {
         })
     }
 
-    /// Records the thrust [N] the plant actually produced over the step that followed the last
+    /// Records the thrust \[N\] the plant actually produced over the step that followed the last
     /// [`Self::command`]; used by the next β update.
     pub fn applied(&mut self, thrust: f64) {
         self.pending = Some((thrust, self.last_axis_r, self.last_a_ref));
     }
 
-    /// Eq. (32) with its derivatives at time `t` [s] since the law started (the clock of (43)),
+    /// Eq. (32) with its derivatives at time `t` \[s\] since the law started (the clock of (43)),
     /// for the measured state `x` and the reference `reference`.
     pub fn command(
         &mut self,

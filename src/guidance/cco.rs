@@ -38,11 +38,11 @@ use crate::compute::layout::ObstacleRow;
 /// An obstacle as the guidance sees it at a tick (reference frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Obstacle {
-    /// Position r_i [m].
+    /// Position r_i \[m\].
     pub position_r: Vector3<f64>,
     /// Velocity v_i [m/s].
     pub velocity_r: Vector3<f64>,
-    /// Radius ρ_i [m].
+    /// Radius ρ_i \[m\].
     pub radius: f64,
     /// Acceleration bound â_i^max [m/s²] (0 for a constant-velocity prediction).
     pub accel_bound: f64,
@@ -51,15 +51,15 @@ pub struct Obstacle {
 /// Per-obstacle tables on the grid, independent of the velocity sample.
 #[derive(Clone, Debug, Default)]
 pub struct CcoTables {
-    /// Grid step Δ [s].
+    /// Grid step Δ \[s\].
     step: f64,
     /// g0(δ_k) (G1 = g0·I3), k = 0 … K.
     g0: Vec<f64>,
     /// g1(δ_k): velocity gain, k = 0 … K.
     g1: Vec<f64>,
-    /// Per obstacle, per k: d = r̂_free(δ_k) − r_i − δ_k v_i [m] (so p = g0 v + d).
+    /// Per obstacle, per k: d = r̂_free(δ_k) − r_i − δ_k v_i \[m\] (so p = g0 v + d).
     offset: Vec<Vec<Vector3<f64>>>,
-    /// Per obstacle, per k: ρ⁺_i(δ_k) [m].
+    /// Per obstacle, per k: ρ⁺_i(δ_k) \[m\].
     radius: Vec<Vec<f64>>,
     /// Per obstacle, per interval k = 1 … K (index k): L_k without the g1‖v‖ term [m/s].
     slope: Vec<Vec<f64>>,
@@ -73,8 +73,8 @@ pub struct CcoTables {
 }
 
 impl CcoTables {
-    /// Builds the tables for `obstacles` seen at the tick, vehicle radius `rho_b` [m],
-    /// tracking bound `epsilon_r` [m] (0 when the mode does not tighten), whether the
+    /// Builds the tables for `obstacles` seen at the tick, vehicle radius `rho_b` \[m\],
+    /// tracking bound `epsilon_r` \[m\] (0 when the mode does not tighten), whether the
     /// acceleration bounds are used (else â = 0), and the largest sample speed `speed_max` [m/s]
     /// (which only lets every sample skip the intervals no sample can flag).
     #[allow(clippy::too_many_arguments, reason = "the tick's inputs")]
@@ -166,7 +166,7 @@ impl CcoTables {
         self.offset.len()
     }
 
-    /// The sound membership test for velocity `v` [m/s]: `Some(t_col)` [s] when v ∈ CCO_b^τ
+    /// The sound membership test for velocity `v` [m/s]: `Some(t_col)` \[s\] when v ∈ CCO_b^τ
     /// (t_col the lower bound δ_{k−1} of the first flagged interval), `None` when outside.
     #[must_use]
     pub fn time_to_collision(&self, v: &Vector3<f64>) -> Option<f64> {

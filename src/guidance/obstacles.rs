@@ -26,22 +26,22 @@ pub struct ObstacleTracker {
     diff: Differentiator,
     alpha: f64,
     settle_time: f64,
-    /// Last observation [m/s] and its time [s].
+    /// Last observation [m/s] and its time \[s\].
     last_v: Vector3<f64>,
     last_t: f64,
     /// Slope of the extrapolating hold [m/s²].
     slope: Vector3<f64>,
-    /// Time of the differentiator state [s].
+    /// Time of the differentiator state \[s\].
     t: f64,
-    /// Since when the measure has been below α [s].
+    /// Since when the measure has been below α \[s\].
     below_since: Option<f64>,
-    /// Convergence time t_c [s].
+    /// Convergence time t_c \[s\].
     converged_at: Option<f64>,
     a_max: f64,
 }
 
 impl ObstacleTracker {
-    /// Starts tracking at time `t0` [s] with the first observed velocity `v0` [m/s]
+    /// Starts tracking at time `t0` \[s\] with the first observed velocity `v0` [m/s]
     /// (z₀(0) = v(0), z_k(0) = 0).
     pub fn new(config: &ObstacleTracking, t0: f64, v0: Vector3<f64>) -> Result<Self, ParamError> {
         ParamError::check_positive("alpha", config.alpha)?;
@@ -62,7 +62,7 @@ impl ObstacleTracker {
         })
     }
 
-    /// Integrates the differentiator from its time to `t` [s] in steps of at most `dt` [s]
+    /// Integrates the differentiator from its time to `t` \[s\] in steps of at most `dt` \[s\]
     /// with the held (extrapolated) measurement, updating (57) and (58) after every step; then
     /// takes the new observation `v` [m/s].
     pub fn observe(&mut self, t: f64, v: Vector3<f64>, dt: f64) {

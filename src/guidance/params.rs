@@ -65,13 +65,13 @@ impl Mode {
 pub struct GuidanceParams {
     /// Smoothness parameter h (≥ 2).
     pub h: usize,
-    /// Position filter time constant τ_p [s].
+    /// Position filter time constant τ_p \[s\].
     pub tau_p: f64,
-    /// Heading filter time constant τ_ψ [s].
+    /// Heading filter time constant τ_ψ \[s\].
     pub tau_psi: f64,
-    /// Horizon τ [s].
+    /// Horizon τ \[s\].
     pub horizon: f64,
-    /// Position tracking bound ε^r [m] (49).
+    /// Position tracking bound ε^r \[m\] (49).
     pub epsilon_r: f64,
     /// Velocity tracking bound ε^v [m/s] (50).
     pub epsilon_v: f64,
@@ -85,7 +85,7 @@ pub struct GuidanceParams {
     pub k2: [f64; 3],
     /// K̄3 diagonal [1/s] (ΔF of (66)).
     pub k3: [f64; 3],
-    /// f^max of Assumption 4 [N] (ΔF of (66)).
+    /// f^max of Assumption 4 \[N\] (ΔF of (66)).
     pub f_max: [f64; 3],
     /// Half-widths of the box ΔW̄ of (71) [rad/s²], estimated by `ccoguide calibrate`.
     pub delta_w: [f64; 3],
@@ -195,7 +195,7 @@ pub struct ObstacleTracking {
     /// first second of convergence: α = 1 separates the two.
     pub alpha: f64,
     /// Time the measure (58) must stay below α before the differentiator counts as converged
-    /// [s] (the measure is zero at the initial condition itself, see `math::differentiator`).
+    /// \[s\] (the measure is zero at the initial condition itself, see `math::differentiator`).
     pub settle_time: f64,
 }
 

@@ -61,9 +61,9 @@ impl TopRow {
 /// (per session or parameter set) and reused every tick.
 #[derive(Clone, Debug)]
 pub struct GridTables {
-    /// Grid step Δ [s].
+    /// Grid step Δ \[s\].
     pub step: f64,
-    /// δ_k = k Δ, k = 0 … K [s].
+    /// δ_k = k Δ, k = 0 … K \[s\].
     pub delta: Vec<f64>,
     position: ChainFilter,
     position_tr: Vec<Transition>,
@@ -77,7 +77,7 @@ pub struct GridTables {
 }
 
 impl GridTables {
-    /// Tables for `params` with grid step `step` [s] (K = round(τ/Δ) ≤ [`MAX_GRID_STEPS`]).
+    /// Tables for `params` with grid step `step` \[s\] (K = round(τ/Δ) ≤ [`MAX_GRID_STEPS`]).
     pub fn new(params: &GuidanceParams, step: f64) -> Result<Self, ParamError> {
         let k_max = Self::steps_for(params, step)?;
         let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
@@ -106,7 +106,7 @@ impl GridTables {
         })
     }
 
-    /// Validates `params` and the grid step `step` [s] (a divisor of the horizon giving at
+    /// Validates `params` and the grid step `step` \[s\] (a divisor of the horizon giving at
     /// most [`MAX_GRID_STEPS`] steps) and returns the number of steps K, without building the
     /// tables.
     pub fn steps_for(params: &GuidanceParams, step: f64) -> Result<usize, ParamError> {
@@ -188,7 +188,7 @@ fn accel_sup_coefficients(position: &ChainFilter, horizon: f64) -> Vec<f64> {
 /// The per-tick prediction: free parts and gains on the grid.
 #[derive(Clone, Debug, Default)]
 pub struct Prediction {
-    /// r̂(δ_k) [m].
+    /// r̂(δ_k) \[m\].
     pub position: Vec<Affine<Vector3<f64>>>,
     /// Velocity r̂'(δ_k) [m/s].
     pub velocity: Vec<Affine<Vector3<f64>>>,
@@ -198,7 +198,7 @@ pub struct Prediction {
     pub jerk: Vec<Affine<Vector3<f64>>>,
     /// Snap [m/s⁴] (at k = 0 its gain is the input gain: it jumps at the switch).
     pub snap: Vec<Affine<Vector3<f64>>>,
-    /// ψ̂(δ_k) [rad] (74).
+    /// ψ̂(δ_k) \[rad\] (74).
     pub heading: Vec<Affine<f64>>,
     /// ψ̂'(δ_k) [rad/s].
     pub heading_rate: Vec<Affine<f64>>,

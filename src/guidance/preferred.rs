@@ -3,7 +3,7 @@
 use nalgebra::Vector3;
 use std::f64::consts::{PI, TAU};
 
-/// v_pref from the position command `r_cmd_r` toward the goal `goal_r` [m]: direction to the
+/// v_pref from the position command `r_cmd_r` toward the goal `goal_r` \[m\]: direction to the
 /// goal, magnitude `min(speed_max, gain · distance)` with `speed_max = v_max − ε^v` [m/s] and
 /// `gain` [1/s] (SPEC §4: 0.5 /s; above ≈ 0.75 /s the loop with the filter overshoots the goal).
 /// Zero at the goal.
@@ -22,15 +22,15 @@ pub fn preferred_velocity(
     d * (speed_max.min(gain * dist) / dist)
 }
 
-/// Wraps an angle to (−π, π] [rad].
+/// Wraps an angle to (−π, π] \[rad\].
 #[must_use]
 pub fn wrap_angle(a: f64) -> f64 {
     let w = (a + PI).rem_euclid(TAU) - PI;
     if w == -PI { PI } else { w }
 }
 
-/// The representative of heading `psi` [rad] nearest the current heading command `psi_cmd`
-/// [rad] (SPEC §2): the heading filter is linear in ψ, so a wrapped target would command a
+/// The representative of heading `psi` \[rad\] nearest the current heading command `psi_cmd`
+/// \[rad\] (SPEC §2): the heading filter is linear in ψ, so a wrapped target would command a
 /// spin of 2π.
 #[must_use]
 pub fn unwrap_near(psi: f64, psi_cmd: f64) -> f64 {

@@ -32,7 +32,7 @@ pub fn velocity_ball(n: usize, radius: f64, seed: u64) -> Vec<Vector3<f64>> {
     out
 }
 
-/// `n` headings equally spaced in (−π, π]: ψ_j = −π + 2π (j + 1)/n [rad].
+/// `n` headings equally spaced in (−π, π]: ψ_j = −π + 2π (j + 1)/n \[rad\].
 #[must_use]
 pub fn headings(n: usize) -> Vec<f64> {
     (0..n)

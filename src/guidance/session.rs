@@ -61,7 +61,7 @@ pub struct SampleSpec {
     pub heading: SampleSet<f64>,
     /// Seed of the velocity samples.
     pub seed: u64,
-    /// Guidance grid step Δ [s].
+    /// Guidance grid step Δ \[s\].
     pub time_step: f64,
     /// Bridge steps (see [`super::samples::bridge_velocities`]): each tick adds the held target
     /// and `bridge` points toward v_pref (and toward ψ̌ for the heading); 0 disables.
@@ -142,11 +142,11 @@ impl SampleSpec {
 pub struct ObservedObstacle {
     /// Identifier that ties observations of one obstacle together.
     pub id: String,
-    /// Position [m].
+    /// Position \[m\].
     pub position_r: Vector3<f64>,
     /// Velocity [m/s].
     pub velocity_r: Vector3<f64>,
-    /// Radius [m].
+    /// Radius \[m\].
     pub radius: f64,
 }
 
@@ -201,10 +201,10 @@ pub struct Session {
 }
 
 impl Session {
-    /// Starts a session at time `t0` [s] for a vehicle in state `x0`, hovering (initial thrust
+    /// Starts a session at time `t0` \[s\] for a vehicle in state `x0`, hovering (initial thrust
     /// m g; the filters start by (46), (48), (38) and the corrected (42)), heading for `goal_r`
-    /// [m] with desired heading `desired_heading` [rad]. Obstacle differentiators are integrated
-    /// every `control_dt` [s] between ticks.
+    /// \[m\] with desired heading `desired_heading` \[rad\]. Obstacle differentiators are integrated
+    /// every `control_dt` \[s\] between ticks.
     #[allow(
         clippy::too_many_arguments,
         reason = "a session is defined by all of these"
@@ -307,7 +307,7 @@ impl Session {
         }
     }
 
-    /// One tick at time `t` [s] ≥ the last tick's, with the obstacles observed now.
+    /// One tick at time `t` \[s\] ≥ the last tick's, with the obstacles observed now.
     pub fn tick(
         &mut self,
         t: f64,

@@ -66,7 +66,7 @@ impl Outcome {
 pub struct Target {
     /// v* [m/s], reference frame.
     pub velocity_r: Vector3<f64>,
-    /// ψ* [rad] (unwrapped near the heading command).
+    /// ψ* \[rad\] (unwrapped near the heading command).
     pub heading: f64,
 }
 
@@ -75,15 +75,15 @@ pub struct Target {
 pub struct Problem<'a> {
     /// Filter state at the tick: (r̄ … r̄^(h+1)), (ψ̄ … ψ̄^(h−1)).
     pub reference: &'a ReferenceState,
-    /// Desired position ř [m].
+    /// Desired position ř \[m\].
     pub goal_r: Vector3<f64>,
-    /// Desired heading ψ̌ [rad].
+    /// Desired heading ψ̌ \[rad\].
     pub desired_heading: f64,
     /// Obstacles seen at the tick.
     pub obstacles: &'a [Obstacle],
     /// Velocity samples [m/s] (v_pref is appended by the solver).
     pub velocity_samples: &'a [Vector3<f64>],
-    /// Heading samples [rad].
+    /// Heading samples \[rad\].
     pub heading_samples: &'a [f64],
     /// What the hold fallback holds, when known.
     pub previous_target: Option<Target>,
@@ -95,9 +95,9 @@ pub struct Problem<'a> {
 pub struct OwnedProblem {
     /// Filter state at the tick.
     pub reference: ReferenceState,
-    /// ř [m].
+    /// ř \[m\].
     pub goal_r: Vector3<f64>,
-    /// ψ̌ [rad].
+    /// ψ̌ \[rad\].
     pub desired_heading: f64,
     /// Obstacles with their acceleration bounds.
     pub obstacles: Vec<Obstacle>,
@@ -132,7 +132,7 @@ pub struct Evaluation {
     pub velocity_samples: Vec<Vector3<f64>>,
     /// Whether each velocity sample is in CCO_b^τ.
     pub in_cco: Vec<bool>,
-    /// t_col per velocity sample [s], None when outside.
+    /// t_col per velocity sample \[s\], None when outside.
     pub t_col: Vec<Option<f64>>,
     /// First feasible heading (index into the heading samples) in heading cost order.
     pub first_feasible_heading: Vec<Option<usize>>,
@@ -160,7 +160,7 @@ pub struct Solution {
     pub target: Target,
     /// How the tick ended.
     pub outcome: Outcome,
-    /// t_col of the chosen velocity for `max_time_to_collision` [s].
+    /// t_col of the chosen velocity for `max_time_to_collision` \[s\].
     pub time_to_collision: Option<f64>,
     /// v_pref of (76) [m/s].
     pub preferred_velocity: Vector3<f64>,
@@ -170,7 +170,7 @@ pub struct Solution {
     pub counts: Counts,
     /// Per-sample results when the tick was evaluated exhaustively.
     pub evaluation: Option<Evaluation>,
-    /// Wall time of the tick [µs].
+    /// Wall time of the tick \[µs\].
     pub elapsed_us: f64,
 }
 
@@ -237,7 +237,7 @@ pub struct Guidance {
 }
 
 impl Guidance {
-    /// A guidance for `vehicle` in `mode` with `params` and grid step `time_step` [s].
+    /// A guidance for `vehicle` in `mode` with `params` and grid step `time_step` \[s\].
     pub fn new(
         mode: Mode,
         params: GuidanceParams,
@@ -303,7 +303,7 @@ impl Guidance {
         &self.heading_tables[j]
     }
 
-    /// v_pref of (76) for the reference `reference` and goal `goal_r` [m] in this mode.
+    /// v_pref of (76) for the reference `reference` and goal `goal_r` \[m\] in this mode.
     #[must_use]
     pub fn preferred_velocity(
         &self,

@@ -38,9 +38,9 @@ pub struct ThrustTables {
     inertia_b: Matrix3<f64>,
     /// Γ⁻¹ (or Γ⁺), n_r rows of 4.
     alloc: Vec<[f64; 4]>,
-    /// f_i⁻ + m_i [N].
+    /// f_i⁻ + m_i \[N\].
     lower: Vec<f64>,
-    /// f_i⁺ − m_i [N].
+    /// f_i⁺ − m_i \[N\].
     upper: Vec<f64>,
 }
 
@@ -87,7 +87,7 @@ impl ThrustTables {
         }
     }
 
-    /// Tightened bounds (f_i⁻ + m_i, f_i⁺ − m_i) [N]; empty intervals mean no pair is feasible.
+    /// Tightened bounds (f_i⁻ + m_i, f_i⁺ − m_i) \[N\]; empty intervals mean no pair is feasible.
     #[must_use]
     pub fn bounds(&self) -> (&[f64], &[f64]) {
         (&self.lower, &self.upper)
@@ -121,7 +121,7 @@ impl ThrustTables {
 /// The heading-independent predicted command at one grid step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VelocityStep {
-    /// m ‖â + g e3‖ [N].
+    /// m ‖â + g e3‖ \[N\].
     pub thrust: f64,
     /// Rate parts of (75) from n̂.
     pub parts: RateParts,
@@ -130,7 +130,7 @@ pub struct VelocityStep {
 /// The predicted heading and its rates at one grid step for one target heading.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HeadingStep {
-    /// ψ̂ [rad].
+    /// ψ̂ \[rad\].
     pub psi: f64,
     /// cos ψ̂.
     pub cos: f64,
@@ -366,7 +366,7 @@ pub fn step_feasible_columns<'a>(
 }
 
 /// The signed rotor slack of one pair at every grid step, without early exit: entry k is
-/// `min_i min(f_i − lo_i, hi_i − f_i)` [N] (negative where a rotor leaves its tightened bounds;
+/// `min_i min(f_i − lo_i, hi_i − f_i)` \[N\] (negative where a rotor leaves its tightened bounds;
 /// −∞ where no attitude command exists). For judging how near a decision lies to its boundary.
 #[must_use]
 pub fn pair_margins(

@@ -162,7 +162,7 @@ impl Differentiator {
         );
     }
 
-    /// Advances the state by one explicit-Euler step of `dt` [s] with the last evaluation.
+    /// Advances the state by one explicit-Euler step of `dt` \[s\] with the last evaluation.
     pub fn advance(&mut self, dt: f64) {
         for k in 0..self.n {
             // Livne–Levant Taylor terms Σ_{j≥2} dt^j/j! z_{k+j} (computed from the state before

@@ -56,7 +56,7 @@ pub struct ChainFilter {
     kind: ChainKind,
     /// Smoothness parameter h of Assumption 2 (≥ 2).
     h: usize,
-    /// Time constant τ_ψ or τ_p [s].
+    /// Time constant τ_ψ or τ_p \[s\].
     tau: f64,
     /// Number of equal lags m.
     lags: usize,
@@ -128,7 +128,7 @@ fn lower_gamma_integral(m: usize, x: f64) -> f64 {
 }
 
 impl ChainFilter {
-    /// Builds the chain of filter `kind` for smoothness `h ≥ 2` and time constant `tau` [s].
+    /// Builds the chain of filter `kind` for smoothness `h ≥ 2` and time constant `tau` \[s\].
     pub fn new(kind: ChainKind, h: usize, tau: f64) -> Result<Self, ParamError> {
         ParamError::check_range("h", h as f64, 2.0, 8.0)?;
         ParamError::check_positive(
@@ -166,7 +166,7 @@ impl ChainFilter {
         self.h
     }
 
-    /// Time constant [s].
+    /// Time constant \[s\].
     #[must_use]
     pub fn tau(&self) -> f64 {
         self.tau
@@ -378,7 +378,7 @@ pub struct ReferenceFilters {
 }
 
 impl ReferenceFilters {
-    /// Filters for smoothness `h`, time constants `tau_p`, `tau_psi` [s], stepped every `dt` [s].
+    /// Filters for smoothness `h`, time constants `tau_p`, `tau_psi` \[s\], stepped every `dt` \[s\].
     pub fn new(h: usize, tau_p: f64, tau_psi: f64, dt: f64) -> Result<Self, ParamError> {
         ParamError::check_positive("dt", dt)?;
         let position = ChainFilter::new(ChainKind::Position, h, tau_p)?;
@@ -394,14 +394,14 @@ impl ReferenceFilters {
         })
     }
 
-    /// The fixed step [s].
+    /// The fixed step \[s\].
     #[must_use]
     pub fn dt(&self) -> f64 {
         self.dt
     }
 
     /// Advances `state` by one step with target velocity `v_star_r` [m/s] and target heading
-    /// `psi_star` [rad] held constant (eq. 53 for both filters).
+    /// `psi_star` \[rad\] held constant (eq. 53 for both filters).
     pub fn step(&mut self, state: &mut ReferenceState, v_star_r: Vector3<f64>, psi_star: f64) {
         self.step_position
             .apply(&mut state.position, v_star_r, &mut self.scratch_position);

@@ -11,14 +11,14 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-/// 1-2-3 Euler angles (φ, θ, ψ) [rad] of an attitude matrix D^{b/r} (eq. 25).
+/// 1-2-3 Euler angles (φ, θ, ψ) \[rad\] of an attitude matrix D^{b/r} (eq. 25).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Euler123 {
-    /// Roll φ, first rotation about x [rad].
+    /// Roll φ, first rotation about x \[rad\].
     pub phi: f64,
-    /// Pitch θ, second rotation about the new y [rad].
+    /// Pitch θ, second rotation about the new y \[rad\].
     pub theta: f64,
-    /// Heading ψ, third rotation about the new z [rad].
+    /// Heading ψ, third rotation about the new z \[rad\].
     pub psi: f64,
 }
 
@@ -29,21 +29,21 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
-/// Elementary frame rotation about x by `a` [rad]: `R1(a)`.
+/// Elementary frame rotation about x by `a` \[rad\]: `R1(a)`.
 #[must_use]
 pub fn r1(a: f64) -> Matrix3<f64> {
     let (s, c) = a.sin_cos();
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, s, 0.0, -s, c)
 }
 
-/// Elementary frame rotation about y by `a` [rad]: `R2(a)`.
+/// Elementary frame rotation about y by `a` \[rad\]: `R2(a)`.
 #[must_use]
 pub fn r2(a: f64) -> Matrix3<f64> {
     let (s, c) = a.sin_cos();
     Matrix3::new(c, 0.0, -s, 0.0, 1.0, 0.0, s, 0.0, c)
 }
 
-/// Elementary frame rotation about z by `a` [rad]: `R3(a)`.
+/// Elementary frame rotation about z by `a` \[rad\]: `R3(a)`.
 #[must_use]
 pub fn r3(a: f64) -> Matrix3<f64> {
     let (s, c) = a.sin_cos();
@@ -144,7 +144,7 @@ pub fn dcm_from_gibbs(g: &Vector3<f64>) -> Matrix3<f64> {
     ((1.0 - gg) * Matrix3::identity() + 2.0 * g * g.transpose() - 2.0 * skew(g)) / (1.0 + gg)
 }
 
-/// Principal rotation angle ϑ ∈ [0, π] [rad] of a rotation matrix, computed as
+/// Principal rotation angle ϑ ∈ [0, π] \[rad\] of a rotation matrix, computed as
 /// `atan2(‖vee(D − Dᵀ)‖/2, (tr D − 1)/2)`, which stays accurate for small angles (where
 /// `acos((tr D − 1)/2)` loses half the digits).
 #[must_use]

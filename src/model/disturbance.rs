@@ -8,9 +8,9 @@ use super::plant::PlantState;
 
 /// A disturbance force and torque.
 pub trait Disturbance: Send + Sync + std::fmt::Debug {
-    /// Disturbance force f_r^d [N] in the reference frame at time `t` [s].
+    /// Disturbance force f_r^d \[N\] in the reference frame at time `t` \[s\].
     fn force_r(&self, t: f64, state: &PlantState) -> Vector3<f64>;
-    /// Disturbance torque τ_b^d [N·m] in the body frame at time `t` [s].
+    /// Disturbance torque τ_b^d [N·m] in the body frame at time `t` \[s\].
     fn torque_b(&self, t: f64, state: &PlantState) -> Vector3<f64>;
 }
 
@@ -30,13 +30,13 @@ impl Disturbance for NoDisturbance {
 /// `f_d = a_f sin(ω t + φ)`, `τ_d = a_τ sin(ω t + φ)`, per axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sinusoidal {
-    /// Force amplitude per axis [N].
+    /// Force amplitude per axis \[N\].
     pub force_amplitude_r: Vector3<f64>,
     /// Torque amplitude per axis [N·m].
     pub torque_amplitude_b: Vector3<f64>,
     /// Angular frequency ω [rad/s].
     pub omega: f64,
-    /// Phase φ [rad].
+    /// Phase φ \[rad\].
     pub phase: f64,
 }
 
@@ -68,9 +68,9 @@ impl Disturbance for Sinusoidal {
 /// Assumptions 3–4.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SumOfSines {
-    /// Force terms per axis: (amplitude [N], ω [rad/s], φ [rad]).
+    /// Force terms per axis: (amplitude \[N\], ω [rad/s], φ \[rad\]).
     pub force_r: [Vec<(f64, f64, f64)>; 3],
-    /// Torque terms per axis: (amplitude [N·m], ω [rad/s], φ [rad]).
+    /// Torque terms per axis: (amplitude [N·m], ω [rad/s], φ \[rad\]).
     pub torque_b: [Vec<(f64, f64, f64)>; 3],
 }
 

@@ -17,7 +17,7 @@ use super::vehicle::Vehicle;
 /// frame; attitude q_rb; angular velocity ω_b^{b/r} in the body frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlantState {
-    /// Position r_r^{b/r} [m].
+    /// Position r_r^{b/r} \[m\].
     pub r_r: Vector3<f64>,
     /// Velocity v_r^{b/r} [m/s].
     pub v_r: Vector3<f64>,
@@ -28,7 +28,7 @@ pub struct PlantState {
 }
 
 impl PlantState {
-    /// At rest at `r_r` with heading `psi` [rad] and level attitude.
+    /// At rest at `r_r` with heading `psi` \[rad\] and level attitude.
     #[must_use]
     pub fn at_rest(r_r: Vector3<f64>, psi: f64) -> Self {
         Self {
@@ -83,7 +83,7 @@ pub struct Plant {
 /// What the plant applied during one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Applied {
-    /// Total thrust f [N] actually produced.
+    /// Total thrust f \[N\] actually produced.
     pub thrust: f64,
     /// Control torque τ_b^c [N·m] actually produced.
     pub torque_b: Vector3<f64>,
@@ -122,7 +122,7 @@ impl Plant {
         self.disturbance.as_ref()
     }
 
-    /// Eqs (1), (4)–(7) at time `t` with total thrust `f` [N] and control torque `tau_b` [N·m].
+    /// Eqs (1), (4)–(7) at time `t` with total thrust `f` \[N\] and control torque `tau_b` [N·m].
     fn rates(&self, t: f64, x: &PlantState, f: f64, tau_b: &Vector3<f64>) -> Rates {
         let m = self.vehicle.mass();
         let j = self.vehicle.inertia_b();
@@ -153,7 +153,7 @@ impl Plant {
         }
     }
 
-    /// One RK4 step of `dt` [s] from `t` with total thrust and torque held constant.
+    /// One RK4 step of `dt` \[s\] from `t` with total thrust and torque held constant.
     #[must_use]
     pub fn step_wrench(
         &self,
@@ -188,7 +188,7 @@ impl Plant {
         }
     }
 
-    /// One step with rotor thrust commands `rotor` [N] held over `dt` (zero-order hold): the
+    /// One step with rotor thrust commands `rotor` \[N\] held over `dt` (zero-order hold): the
     /// commands pass through eq. (8) (after clipping to F when the plant saturates).
     pub fn step(
         &self,

@@ -19,7 +19,7 @@ pub const PRESETS: &[&str] = &["quad-x"];
 /// One rotor of a flat multirotor with rotors parallel to z_b.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rotor {
-    /// Rotor position in the body x–y plane [m].
+    /// Rotor position in the body x–y plane \[m\].
     pub position_b: [f64; 2],
     /// Sign of the yaw torque the rotor's thrust produces about z_b: τz = yaw_sign · c · f_i
     /// (a rotor spinning clockwise seen from above, i.e. about −z_b, has yaw_sign = +1: its
@@ -29,7 +29,7 @@ pub struct Rotor {
 
 /// Eq. (8) for a flat rotor set: column i of Γ is `(1, y_i, −x_i, s_i c)` — unit thrust along
 /// z_b at `(x_i, y_i, 0)` gives the torque `(x_i, y_i, 0) × (0, 0, 1) = (y_i, −x_i, 0)`, and
-/// the drag torque `s_i c f_i` about z_b, with `c = k_τ/k_f` [m].
+/// the drag torque `s_i c f_i` about z_b, with `c = k_τ/k_f` \[m\].
 #[must_use]
 pub fn allocation_from_geometry(rotors: &[Rotor], yaw_coefficient: f64) -> DMatrix<f64> {
     DMatrix::from_fn(4, rotors.len(), |row, i| {
@@ -61,18 +61,18 @@ pub struct Vehicle {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleParams {
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     pub mass: f64,
     /// Inertia tensor J_b about the centre of mass in body axes [kg·m²]: three diagonal entries
     /// or a 3×3 matrix.
     pub inertia: Inertia,
-    /// Control allocation matrix Γ of eq. (8): 4 rows (f [N], τx, τy, τz [N·m]) of n_r columns.
+    /// Control allocation matrix Γ of eq. (8): 4 rows (f \[N\], τx, τy, τz [N·m]) of n_r columns.
     pub allocation: Vec<Vec<f64>>,
-    /// Lower rotor thrust bound f_i⁻ [N]: one number for all rotors or one per rotor.
+    /// Lower rotor thrust bound f_i⁻ \[N\]: one number for all rotors or one per rotor.
     pub rotor_min: PerRotor,
-    /// Upper rotor thrust bound f_i⁺ [N]: one number for all rotors or one per rotor.
+    /// Upper rotor thrust bound f_i⁺ \[N\]: one number for all rotors or one per rotor.
     pub rotor_max: PerRotor,
-    /// Radius ρ_b of the sphere enclosing the vehicle [m].
+    /// Radius ρ_b of the sphere enclosing the vehicle \[m\].
     pub radius: f64,
 }
 
@@ -90,9 +90,9 @@ pub enum Inertia {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum PerRotor {
-    /// The same value for every rotor [N].
+    /// The same value for every rotor \[N\].
     All(f64),
-    /// One value per rotor [N].
+    /// One value per rotor \[N\].
     Each(Vec<f64>),
 }
 
@@ -277,7 +277,7 @@ impl Vehicle {
         }
     }
 
-    /// Mass m [kg].
+    /// Mass m \[kg\].
     #[must_use]
     pub fn mass(&self) -> f64 {
         self.mass
@@ -313,25 +313,25 @@ impl Vehicle {
         self.allocation.ncols()
     }
 
-    /// f_i⁻ [N].
+    /// f_i⁻ \[N\].
     #[must_use]
     pub fn rotor_min(&self) -> &[f64] {
         &self.rotor_min
     }
 
-    /// f_i⁺ [N].
+    /// f_i⁺ \[N\].
     #[must_use]
     pub fn rotor_max(&self) -> &[f64] {
         &self.rotor_max
     }
 
-    /// ρ_b [m].
+    /// ρ_b \[m\].
     #[must_use]
     pub fn radius(&self) -> f64 {
         self.radius
     }
 
-    /// Eq. (44): rotor thrusts `f^r = Γ⁻¹ (f, τ_b)` (least-norm for n_r > 4) into `out` [N].
+    /// Eq. (44): rotor thrusts `f^r = Γ⁻¹ (f, τ_b)` (least-norm for n_r > 4) into `out` \[N\].
     pub fn allocate(&self, thrust: f64, torque_b: &Vector3<f64>, out: &mut [f64]) {
         let u = [thrust, torque_b.x, torque_b.y, torque_b.z];
         for (i, o) in out.iter_mut().enumerate() {
@@ -339,7 +339,7 @@ impl Vehicle {
         }
     }
 
-    /// Eq. (8): total thrust f [N] and control torque τ_b [N·m] of rotor thrusts `rotor` [N].
+    /// Eq. (8): total thrust f \[N\] and control torque τ_b [N·m] of rotor thrusts `rotor` \[N\].
     #[must_use]
     pub fn wrench(&self, rotor: &[f64]) -> (f64, Vector3<f64>) {
         let mut u = [0.0; 4];

@@ -110,9 +110,9 @@ pub struct ReferenceDto {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DesiredDto {
-    /// ř [m].
+    /// ř \[m\].
     pub position: [f64; 3],
-    /// ψ̌ [rad]; the current heading command when absent.
+    /// ψ̌ \[rad\]; the current heading command when absent.
     #[serde(default)]
     pub heading: Option<f64>,
 }
@@ -121,11 +121,11 @@ pub struct DesiredDto {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleDto {
-    /// Position [m].
+    /// Position \[m\].
     pub position: [f64; 3],
     /// Velocity [m/s].
     pub velocity: [f64; 3],
-    /// Radius [m] (≥ 0).
+    /// Radius \[m\] (≥ 0).
     pub radius: f64,
     /// Acceleration bound [m/s²] (≥ 0; 0 when absent: a stateless solve cannot estimate it,
     /// a session does, eqs 56–58).
@@ -178,11 +178,11 @@ impl<'de, T: Deserialize<'de>> Deserialize<'de> for CountOrList<T> {
 pub struct SamplesDto {
     /// Velocity samples: a count (uniform in the ball, seeded) or a list of [x, y, z] [m/s].
     pub velocity: CountOrList<[f64; 3]>,
-    /// Heading samples: a count (equally spaced in (−π, π]) or a list [rad].
+    /// Heading samples: a count (equally spaced in (−π, π]) or a list \[rad\].
     pub heading: CountOrList<f64>,
     /// Seed of the velocity samples.
     pub seed: u64,
-    /// Grid step Δ [s].
+    /// Grid step Δ \[s\].
     pub time_step: f64,
     /// Bridge steps: the held target (`previous_target`, else the reference velocity and
     /// heading) and this many points toward v_pref and ψ̌ are added to the samples (0: none).
@@ -207,7 +207,7 @@ impl Default for SamplesDto {
 pub struct TargetDto {
     /// v* [m/s].
     pub velocity: [f64; 3],
-    /// ψ* [rad].
+    /// ψ* \[rad\].
     pub heading: f64,
 }
 
@@ -256,11 +256,11 @@ pub struct Diagnostics {
     pub velocity_samples: Vec<[f64; 3]>,
     /// CCO membership per velocity sample.
     pub in_cco: Vec<bool>,
-    /// t_col per velocity sample [s] (null outside the CCO).
+    /// t_col per velocity sample \[s\] (null outside the CCO).
     pub t_col: Vec<Option<f64>>,
     /// First feasible heading (index into `heading_samples`) per velocity sample.
     pub first_feasible_heading: Vec<Option<usize>>,
-    /// Heading samples [rad].
+    /// Heading samples \[rad\].
     pub heading_samples: Vec<f64>,
     /// v_pref [m/s].
     pub preferred_velocity: [f64; 3],
@@ -271,11 +271,11 @@ pub struct Diagnostics {
 pub struct SolveResponse {
     /// v* [m/s].
     pub target_velocity: [f64; 3],
-    /// ψ* [rad] (unwrapped near the heading command).
+    /// ψ* \[rad\] (unwrapped near the heading command).
     pub target_heading: f64,
     /// `collision_free`, `max_time_to_collision` or `no_feasible_sample`.
     pub outcome: String,
-    /// t_col of the chosen velocity [s] for `max_time_to_collision`, else null.
+    /// t_col of the chosen velocity \[s\] for `max_time_to_collision`, else null.
     pub time_to_collision: Option<f64>,
     /// Sample counts (`outside_cco` and `feasible_pairs` are null unless every pair was
     /// evaluated).
@@ -284,7 +284,7 @@ pub struct SolveResponse {
     pub backend: String,
     /// GPU adapter name when the GPU was used.
     pub adapter: Option<String>,
-    /// Solve time [µs].
+    /// Solve time \[µs\].
     pub elapsed_us: f64,
     /// Per-sample results with `"diagnostics": true`.
     #[serde(flatten, skip_serializing_if = "Option::is_none")]
@@ -347,7 +347,7 @@ pub struct Prepared {
     pub vehicle: Vehicle,
     /// The tick's problem (samples with the bridge, without v_pref).
     pub problem: OwnedProblem,
-    /// Grid step [s].
+    /// Grid step \[s\].
     pub time_step: f64,
     /// Evaluator.
     pub backend: BackendKind,

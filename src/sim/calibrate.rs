@@ -44,7 +44,7 @@ pub struct CalibrateConfig {
     pub runs: usize,
     /// Master seed.
     pub seed: u64,
-    /// Simulated time per run [s].
+    /// Simulated time per run \[s\].
     pub duration: f64,
     /// Factor applied to the measured maxima for the recommendation.
     pub margin: f64,
@@ -70,7 +70,7 @@ impl Default for CalibrateConfig {
 /// Bounds measured or recommended.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Bounds {
-    /// ε^r [m].
+    /// ε^r \[m\].
     pub epsilon_r: f64,
     /// ε^v [m/s].
     pub epsilon_v: f64,
@@ -117,7 +117,7 @@ pub struct Calibration {
     pub failed_runs: usize,
     /// Master seed.
     pub seed: u64,
-    /// Simulated time per run [s].
+    /// Simulated time per run \[s\].
     pub duration_s: f64,
     /// Margin factor of the recommendation.
     pub margin: f64,

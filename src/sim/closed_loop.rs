@@ -100,9 +100,9 @@ pub struct SimConfig {
     pub tracking: ObstacleTracking,
     /// Disturbance acting on the plant.
     pub disturbance: Arc<dyn Disturbance>,
-    /// Plant and controller rate [Hz].
+    /// Plant and controller rate \[Hz\].
     pub control_rate_hz: u32,
-    /// Guidance rate [Hz]; must divide the control rate.
+    /// Guidance rate \[Hz\]; must divide the control rate.
     pub guidance_rate_hz: u32,
     /// Whether the plant clips rotor thrusts to F.
     pub saturate_rotors: bool,
@@ -148,11 +148,11 @@ pub struct RunOutput {
     pub summary: Summary,
     /// Recorded rows (every `record_every` steps).
     pub series: Vec<Row>,
-    /// Rotor thrust bounds [N] (for plots).
+    /// Rotor thrust bounds \[N\] (for plots).
     pub rotor_bounds: (Vec<f64>, Vec<f64>),
     /// Speed limit [m/s] (for plots).
     pub v_max: f64,
-    /// Sum of the vehicle's and each obstacle's radius [m] (for plots).
+    /// Sum of the vehicle's and each obstacle's radius \[m\] (for plots).
     pub collision_distance: Vec<f64>,
     /// Every tick's problem when `record_ticks` was set.
     pub ticks: Vec<OwnedProblem>,

@@ -7,39 +7,39 @@ use serde::Serialize;
 /// One recorded control instant. Vectors in the reference frame unless named `_b` (body).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
-    /// Position r [m].
+    /// Position r \[m\].
     pub r: Vector3<f64>,
-    /// Position command r̄ [m].
+    /// Position command r̄ \[m\].
     pub r_cmd: Vector3<f64>,
     /// Velocity v [m/s].
     pub v: Vector3<f64>,
     /// Velocity command v̄ [m/s].
     pub v_cmd: Vector3<f64>,
-    /// Attitude as 1-2-3 Euler angles (φ, θ, ψ) [rad].
+    /// Attitude as 1-2-3 Euler angles (φ, θ, ψ) \[rad\].
     pub euler: Vector3<f64>,
-    /// Attitude command (φ̄, θ̄, ψ̄) [rad].
+    /// Attitude command (φ̄, θ̄, ψ̄) \[rad\].
     pub euler_cmd: Vector3<f64>,
     /// Angular velocity ω_b [rad/s].
     pub omega_b: Vector3<f64>,
     /// Angular velocity command ω̄_b [rad/s].
     pub omega_cmd_b: Vector3<f64>,
-    /// Rotor thrust commands f̄^r [N].
+    /// Rotor thrust commands f̄^r \[N\].
     pub rotor: Vec<f64>,
-    /// Force command f̄_c [N].
+    /// Force command f̄_c \[N\].
     pub force_cmd: Vector3<f64>,
     /// Torque command τ̄_b^c [N·m].
     pub torque_cmd_b: Vector3<f64>,
     /// ‖s‖ of (21) [1/s].
     pub sliding_norm: f64,
-    /// Attitude error: rotation angle of D̃ [rad].
+    /// Attitude error: rotation angle of D̃ \[rad\].
     pub attitude_error: f64,
-    /// Disturbance force estimate f̂_d [N].
+    /// Disturbance force estimate f̂_d \[N\].
     pub fd_hat: Vector3<f64>,
-    /// True disturbance force f_d [N].
+    /// True disturbance force f_d \[N\].
     pub fd: Vector3<f64>,
-    /// Clearance ‖r − r_i‖ − ρ_b − ρ_i to each obstacle [m].
+    /// Clearance ‖r − r_i‖ − ρ_b − ρ_i to each obstacle \[m\].
     pub clearance: Vec<f64>,
     /// δω̄ of (70) [rad/s²] (what ΔW̄ must cover).
     pub delta_w: Vector3<f64>,
@@ -123,13 +123,13 @@ pub struct Summary {
     pub seed: u64,
     /// Guidance mode (`direct`: no guidance).
     pub mode: String,
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub duration_s: f64,
     /// Number of collisions (entries into ‖r − r_i‖ ≤ ρ_b + ρ_i).
     pub collisions: u32,
     /// Collisions whose deepest penetration exceeded 5 cm.
     pub collisions_5cm: u32,
-    /// Smallest ‖r − r_i‖ − ρ_b − ρ_i [m]; null without obstacles.
+    /// Smallest ‖r − r_i‖ − ρ_b − ρ_i \[m\]; null without obstacles.
     pub min_clearance_m: Option<f64>,
     /// max ‖v‖ [m/s].
     pub max_speed_mps: f64,
@@ -139,22 +139,22 @@ pub struct Summary {
     pub thrust_constraint_ok: bool,
     /// Control steps whose rotor commands left F.
     pub thrust_violation_steps: u64,
-    /// Smallest and largest rotor thrust command [N].
+    /// Smallest and largest rotor thrust command \[N\].
     pub rotor_thrust_range_n: [f64; 2],
-    /// max ‖r − r̄‖ [m].
+    /// max ‖r − r̄‖ \[m\].
     pub max_position_error_m: f64,
     /// max ‖v − v̄‖ [m/s].
     pub max_velocity_error_mps: f64,
-    /// max rotation angle of D̃ for t > 0 [rad].
+    /// max rotation angle of D̃ for t > 0 \[rad\].
     pub max_attitude_error_rad: f64,
     /// max ‖s‖ [1/s].
     pub max_sliding_norm: f64,
     /// Per-axis max |δω̄| [rad/s²]: the part of (70)'s angular-acceleration term that the
     /// nominal prediction (from the reference alone) misses; what ΔW̄ must cover.
     pub max_delta_w: [f64; 3],
-    /// ‖r(T) − ř‖ [m].
+    /// ‖r(T) − ř‖ \[m\].
     pub final_distance_m: f64,
-    /// Largest advance past the goal along the start→goal direction [m] (0 = no overshoot).
+    /// Largest advance past the goal along the start→goal direction \[m\] (0 = no overshoot).
     pub goal_overshoot_m: f64,
     /// Guidance ticks.
     pub guidance_ticks: u64,
@@ -164,11 +164,11 @@ pub struct Summary {
     pub gpu_ticks: u64,
     /// The GPU adapter, when the GPU answered.
     pub adapter: Option<String>,
-    /// Median guidance tick time [µs].
+    /// Median guidance tick time \[µs\].
     pub guidance_p50_us: f64,
-    /// 99th-percentile guidance tick time [µs].
+    /// 99th-percentile guidance tick time \[µs\].
     pub guidance_p99_us: f64,
-    /// Wall-clock time of the run [s].
+    /// Wall-clock time of the run \[s\].
     pub wall_s: f64,
 }
 

@@ -42,16 +42,16 @@ impl ScenarioKind {
 pub struct Scenario {
     /// Which scenario.
     pub kind: ScenarioKind,
-    /// Start position r(0) [m] (hovering at rest).
+    /// Start position r(0) \[m\] (hovering at rest).
     pub start_r: Vector3<f64>,
-    /// Start heading ψ(0) [rad].
+    /// Start heading ψ(0) \[rad\].
     pub start_psi: f64,
-    /// Desired position ř [m].
+    /// Desired position ř \[m\].
     pub goal_r: Vector3<f64>,
-    /// Desired heading profile ψ̌(t): (switch time [s], heading [rad]) in increasing time; the
+    /// Desired heading profile ψ̌(t): (switch time \[s\], heading \[rad\]) in increasing time; the
     /// first entry holds from t = 0.
     pub heading_profile: Vec<(f64, f64)>,
-    /// Simulated duration [s].
+    /// Simulated duration \[s\].
     pub duration: f64,
     /// Moving obstacles.
     pub obstacles: Vec<MovingObstacle>,
@@ -66,9 +66,9 @@ pub struct Scenario {
 /// ```
 #[derive(Clone, Debug, PartialEq)]
 pub struct MovingObstacle {
-    /// Crossing point p_i [m].
+    /// Crossing point p_i \[m\].
     pub crossing_r: Vector3<f64>,
-    /// Crossing time t_i [s].
+    /// Crossing time t_i \[s\].
     pub crossing_time: f64,
     /// Velocity at the crossing w_i u_i [m/s].
     pub crossing_velocity_r: Vector3<f64>,
@@ -76,14 +76,14 @@ pub struct MovingObstacle {
     pub accel_amplitude: Vector3<f64>,
     /// Angular frequency ω_i [rad/s].
     pub omega: f64,
-    /// Phases φ_i per axis [rad].
+    /// Phases φ_i per axis \[rad\].
     pub phase: Vector3<f64>,
-    /// Radius ρ_i [m].
+    /// Radius ρ_i \[m\].
     pub radius: f64,
 }
 
 impl MovingObstacle {
-    /// Position r_i(t) [m].
+    /// Position r_i(t) \[m\].
     #[must_use]
     pub fn position(&self, t: f64) -> Vector3<f64> {
         let dt = t - self.crossing_time;
@@ -205,7 +205,7 @@ impl Scenario {
         }
     }
 
-    /// ψ̌(t) [rad]: the last profile entry whose switch time is ≤ t.
+    /// ψ̌(t) \[rad\]: the last profile entry whose switch time is ≤ t.
     #[must_use]
     pub fn desired_heading(&self, t: f64) -> f64 {
         self.heading_profile
