@@ -47,7 +47,22 @@ fn gpu() -> Option<GpuSampler> {
 struct Tally {
     cco: usize,
     heading: usize,
+    pair_count: usize,
     selection: usize,
+}
+
+/// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
+/// decisive step (the first one below zero, else the smallest), or before it.
+fn near_thrust_boundary(m: &[f64]) -> bool {
+    let decisive = m
+        .iter()
+        .copied()
+        .find(|x| *x < 0.0)
+        .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
+    m.iter()
+        .take_while(|x| **x >= 0.0)
+        .chain(std::iter::once(&decisive))
+        .any(|x| x.abs() <= TOL_THRUST)
 }
 
 /// Compares the CPU's and the GPU's per-sample results and selections; panics on a
@@ -94,24 +109,33 @@ fn compare(
         if rc != rg {
             let j = order_h[rc.min(rg)];
             let m = pair_margins(g.thrust_tables(), g.prediction(), v, g.heading_table(j));
-            // The decisive step: the first one at or below zero, else the smallest slack.
-            let decisive = m
-                .iter()
-                .copied()
-                .find(|x| *x < 0.0)
-                .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
-            let near = m
-                .iter()
-                .take_while(|x| **x >= 0.0)
-                .chain(std::iter::once(&decisive))
-                .any(|x| x.abs() <= TOL_THRUST);
             assert!(
-                near,
-                "{what}: sample {s}: first feasible heading rank {rc} (CPU) vs {rg} (GPU), CPU slack {decisive} N"
+                near_thrust_boundary(&m),
+                "{what}: sample {s}: first feasible heading rank {rc} (CPU) vs {rg} (GPU), CPU slacks {m:?} N"
             );
             tally.heading += 1;
             near_decisive = true;
         }
+    }
+    // The feasible pair counts: a difference needs a pair near its boundary (searched only then).
+    if cpu.counts.feasible_pairs != gpu.counts.feasible_pairs {
+        let near = g.mode().checks_thrust()
+            && ec.velocity_samples.iter().any(|v| {
+                (0..headings.len()).any(|j| {
+                    near_thrust_boundary(&pair_margins(
+                        g.thrust_tables(),
+                        g.prediction(),
+                        v,
+                        g.heading_table(j),
+                    ))
+                })
+            });
+        assert!(
+            near,
+            "{what}: feasible pairs {:?} (CPU) vs {:?} (GPU) without a pair near its boundary",
+            cpu.counts.feasible_pairs, gpu.counts.feasible_pairs
+        );
+        tally.pair_count += 1;
     }
     if cpu.chosen != gpu.chosen || cpu.outcome != gpu.outcome {
         assert!(
@@ -133,15 +157,17 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
     let vehicle = Vehicle::quad_x();
     let mut totals = Tally::default();
     let mut problems = 0;
+    let mut with_feasible_pairs = 0;
     for mode in Mode::ALL {
         let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
         let mut rng = common::rng(4000 + mode as u64);
         for case in 0..300 {
+            // The large cases come last, so that the buffers also grow between ticks.
             let (nv, nh) = match case {
-                0 => (65_536, 16),
-                1 => (16_384, 64),
-                2 => (4_096, 128),
-                3..=9 => (4_096, 32),
+                299 => (65_536, 16),
+                298 => (16_384, 64),
+                297 => (4_096, 128),
+                290..=296 => (4_096, 32),
                 _ => (
                     common::uniform(&mut rng, 64.0, 1_000.0) as usize,
                     common::uniform(&mut rng, 8.0, 65.0) as usize,
@@ -161,14 +187,21 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
             );
             totals.cco += t.cco;
             totals.heading += t.heading;
+            totals.pair_count += t.pair_count;
             totals.selection += t.selection;
             problems += 1;
+            if mode.checks_thrust() && gpu_sol.counts.feasible_pairs.is_some_and(|n| n > 0) {
+                with_feasible_pairs += 1;
+            }
         }
     }
     eprintln!(
-        "{problems} problems: near-boundary disagreements: {} CCO flags, {} first headings, {} selections",
-        totals.cco, totals.heading, totals.selection
+        "{problems} problems: near-boundary disagreements: {} CCO flags, {} first headings, {} pair counts, {} selections; {with_feasible_pairs} robust problems with feasible pairs",
+        totals.cco, totals.heading, totals.pair_count, totals.selection
     );
+    // The thrust kernels' survivor pass is exercised: some robust problems have pairs feasible
+    // over the whole horizon.
+    assert!(with_feasible_pairs >= 10, "{with_feasible_pairs}");
 }
 
 #[test]
@@ -406,4 +439,57 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     let mut gq = Guidance::new(Mode::Robust, GuidanceParams::default(), &quad, 0.05).unwrap();
     let (_, used) = eval.solve(&mut gq, &problem(&p), true);
     assert_eq!(used.backend, "gpu");
+}
+
+#[test]
+fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
+    // Given one problem whose heading table is larger than the adapter's biggest binding, the
+    // GPU path returns `Unsupported` naming the table (before this check, wgpu's validation
+    // panicked in create_bind_group), and the sampler keeps working for the next problem.
+    let Some(mut gpu) = gpu() else { return };
+    use ccoguide::compute::gpu::{GpuError, GpuInput};
+    use ccoguide::compute::layout::{ObstacleRow, PredRow, RotorRow};
+    let limit = gpu.max_buffer_bytes();
+    let n_steps = 2_049usize;
+    let n_heading = (limit / (16 * n_steps as u64) + 1) as usize;
+    if n_heading * n_steps * 16 > 1 << 30 {
+        eprintln!("adapter limit {limit} bytes: too large a table to build for this test");
+        return;
+    }
+    let heading = vec![[1.0f32, 0.0, 0.0, 0.0]; n_heading * n_steps];
+    let grid = vec![[1.0f32, 0.0, 0.0, 0.0]; n_steps];
+    let pred = vec![PredRow::default(); n_steps];
+    let rotors = vec![RotorRow::default(); 4];
+    let velocity = vec![[0.0f32, 0.0, 0.0, 0.0]; 16];
+    let input = GpuInput {
+        n_heading: n_heading as u32,
+        step: 0.05,
+        gravity: 9.81,
+        mass: 1.0,
+        inertia: [
+            [0.015, 0.0, 0.0, 0.0],
+            [0.0, 0.015, 0.0, 0.0],
+            [0.0, 0.0, 0.03, 0.0],
+        ],
+        velocity: &velocity,
+        grid: &grid,
+        obstacles: &[] as &[ObstacleRow],
+        obstacle_start: &[],
+        pred: &pred,
+        heading: &heading,
+        rotors: &rotors,
+        check_thrust: true,
+    };
+    match gpu.evaluate(&input) {
+        Err(GpuError::Unsupported(why)) => assert!(why.contains("heading rows"), "{why}"),
+        other => panic!(
+            "expected Unsupported, got {:?}",
+            other.map(|o| o.feasible_pairs)
+        ),
+    }
+    let vehicle = Vehicle::quad_x();
+    let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut rng = common::rng(2024);
+    let p = random_problem_with(&mut rng, Mode::Robust, 200, 16, 2);
+    assert!(g.solve_gpu(&problem(&p), &mut gpu).is_ok());
 }

@@ -437,7 +437,7 @@ fn selection_from_costs_equals_the_ordered_scan_with_ties() {
             })
             .collect();
         let first: Vec<Option<usize>> = (0..n)
-            .map(|_| (common::uniform(&mut rng, 0.0, 1.0) > 0.3).then_some(7))
+            .map(|i| (common::uniform(&mut rng, 0.0, 1.0) > 0.3).then_some(i % 64))
             .collect();
         // The reference: scan in cost order, first outside wins, else the largest t_col seen
         // first.
@@ -455,7 +455,7 @@ fn selection_from_costs_equals_the_ordered_scan_with_ties() {
             }
         }
         if want.is_none() {
-            want = best.map(|(vi, t)| (vi, 7, Some(t)));
+            want = best.map(|(vi, t)| (vi, vi % 64, Some(t)));
         }
         let cost: Vec<f64> = lattice.iter().map(|v| (v_pref - v).norm()).collect();
         assert_eq!(select(&cost, &t_col, &first), want, "case {case}");

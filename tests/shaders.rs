@@ -107,3 +107,26 @@ fn wgsl_member_offsets_match_the_rust_layouts() {
         }
     }
 }
+
+#[test]
+fn wgsl_constants_match_the_rust_ones() {
+    // The constants both sides index with: a mismatch would shift every result.
+    use ccoguide::compute::SAMPLER_WGSL;
+    use ccoguide::compute::layout::{INVOCATION_SAMPLES, MAX_ROTORS, NONE, RESULTS_HEAD};
+    let module = naga::front::wgsl::parse_str(SAMPLER_WGSL).unwrap();
+    let value = |name: &str| -> u64 {
+        let (_, c) = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("the sampler declares {name}"));
+        match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(v)) => u64::from(v),
+            ref e => panic!("{name} = {e:?}"),
+        }
+    };
+    assert_eq!(value("RESULTS_HEAD"), RESULTS_HEAD);
+    assert_eq!(value("INVOCATION_SAMPLES"), INVOCATION_SAMPLES as u64);
+    assert_eq!(value("MAX_ROTORS"), MAX_ROTORS as u64);
+    assert_eq!(value("NONE"), u64::from(NONE));
+}

@@ -25,7 +25,8 @@ use wgpu::util::DeviceExt;
 
 use super::SAMPLER_WGSL;
 use super::layout::{
-    GpuParams, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow, RotorRow,
+    GpuParams, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow,
+    RESULTS_HEAD, RotorRow,
 };
 
 /// Why the GPU path could not answer.
@@ -223,10 +224,17 @@ struct Grown {
     capacity: u64,
     usage: wgpu::BufferUsages,
     label: &'static str,
+    /// The largest size it may take (the adapter's binding and buffer limits) [bytes].
+    limit: u64,
 }
 
 impl Grown {
-    fn new(device: &wgpu::Device, label: &'static str, usage: wgpu::BufferUsages) -> Self {
+    fn new(
+        device: &wgpu::Device,
+        label: &'static str,
+        usage: wgpu::BufferUsages,
+        limit: u64,
+    ) -> Self {
         let capacity = 256;
         Self {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
@@ -238,16 +246,21 @@ impl Grown {
             capacity,
             usage,
             label,
+            limit,
         }
     }
 
-    /// Makes room for `bytes` (at least 16); whether the buffer was replaced.
+    /// Makes room for `bytes` (at least 16; at most `limit`, checked by the caller); whether
+    /// the buffer was replaced.
     fn ensure(&mut self, device: &wgpu::Device, bytes: u64) -> bool {
         let need = bytes.max(16);
         if need <= self.capacity {
             return false;
         }
-        let capacity = need.next_power_of_two();
+        // Doubling, but never past the limit (a binding covers the whole buffer).
+        let capacity = need
+            .next_power_of_two()
+            .min(self.limit.max(need).next_multiple_of(4));
         self.buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(self.label),
             size: capacity,
@@ -377,6 +390,11 @@ impl Batch {
                 )));
             }
             let n_v = inp.velocity.len();
+            if (n_v as u64) * (n_h as u64) > u64::from(u32::MAX) {
+                return Err(GpuError::Unsupported(format!(
+                    "problem {p}: {n_v} x {n_h} pairs, past the kernels' u32 pair counts"
+                )));
+            }
             let sample_base = b.velocity.len();
             let order = spatial_order(inp.velocity);
             b.velocity
@@ -454,6 +472,7 @@ pub struct GpuSampler {
     device: wgpu::Device,
     queue: wgpu::Queue,
     report: AdapterReport,
+    /// The largest buffer a binding may cover [bytes].
     max_binding: u64,
     /// Invocations per workgroup (`WORKGROUP`).
     workgroup: u32,
@@ -546,9 +565,6 @@ fn groups(n: u64, workgroup: u32) -> (u32, u32) {
     (x as u32, y as u32)
 }
 
-/// Words before the per-sample results in the results buffer (`RESULTS_HEAD` in WGSL).
-const RESULTS_HEAD: u64 = 4;
-
 impl GpuSampler {
     /// Opens the adapter of the module docs' choice and builds the pipelines.
     pub fn new() -> Result<Self, GpuError> {
@@ -585,38 +601,45 @@ impl GpuSampler {
         let cpu = report.device_type == "Cpu";
         let workgroup: u32 = if cpu { 8 } else { 64 };
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        // The largest buffer any binding may cover, rounded down to whole words.
+        let limit = (limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size))
+            & !3;
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
             contents: bytemuck::bytes_of(&GpuParams::default()),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         Ok(Self {
-            max_binding: limits.max_storage_buffer_binding_size,
+            max_binding: limit,
             workgroup,
             rest_invocations: if cpu { 256 } else { 65_536 },
             pipelines: Default::default(),
             params,
-            problems: Grown::new(&device, "problems", storage),
-            sample_problem: Grown::new(&device, "sample_problem", storage),
-            velocity: Grown::new(&device, "velocity", storage),
-            grid: Grown::new(&device, "grid", storage),
-            obstacles: Grown::new(&device, "obstacles", storage),
-            obstacle_start: Grown::new(&device, "obstacle_start", storage),
-            pred: Grown::new(&device, "pred", storage),
-            heading: Grown::new(&device, "heading", storage),
-            rotors: Grown::new(&device, "rotors", storage),
-            survivors: Grown::new(&device, "survivors", wgpu::BufferUsages::STORAGE),
+            problems: Grown::new(&device, "problems", storage, limit),
+            sample_problem: Grown::new(&device, "sample_problem", storage, limit),
+            velocity: Grown::new(&device, "velocity", storage, limit),
+            grid: Grown::new(&device, "grid", storage, limit),
+            obstacles: Grown::new(&device, "obstacles", storage, limit),
+            obstacle_start: Grown::new(&device, "obstacle_start", storage, limit),
+            pred: Grown::new(&device, "pred", storage, limit),
+            heading: Grown::new(&device, "heading", storage, limit),
+            rotors: Grown::new(&device, "rotors", storage, limit),
+            survivors: Grown::new(&device, "survivors", wgpu::BufferUsages::STORAGE, limit),
             results: Grown::new(
                 &device,
                 "results",
                 wgpu::BufferUsages::STORAGE
                     | wgpu::BufferUsages::COPY_SRC
                     | wgpu::BufferUsages::COPY_DST,
+                limit,
             ),
             staging: Grown::new(
                 &device,
                 "staging",
                 wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                limit,
             ),
             device,
             queue,
@@ -628,6 +651,13 @@ impl GpuSampler {
     #[must_use]
     pub fn adapter(&self) -> &AdapterReport {
         &self.report
+    }
+
+    /// The largest table a problem batch may bind \[bytes\] (the adapter's storage-binding
+    /// and buffer limits); past it a batch is refused with [`GpuError::Unsupported`].
+    #[must_use]
+    pub fn max_buffer_bytes(&self) -> u64 {
+        self.max_binding
     }
 
     /// Evaluates one problem: every sample's CCO membership and every pair's thrust
@@ -644,13 +674,33 @@ impl GpuSampler {
         let n_s = b.velocity.len() as u64;
         let n_p = b.problems.len() as u64;
         let survivor_bytes = 16 * b.chunks;
-        if survivor_bytes > self.max_binding || 32 * b.obstacles.len() as u64 > self.max_binding {
-            return Err(GpuError::Unsupported(format!(
-                "{} survivor entries and {} obstacle rows exceed the adapter's {} byte buffers",
-                b.chunks,
-                b.obstacles.len(),
-                self.max_binding
-            )));
+        let result_bytes = 4 * (RESULTS_HEAD + 2 * n_s + n_p);
+        let bytes = |n: usize, each: usize| (n * each) as u64;
+        for (what, size) in [
+            ("velocity samples", bytes(b.velocity.len(), 16)),
+            ("sample problem indices", bytes(b.sample_problem.len(), 4)),
+            (
+                "problem rows",
+                bytes(b.problems.len(), size_of::<ProblemRow>()),
+            ),
+            ("grid rows", bytes(b.grid.len(), 16)),
+            (
+                "obstacle rows",
+                bytes(b.obstacles.len(), size_of::<ObstacleRow>()),
+            ),
+            ("obstacle starts", bytes(b.obstacle_start.len(), 4)),
+            ("prediction rows", bytes(b.pred.len(), size_of::<PredRow>())),
+            ("heading rows", bytes(b.heading.len(), 16)),
+            ("rotor rows", bytes(b.rotors.len(), size_of::<RotorRow>())),
+            ("survivor entries", survivor_bytes),
+            ("results", result_bytes),
+        ] {
+            if size > self.max_binding {
+                return Err(GpuError::Unsupported(format!(
+                    "the {what} take {size} bytes, past the adapter's {} byte buffers",
+                    self.max_binding
+                )));
+            }
         }
         let params = GpuParams {
             n_samples: n_s as u32,
@@ -659,10 +709,29 @@ impl GpuSampler {
                 .map_err(|_| GpuError::Unsupported("survivor entries past u32".into()))?,
             unused: 0,
         };
+        // Validation errors (a limit missed above, a driver refusal) become a GpuError, so the
+        // caller answers on the CPU, instead of wgpu's default handler panicking.
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let outputs = self.dispatch(&b, inputs, &params, survivor_bytes, result_bytes);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Dispatch(e.to_string()));
+        }
+        outputs
+    }
+
+    /// Uploads the batch, runs the kernels and reads the results back.
+    fn dispatch(
+        &mut self,
+        b: &Batch,
+        inputs: &[GpuInput],
+        params: &GpuParams,
+        survivor_bytes: u64,
+        result_bytes: u64,
+    ) -> Result<Vec<GpuOutput>, GpuError> {
+        let n_s = b.velocity.len() as u64;
         let rotors = b.rotor_rows.max(1);
-        let result_bytes = 4 * (RESULTS_HEAD + 2 * n_s + n_p);
         let (d, q) = (&self.device, &self.queue);
-        q.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        q.write_buffer(&self.params, 0, bytemuck::bytes_of(params));
         // Any replaced buffer invalidates every bind group.
         let replaced = [
             self.problems.write(d, q, &b.problems),

@@ -48,6 +48,9 @@ pub struct ProblemRow {
 /// groups of four); each problem's samples are padded to a multiple of it.
 pub const INVOCATION_SAMPLES: usize = 16;
 
+/// Words before the per-sample results in the results buffer (`RESULTS_HEAD` in WGSL).
+pub const RESULTS_HEAD: u64 = 4;
+
 /// The most rotors the thrust kernels take (`MAX_ROTORS` in WGSL).
 pub const MAX_ROTORS: usize = 8;
 

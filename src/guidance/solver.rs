@@ -31,7 +31,7 @@ use super::thrust::{
     pair_feasible, pair_feasible_from, step_feasible_columns,
 };
 use crate::compute::gpu::{GpuError, GpuInput, GpuOutput, GpuSampler};
-use crate::compute::layout::{NONE, ObstacleRow, PredRow, RotorRow};
+use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -402,9 +402,22 @@ impl Guidance {
     /// this tick), then the same selection as [`Self::solve`]. On an error the caller falls back
     /// to the CPU.
     pub fn solve_gpu(&mut self, p: &Problem, gpu: &mut GpuSampler) -> Result<Solution, GpuError> {
+        self.gpu_supported()?;
         let tick = self.gpu_begin(p);
         let out = gpu.evaluate(&tick.tables.input())?;
         Ok(self.gpu_finish(p, tick, &out))
+    }
+
+    /// Whether the GPU kernels take this guidance's problems (checked before any preparation,
+    /// so that a refused tick is prepared once, on the CPU).
+    fn gpu_supported(&self) -> Result<(), GpuError> {
+        let n_r = self.thrust.rotor_count();
+        if self.mode.checks_thrust() && n_r > MAX_ROTORS {
+            return Err(GpuError::Unsupported(format!(
+                "{n_r} rotors, the kernels take at most {MAX_ROTORS}"
+            )));
+        }
+        Ok(())
     }
 
     /// Prepares a tick for the GPU.
@@ -703,6 +716,9 @@ pub fn solve_gpu_batch(
     gpu: &mut GpuSampler,
 ) -> Result<Vec<Solution>, GpuError> {
     use rayon::prelude::*;
+    for (g, _) in jobs.iter() {
+        g.gpu_supported()?;
+    }
     // The CPU-side preparation and selection of the ticks spread over every core.
     let ticks: Vec<GpuTick> = jobs.par_iter_mut().map(|(g, p)| g.gpu_begin(p)).collect();
     let inputs: Vec<GpuInput> = ticks.iter().map(|t| t.tables.input()).collect();

@@ -111,6 +111,12 @@ impl ThrustTables {
         (rotors, f(self.mass), f(self.gravity), rows)
     }
 
+    /// Rotors n_r.
+    #[must_use]
+    pub fn rotor_count(&self) -> usize {
+        self.alloc.len()
+    }
+
     /// Whether the tightened set is empty for some rotor (then no pair can be feasible).
     #[must_use]
     pub fn impossible(&self) -> bool {
