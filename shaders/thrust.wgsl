@@ -1,6 +1,7 @@
 // Rotor-thrust feasibility of every (velocity, heading) pair over the horizon (paper eq. 72
 // with U minus Delta U as per-rotor tightened bounds). CPU twin: guidance::thrust::pair_feasible
-// with VelocitySteps (Tilt::from_force, RateParts::body_rates_cs, step_feasible).
+// with VelocitySteps (Tilt::from_force, RateParts::body_rates_cs, step_feasible), all four
+// pairs of a vec4 at once (feasible_four).
 // Headings arrive in cost order, so the smallest feasible rank is the first feasible heading.
 //
 // Two passes: `thrust_first` (in the `evaluate` kernel, sampler.wgsl) tests grid step 0 (where
@@ -75,33 +76,6 @@ fn velocity_step(pr: ProblemRow, v: vec3<f32>, row_index: u32) -> array<vec4<f32
     );
 }
 
-// Eq. (72) at one grid step from the heading-independent part `p` and the heading row `h`.
-fn step_feasible(p: array<vec4<f32>, 2>, h: vec4<f32>) -> bool {
-    let thrust = p[0].x;
-    let qx = p[0].y;
-    let qy = p[0].z;
-    let qdx = p[0].w;
-    let qdy = p[1].x;
-    let z = p[1].y;
-    let zd = p[1].z;
-    // RateParts::body_rates_cs
-    let cp = h.x;
-    let sp = h.y;
-    let omega = vec3<f32>(cp * qx + sp * qy, -sp * qx + cp * qy, z + h.z);
-    let ux = qdx + h.z * qy;
-    let uy = qdy - h.z * qx;
-    let omega_dot = vec3<f32>(cp * ux + sp * uy, -sp * ux + cp * uy, zd + h.w);
-    // step_feasible: tau = J w' - (J w) x w, rotor thrusts from the inverse allocation.
-    let h_b = vec3<f32>(dot(inertia[0], omega), dot(inertia[1], omega), dot(inertia[2], omega));
-    let tau = vec3<f32>(dot(inertia[0], omega_dot), dot(inertia[1], omega_dot), dot(inertia[2], omega_dot)) - cross(h_b, omega);
-    var ok = p[1].w != 0.0;
-    for (var i = 0u; i < ROTORS; i = i + 1u) {
-        let fi = rotor_alloc[i].x * thrust + dot(rotor_alloc[i].yzw, tau);
-        ok = ok && fi >= rotor_bounds[i].x && fi <= rotor_bounds[i].y;
-    }
-    return ok;
-}
-
 // The pairs of sample s whose heading ranks are `base` + the set bits of `mask` passed every
 // grid step: the first is its first feasible heading candidate.
 fn record(s: u32, p: u32, base: u32, mask: u32) {
@@ -141,18 +115,44 @@ fn step_four(pr: ProblemRow, s: u32) -> StepFour {
     );
 }
 
-// step_feasible for four samples and one heading row (the same arithmetic, per component).
-fn feasible_four(p: StepFour, h: vec4<f32>) -> vec4<bool> {
-    let cp = h.x;
-    let sp = h.y;
+// Four headings at one grid step, one per vec4 component: cos, sin, rate, acceleration of the
+// predicted heading (rows of the heading table).
+struct HeadingFour {
+    c: vec4<f32>,
+    s: vec4<f32>,
+    rate: vec4<f32>,
+    accel: vec4<f32>,
+};
+
+// One heading row for all four components.
+fn heading_splat(h: vec4<f32>) -> HeadingFour {
+    return HeadingFour(vec4<f32>(h.x), vec4<f32>(h.y), vec4<f32>(h.z), vec4<f32>(h.w));
+}
+
+// One sample's heading-independent part for all four components.
+fn step_splat(p: array<vec4<f32>, 2>) -> StepFour {
+    return StepFour(
+        vec4<f32>(p[0].x), vec4<f32>(p[0].y), vec4<f32>(p[0].z), vec4<f32>(p[0].w),
+        vec4<f32>(p[1].x), vec4<f32>(p[1].y), vec4<f32>(p[1].z), vec4<bool>(p[1].w != 0.0),
+    );
+}
+
+// Eq. (72) at one grid step for four (velocity, heading) pairs, one per component: the body
+// rates of (75) (RateParts::body_rates_cs), tau = J w' - (J w) x w, and the rotor thrusts of
+// the inverse allocation within their tightened bounds (CPU twin: guidance::thrust::
+// step_feasible). Step 0 pairs four samples with one heading, the survivors pass one sample
+// with four headings.
+fn feasible_four(p: StepFour, h: HeadingFour) -> vec4<bool> {
+    let cp = h.c;
+    let sp = h.s;
     let wx = cp * p.qx + sp * p.qy;
     let wy = -sp * p.qx + cp * p.qy;
-    let wz = p.z + h.z;
-    let ux = p.qdx + h.z * p.qy;
-    let uy = p.qdy - h.z * p.qx;
+    let wz = p.z + h.rate;
+    let ux = p.qdx + h.rate * p.qy;
+    let uy = p.qdy - h.rate * p.qx;
     let dx = cp * ux + sp * uy;
     let dy = -sp * ux + cp * uy;
-    let dz = p.zd + h.w;
+    let dz = p.zd + h.accel;
     let j0 = inertia[0];
     let j1 = inertia[1];
     let j2 = inertia[2];
@@ -200,7 +200,7 @@ fn thrust_first(s0: u32, p: u32, pr: ProblemRow) {
         var m3 = vec4<u32>(0u);
         let end = min(base + 32u, n_heading);
         for (var r = base; r < end; r = r + 1u) {
-            let h = heading[pr.bases.z + r * n_steps];
+            let h = heading_splat(heading[pr.bases.z + r * n_steps]);
             let bit = vec4<u32>(1u << (r - base));
             m0 = select(m0, m0 | bit, feasible_four(q0, h));
             m1 = select(m1, m1 | bit, feasible_four(q1, h));
@@ -236,13 +236,31 @@ fn rest(entry: vec4<u32>) {
     let v = velocity[s].xyz;
     let n_steps = pr.counts.z;
     for (var k = 1u; k < n_steps && alive != 0u; k = k + 1u) {
-        let step = velocity_step(pr, v, pr.bases.x + k);
+        let step = step_splat(velocity_step(pr, v, pr.bases.x + k));
+        let rows = pr.bases.z + base * n_steps + k;
+        // Four of the pairs left per test; a missing fourth repeats the first (same answer).
         var left = alive;
         while (left != 0u) {
-            let b = firstTrailingBit(left);
+            var b = vec4<u32>(firstTrailingBit(left));
             left = left & (left - 1u);
-            let h = heading[pr.bases.z + (base + b) * n_steps + k];
-            alive = select(alive & ~(1u << b), alive, step_feasible(step, h));
+            for (var j = 1u; j < 4u; j = j + 1u) {
+                if (left != 0u) {
+                    b[j] = firstTrailingBit(left);
+                    left = left & (left - 1u);
+                }
+            }
+            let h0 = heading[rows + b.x * n_steps];
+            let h1 = heading[rows + b.y * n_steps];
+            let h2 = heading[rows + b.z * n_steps];
+            let h3 = heading[rows + b.w * n_steps];
+            let ok = feasible_four(step, HeadingFour(
+                vec4<f32>(h0.x, h1.x, h2.x, h3.x),
+                vec4<f32>(h0.y, h1.y, h2.y, h3.y),
+                vec4<f32>(h0.z, h1.z, h2.z, h3.z),
+                vec4<f32>(h0.w, h1.w, h2.w, h3.w),
+            ));
+            let failed = select(vec4<u32>(1u) << b, vec4<u32>(0u), ok);
+            alive = alive & ~(failed.x | failed.y | failed.z | failed.w);
         }
     }
     if (alive != 0u) {
