@@ -294,9 +294,8 @@ struct Batch {
     pred: Vec<PredRow>,
     heading: Vec<[f32; 4]>,
     rotors: Vec<RotorRow>,
-    /// Pairs of the problems with the thrust test.
-    thrust_pairs: u64,
-    /// Survivor entries the thrust kernels may append: (sample, chunk of 32 headings).
+    /// Survivor entries the thrust kernels may append: (sample, chunk of 32 headings); 0 when
+    /// no problem has pairs to test for thrust.
     chunks: u64,
     /// Per problem: the input sample at each of its uploaded positions.
     order: Vec<Vec<u32>>,
@@ -453,12 +452,11 @@ impl Batch {
             }
             b.problems.push(problem);
             if inp.check_thrust {
-                b.thrust_pairs += (n_v * n_h) as u64;
                 b.chunks += (n_v * n_h.div_ceil(32)) as u64;
             }
         }
         index(b.velocity.len(), "samples")?;
-        if b.thrust_pairs > 0 && b.rotor_rows == 0 {
+        if b.chunks > 0 && b.rotor_rows == 0 {
             return Err(GpuError::Unsupported(
                 "a thrust test without rotor rows".into(),
             ));
@@ -799,7 +797,7 @@ impl GpuSampler {
             pass.set_bind_group(0, &*eval_bg, &[]);
             let (x, y) = groups(n_s / INVOCATION_SAMPLES as u64, self.workgroup);
             pass.dispatch_workgroups(x, y, 1);
-            if b.thrust_pairs > 0 {
+            if b.chunks > 0 {
                 pass.set_pipeline(&pipes.rest);
                 pass.set_bind_group(0, &*rest_bg, &[]);
                 let (x, y) = groups(self.rest_invocations.min(b.chunks), self.workgroup);
