@@ -396,15 +396,7 @@ impl Session {
             previous_target: Some(self.target),
         };
         if let Some(rec) = &mut self.recorded {
-            rec.push(OwnedProblem {
-                reference: self.reference.clone(),
-                goal_r: self.goal_r,
-                desired_heading: self.desired_heading,
-                obstacles: self.obstacles.clone(),
-                velocity_samples: self.velocity_samples.clone(),
-                heading_samples: self.heading_samples.clone(),
-                previous_target: Some(self.target),
-            });
+            rec.push(OwnedProblem::from(&problem));
         }
         let (solution, used) = self.evaluator.solve(&mut self.guidance, &problem, false);
         self.velocity_samples.truncate(n_v);

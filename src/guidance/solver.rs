@@ -109,6 +109,21 @@ pub struct OwnedProblem {
     pub previous_target: Option<Target>,
 }
 
+impl From<&Problem<'_>> for OwnedProblem {
+    /// A copy of the problem that owns its data (for recording ticks).
+    fn from(p: &Problem<'_>) -> Self {
+        Self {
+            reference: p.reference.clone(),
+            goal_r: p.goal_r,
+            desired_heading: p.desired_heading,
+            obstacles: p.obstacles.to_vec(),
+            velocity_samples: p.velocity_samples.to_vec(),
+            heading_samples: p.heading_samples.to_vec(),
+            previous_target: p.previous_target,
+        }
+    }
+}
+
 impl OwnedProblem {
     /// The problem, borrowed.
     #[must_use]
@@ -138,6 +153,24 @@ pub struct Evaluation {
     pub first_feasible_heading: Vec<Option<usize>>,
     /// Number of feasible (velocity, heading) pairs.
     pub feasible_pairs: usize,
+}
+
+impl Evaluation {
+    /// The per-sample results of the tick's samples (`in_cco` follows from `t_col`).
+    fn new(
+        velocity_samples: &[Vector3<f64>],
+        t_col: Vec<Option<f64>>,
+        first_feasible_heading: Vec<Option<usize>>,
+        feasible_pairs: usize,
+    ) -> Self {
+        Self {
+            velocity_samples: velocity_samples.to_vec(),
+            in_cco: t_col.iter().map(Option::is_some).collect(),
+            t_col,
+            first_feasible_heading,
+            feasible_pairs,
+        }
+    }
 }
 
 /// Sample counts of a tick.
@@ -383,14 +416,7 @@ impl Guidance {
         let order_h = heading_order(p.heading_samples, p.desired_heading);
         let (choice, evaluation) = if exhaustive {
             let eval = self.evaluate_all(&order_h);
-            (
-                select(
-                    &costs(&self.samples, &v_pref),
-                    &eval.t_col,
-                    &eval.first_feasible_heading,
-                ),
-                Some(eval),
-            )
+            (self.select_from(&v_pref, &eval), Some(eval))
         } else {
             let order_v = velocity_order(&self.samples, &v_pref);
             (self.scan(&order_v, &order_h), None)
@@ -447,15 +473,19 @@ impl Guidance {
             .iter()
             .map(|&r| (r != NONE).then(|| tick.order_h[r as usize]))
             .collect();
-        let choice = select(&costs(&self.samples, &tick.v_pref), &t_col, &first);
-        let eval = Evaluation {
-            velocity_samples: self.samples.clone(),
-            in_cco: t_col.iter().map(Option::is_some).collect(),
-            t_col,
-            first_feasible_heading: first,
-            feasible_pairs: out.feasible_pairs as usize,
-        };
+        let eval = Evaluation::new(&self.samples, t_col, first, out.feasible_pairs as usize);
+        let choice = self.select_from(&tick.v_pref, &eval);
         self.solution(p, tick.v_pref, choice, Some(eval), tick.started)
+    }
+
+    /// The selection of SPEC §2 over an evaluation of this tick's samples.
+    fn select_from(
+        &self,
+        v_pref: &Vector3<f64>,
+        eval: &Evaluation,
+    ) -> Option<(usize, usize, Option<f64>)> {
+        let cost: Vec<f64> = self.samples.iter().map(|v| (v_pref - v).norm()).collect();
+        select(&cost, &eval.t_col, &eval.first_feasible_heading)
     }
 
     /// The f32 tables of the prepared tick for the GPU kernels (headings in cost order).
@@ -657,13 +687,12 @@ impl Guidance {
                 self.steps = scratch.0;
                 r
             };
-        Evaluation {
-            velocity_samples: self.samples.clone(),
-            in_cco: results.iter().map(|r| r.0.is_some()).collect(),
-            t_col: results.iter().map(|r| r.0).collect(),
-            first_feasible_heading: results.iter().map(|r| r.1).collect(),
-            feasible_pairs: results.iter().map(|r| r.2).sum(),
-        }
+        Evaluation::new(
+            &self.samples,
+            results.iter().map(|r| r.0).collect(),
+            results.iter().map(|r| r.1).collect(),
+            results.iter().map(|r| r.2).sum(),
+        )
     }
 }
 
@@ -701,11 +730,6 @@ pub fn select(
         }
     }
     best
-}
-
-/// Each sample's cost ‖v_pref − v‖ [m/s].
-fn costs(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<f64> {
-    samples.iter().map(|v| (v_pref - v).norm()).collect()
 }
 
 /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) with one GPU
