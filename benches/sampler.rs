@@ -75,6 +75,18 @@ fn problem(c: &Case) -> Problem<'_> {
     }
 }
 
+/// One batch job per (guidance, case).
+fn jobs<'a>(
+    guidance: &'a mut [Guidance],
+    cases: &'a [Case],
+) -> Vec<(&'a mut Guidance, Problem<'a>)> {
+    guidance
+        .iter_mut()
+        .zip(cases)
+        .map(|(g, c)| (g, problem(c)))
+        .collect()
+}
+
 fn sampler(c: &mut Criterion) {
     let vehicle = Vehicle::quad_x();
     let mut gpu = match GpuSampler::new() {
@@ -120,23 +132,12 @@ fn sampler(c: &mut Criterion) {
         .map(|_| Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap())
         .collect();
     group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
-        b.iter(|| {
-            let mut jobs: Vec<(&mut Guidance, Problem)> = guidance
-                .iter_mut()
-                .zip(&cases)
-                .map(|(g, c)| (g, problem(c)))
-                .collect();
-            black_box(solve_batch(&mut jobs, true).len())
-        })
+        b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &cases), true).len()))
     });
     if let Some(gpu) = gpu.as_mut() {
         group.bench_function("batch_8x801x50/5obs/gpu_one_submission", |b| {
             b.iter(|| {
-                let mut jobs: Vec<(&mut Guidance, Problem)> = guidance
-                    .iter_mut()
-                    .zip(&cases)
-                    .map(|(g, c)| (g, problem(c)))
-                    .collect();
+                let mut jobs = jobs(&mut guidance, &cases);
                 black_box(solve_gpu_batch(&mut jobs, gpu).unwrap().len())
             })
         });
