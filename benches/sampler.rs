@@ -21,7 +21,7 @@
 
 use std::hint::black_box;
 
-use ccoguide::compute::gpu::GpuSampler;
+use ccoguide::compute::GpuSampler;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
 use ccoguide::guidance::solver::select;

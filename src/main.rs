@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use tracing::info;
 
-use ccoguide::compute::backend::{BackendKind, Evaluator};
+use ccoguide::guidance::backend::{BackendKind, Evaluator};
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
 use ccoguide::service::dto::parse_request;
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
@@ -240,8 +240,7 @@ fn execute(command: Command) -> Result<(), String> {
         Command::Info => {
             println!(
                 "{}",
-                serde_json::to_string_pretty(&ccoguide::compute::gpu::info())
-                    .expect("info serializes")
+                serde_json::to_string_pretty(&ccoguide::compute::info()).expect("info serializes")
             );
             Ok(())
         }

@@ -13,7 +13,7 @@
 
 mod common;
 
-use ccoguide::compute::gpu::GpuSampler;
+use ccoguide::compute::GpuSampler;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{heading_order, headings, velocity_ball};
 use ccoguide::guidance::thrust::pair_margins;
@@ -418,8 +418,8 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     // Given a ten-rotor vehicle (the kernels take at most eight), the GPU path refuses the
     // problem with a reason, and the `gpu` evaluator answers it on the CPU, as the CPU would.
     let Some(mut gpu) = gpu() else { return };
-    use ccoguide::compute::backend::{BackendKind, Evaluator};
-    use ccoguide::compute::gpu::GpuError;
+    use ccoguide::compute::GpuError;
+    use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
     let vehicle = Vehicle::new(&common::multirotor(10)).unwrap();
     let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
     let mut rng = common::rng(1010);
@@ -430,7 +430,7 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     }
     let mut eval = Evaluator::new(BackendKind::Gpu).unwrap();
     let (s, used) = eval.solve(&mut g, &problem(&p), true);
-    assert_eq!(used.backend, "cpu");
+    assert_eq!(used.backend, Backend::Cpu);
     let cpu = g.solve(&problem(&p), true);
     assert_eq!(s.chosen, cpu.chosen);
     assert_eq!(s.counts, cpu.counts);
@@ -438,7 +438,7 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     let quad = Vehicle::quad_x();
     let mut gq = Guidance::new(Mode::Robust, GuidanceParams::default(), &quad, 0.05).unwrap();
     let (_, used) = eval.solve(&mut gq, &problem(&p), true);
-    assert_eq!(used.backend, "gpu");
+    assert_eq!(used.backend, Backend::Gpu);
 }
 
 #[test]
@@ -447,8 +447,8 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
     // GPU path returns `Unsupported` naming the table (before this check, wgpu's validation
     // panicked in create_bind_group), and the sampler keeps working for the next problem.
     let Some(mut gpu) = gpu() else { return };
-    use ccoguide::compute::gpu::{GpuError, GpuInput};
     use ccoguide::compute::layout::{ObstacleRow, PredRow, RotorRow};
+    use ccoguide::compute::{GpuError, GpuInput};
     let limit = gpu.max_buffer_bytes();
     let n_steps = 2_049usize;
     let n_heading = (limit / (16 * n_steps as u64) + 1) as usize;

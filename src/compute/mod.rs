@@ -1,10 +1,21 @@
-//! The sampler's evaluators: the shared data layouts, the WGSL kernels and their wgpu host code.
-//! The CPU twins of the kernels are the guidance's own functions
-//! ([`crate::guidance::cco::CcoTables::time_to_collision`], [`crate::guidance::thrust`]).
+//! The GPU sampler: the shared data layouts, the WGSL kernels and their wgpu host code.
+//! A leaf module: it knows tables of f32 rows, not the guidance that fills them (the guidance's
+//! `backend` module packs a tick's tables into a [`GpuInput`] and selects from the
+//! [`GpuOutput`]; the CPU twins of the kernels are the guidance's CCO test and thrust test).
+//!
+//! - [`layout`]: the `#[repr(C)]` rows shared with the WGSL kernels;
+//! - [`context`]: the wgpu instance, the adapters and the choice among them, [`GpuError`];
+//! - [`batch`]: one problem's tables, its results, and a batch's tables concatenated;
+//! - [`sampler`]: the device, pipelines and buffers, one submission per batch ([`GpuSampler`]).
 
-pub mod backend;
-pub mod gpu;
+pub mod batch;
+pub mod context;
 pub mod layout;
+pub mod sampler;
+
+pub use batch::{GpuInput, GpuOutput};
+pub use context::{AdapterReport, GpuError, Info, LimitsReport, adapters, info};
+pub use sampler::GpuSampler;
 
 /// WGSL source of the sampler: the shared types and bindings, the CCO test, the thrust test
 /// and the kernels' entry points (`evaluate`: CCO and thrust step 0; `thrust_rest`).

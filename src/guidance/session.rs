@@ -11,6 +11,7 @@ use std::collections::HashMap;
 
 use nalgebra::Vector3;
 
+use super::backend::{Evaluator, Used};
 use super::cco::Obstacle;
 use super::obstacles::ObstacleTracker;
 use super::params::{GuidanceParams, Mode, ObstacleTracking};
@@ -19,7 +20,6 @@ use super::samples::{
     velocity_ball,
 };
 use super::solver::{Guidance, OwnedProblem, Problem, Solution, Target};
-use crate::compute::backend::{Evaluator, Used};
 use crate::control::initial_reference;
 use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState};

@@ -30,8 +30,6 @@ use super::thrust::{
     ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
     pair_feasible, pair_feasible_from, step_feasible_columns,
 };
-use crate::compute::gpu::{GpuError, GpuInput, GpuOutput, GpuSampler};
-use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -157,7 +155,7 @@ pub struct Evaluation {
 
 impl Evaluation {
     /// The per-sample results of the tick's samples (`in_cco` follows from `t_col`).
-    fn new(
+    pub(super) fn new(
         velocity_samples: &[Vector3<f64>],
         t_col: Vec<Option<f64>>,
         first_feasible_heading: Vec<Option<usize>>,
@@ -207,65 +205,20 @@ pub struct Solution {
     pub elapsed_us: f64,
 }
 
-/// The f32 tables of one tick for the GPU kernels.
-struct GpuTables {
-    n_heading: u32,
-    step: f32,
-    gravity: f32,
-    mass: f32,
-    inertia: [[f32; 4]; 3],
-    check_thrust: bool,
-    velocity: Vec<[f32; 4]>,
-    grid: Vec<[f32; 4]>,
-    obstacles: Vec<ObstacleRow>,
-    start: Vec<u32>,
-    pred: Vec<PredRow>,
-    heading: Vec<[f32; 4]>,
-    rotors: Vec<RotorRow>,
-}
-
-impl GpuTables {
-    fn input(&self) -> GpuInput<'_> {
-        GpuInput {
-            n_heading: self.n_heading,
-            step: self.step,
-            gravity: self.gravity,
-            mass: self.mass,
-            inertia: self.inertia,
-            velocity: &self.velocity,
-            grid: &self.grid,
-            obstacles: &self.obstacles,
-            obstacle_start: &self.start,
-            pred: &self.pred,
-            heading: &self.heading,
-            rotors: &self.rotors,
-            check_thrust: self.check_thrust,
-        }
-    }
-}
-
-/// A tick prepared for the GPU: its tables and what the selection needs afterwards.
-struct GpuTick {
-    started: Instant,
-    v_pref: Vector3<f64>,
-    order_h: Vec<usize>,
-    tables: GpuTables,
-}
-
 /// The guidance for one vehicle, mode and parameter set; keeps its tables and scratch space
 /// between ticks.
 #[derive(Clone, Debug)]
 pub struct Guidance {
-    mode: Mode,
+    pub(super) mode: Mode,
     params: GuidanceParams,
     rho_b: f64,
-    grid: GridTables,
-    thrust: ThrustTables,
-    pred: Prediction,
-    cco: CcoTables,
-    samples: Vec<Vector3<f64>>,
+    pub(super) grid: GridTables,
+    pub(super) thrust: ThrustTables,
+    pub(super) pred: Prediction,
+    pub(super) cco: CcoTables,
+    pub(super) samples: Vec<Vector3<f64>>,
     headings_unwrapped: Vec<f64>,
-    heading_tables: Vec<Vec<HeadingStep>>,
+    pub(super) heading_tables: Vec<Vec<HeadingStep>>,
     steps: VelocitySteps,
 }
 
@@ -352,7 +305,7 @@ impl Guidance {
     }
 
     /// Prepares the tick: prediction, CCO tables, v_pref, samples and heading tables.
-    fn prepare(&mut self, p: &Problem) -> Vector3<f64> {
+    pub(super) fn prepare(&mut self, p: &Problem) -> Vector3<f64> {
         let mode = self.mode;
         self.pred.compute(&self.grid, p.reference);
         let eps_r = if mode.tightens() {
@@ -424,62 +377,8 @@ impl Guidance {
         self.solution(p, v_pref, choice, evaluation, started)
     }
 
-    /// Solves one tick with every pair evaluated on the GPU (f32 kernels over the f64 tables of
-    /// this tick), then the same selection as [`Self::solve`]. On an error the caller falls back
-    /// to the CPU.
-    pub fn solve_gpu(&mut self, p: &Problem, gpu: &mut GpuSampler) -> Result<Solution, GpuError> {
-        self.gpu_supported()?;
-        let tick = self.gpu_begin(p);
-        let out = gpu.evaluate(&tick.tables.input())?;
-        Ok(self.gpu_finish(p, tick, &out))
-    }
-
-    /// Whether the GPU kernels take this guidance's problems (checked before any preparation,
-    /// so that a refused tick is prepared once, on the CPU).
-    fn gpu_supported(&self) -> Result<(), GpuError> {
-        let n_r = self.thrust.rotor_count();
-        if self.mode.checks_thrust() && n_r > MAX_ROTORS {
-            return Err(GpuError::Unsupported(format!(
-                "{n_r} rotors, the kernels take at most {MAX_ROTORS}"
-            )));
-        }
-        Ok(())
-    }
-
-    /// Prepares a tick for the GPU.
-    fn gpu_begin(&mut self, p: &Problem) -> GpuTick {
-        let started = Instant::now();
-        let v_pref = self.prepare(p);
-        let order_h = heading_order(p.heading_samples, p.desired_heading);
-        let tables = self.gpu_tables(&order_h);
-        GpuTick {
-            started,
-            v_pref,
-            order_h,
-            tables,
-        }
-    }
-
-    /// The solution of a tick from the GPU's per-sample results.
-    fn gpu_finish(&self, p: &Problem, tick: GpuTick, out: &GpuOutput) -> Solution {
-        let step = self.grid.step;
-        let t_col: Vec<Option<f64>> = out
-            .first_interval
-            .iter()
-            .map(|&k| (k != NONE).then(|| f64::from(k - 1) * step))
-            .collect();
-        let first: Vec<Option<usize>> = out
-            .first_heading_rank
-            .iter()
-            .map(|&r| (r != NONE).then(|| tick.order_h[r as usize]))
-            .collect();
-        let eval = Evaluation::new(&self.samples, t_col, first, out.feasible_pairs as usize);
-        let choice = self.select_from(&tick.v_pref, &eval);
-        self.solution(p, tick.v_pref, choice, Some(eval), tick.started)
-    }
-
     /// The selection of SPEC §2 over an evaluation of this tick's samples.
-    fn select_from(
+    pub(super) fn select_from(
         &self,
         v_pref: &Vector3<f64>,
         eval: &Evaluation,
@@ -488,59 +387,8 @@ impl Guidance {
         select(&cost, &eval.t_col, &eval.first_feasible_heading)
     }
 
-    /// The f32 tables of the prepared tick for the GPU kernels (headings in cost order).
-    fn gpu_tables(&self, order_h: &[usize]) -> GpuTables {
-        let f = |x: f64| x as f32;
-        let velocity = self
-            .samples
-            .iter()
-            .map(|v| [f(v.x), f(v.y), f(v.z), f(v.norm())])
-            .collect();
-        let (grid, obstacles, start) = self.cco.gpu_rows();
-        let pred = (0..self.pred.accel.len())
-            .map(|k| {
-                let row = |a: &super::prediction::Affine<Vector3<f64>>| {
-                    [f(a.free.x), f(a.free.y), f(a.free.z), f(a.gain)]
-                };
-                PredRow {
-                    accel: row(&self.pred.accel[k]),
-                    jerk: row(&self.pred.jerk[k]),
-                    snap: row(&self.pred.snap[k]),
-                }
-            })
-            .collect();
-        let heading = if self.mode.checks_thrust() {
-            order_h
-                .iter()
-                .flat_map(|&j| {
-                    self.heading_tables[j]
-                        .iter()
-                        .map(|h| [f(h.cos), f(h.sin), f(h.rate), f(h.accel)])
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let (rotors, mass, gravity, inertia) = self.thrust.gpu_rows();
-        GpuTables {
-            n_heading: order_h.len() as u32,
-            step: f(self.grid.step),
-            gravity,
-            mass,
-            inertia,
-            check_thrust: self.mode.checks_thrust(),
-            velocity,
-            grid,
-            obstacles,
-            start,
-            pred,
-            heading,
-            rotors,
-        }
-    }
-
     /// The solution of a tick from the selection's choice.
-    fn solution(
+    pub(super) fn solution(
         &self,
         p: &Problem,
         v_pref: Vector3<f64>,
@@ -732,30 +580,7 @@ pub fn select(
     best
 }
 
-/// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) with one GPU
-/// submission: every tick is prepared on the CPU, all are evaluated in one dispatch per kernel,
-/// and each is selected as [`Guidance::solve_gpu`] would. The solutions come in `jobs` order.
-pub fn solve_gpu_batch(
-    jobs: &mut [(&mut Guidance, Problem<'_>)],
-    gpu: &mut GpuSampler,
-) -> Result<Vec<Solution>, GpuError> {
-    use rayon::prelude::*;
-    for (g, _) in jobs.iter() {
-        g.gpu_supported()?;
-    }
-    // The CPU-side preparation and selection of the ticks spread over every core.
-    let ticks: Vec<GpuTick> = jobs.par_iter_mut().map(|(g, p)| g.gpu_begin(p)).collect();
-    let inputs: Vec<GpuInput> = ticks.iter().map(|t| t.tables.input()).collect();
-    let outputs = gpu.evaluate_batch(&inputs)?;
-    drop(inputs);
-    Ok(jobs
-        .par_iter()
-        .zip(ticks.into_par_iter().zip(outputs.par_iter()))
-        .map(|((g, p), (tick, out))| g.gpu_finish(p, tick, out))
-        .collect())
-}
-
-/// The CPU twin of [`solve_gpu_batch`]: every tick of the batch solved on the CPU (the ticks
+/// The CPU twin of [`solve_gpu_batch`](super::backend::solve_gpu_batch): every tick of the batch solved on the CPU (the ticks
 /// spread over every core), early exit or exhaustive as [`Guidance::solve`].
 pub fn solve_batch(jobs: &mut [(&mut Guidance, Problem<'_>)], exhaustive: bool) -> Vec<Solution> {
     use rayon::prelude::*;

@@ -8,8 +8,8 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::compute::backend::{BackendKind, Evaluator, Used};
 use crate::error::ParamError;
+use crate::guidance::backend::{BackendKind, Evaluator, Used};
 use crate::guidance::cco::Obstacle;
 use crate::guidance::preferred::preferred_velocity;
 use crate::guidance::samples::{bridge_headings, bridge_velocities};
@@ -637,7 +637,7 @@ pub fn response(sol: &Solution, heading_samples: &[f64], used: &Used) -> SolveRe
         outcome: sol.outcome.name().to_owned(),
         time_to_collision: sol.time_to_collision,
         counts: sol.counts,
-        backend: used.backend.to_owned(),
+        backend: used.backend.name().to_owned(),
         adapter: used.adapter.clone(),
         elapsed_us: sol.elapsed_us,
         diagnostics: sol.evaluation.as_ref().map(|e| Diagnostics {

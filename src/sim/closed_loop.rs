@@ -20,11 +20,11 @@ use serde::{Deserialize, Serialize};
 
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
-use crate::compute::backend::{BackendKind, Evaluator};
 use crate::control::command::Tilt;
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
 use crate::guidance::OwnedProblem;
+use crate::guidance::backend::{Backend, BackendKind, Evaluator};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
 use crate::guidance::session::{ObservedObstacle, SampleSpec, Session};
@@ -311,7 +311,7 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
                     // exactly over the tick; the local copy agrees to roundoff).
                     reference = out.reference;
                     v_star = out.solution.target.velocity_r;
-                    if out.used.backend == "gpu" {
+                    if out.used.backend == Backend::Gpu {
                         gpu_ticks += 1;
                         adapter = out.used.adapter.clone();
                     }

@@ -1,222 +1,30 @@
-//! The wgpu host side of the sampler: one context created once (adapter choice logged and
-//! reported), the pipelines created once per rotor count, buffers created once and grown when a
-//! larger batch arrives (bind groups rebuilt only then), and one submission per evaluation of a
-//! batch of problems: the upload, the `evaluate` kernel (CCO test and thrust step 0), the
-//! `thrust_rest` kernel (the survivors' remaining steps), and one copy of the results buffer to
-//! a staging buffer; then a compact readback: two u32 per velocity sample (first flagged
-//! interval, first feasible heading rank) and a pair count per problem.
+//! The wgpu device side of the sampler: the device opened once on the adapter of the
+//! [`context`](super::context) choice (logged and reported), the pipelines created once per rotor
+//! count, buffers created once and grown when a larger batch arrives (bind groups rebuilt only
+//! then), and one submission per evaluation of a [`batch`](super::batch) of problems: the upload,
+//! the `evaluate` kernel (CCO test and thrust step 0), the `thrust_rest` kernel (the survivors'
+//! remaining steps), and one copy of the results buffer to a staging buffer; then a compact
+//! readback: two u32 per velocity sample (first flagged interval, first feasible heading rank)
+//! and a pair count per problem.
 //!
 //! The selection runs on the CPU from that readback (`guidance::solver::select`, a minimum over
 //! the samples, about 0.1 ms for 65 536 in `cargo bench --bench sampler -- select`); the
 //! per-sample results are part of the answer anyway, so a GPU reduction would save at most the
 //! selection, for a third dispatch.
-//!
-//! Adapter choice: the `CCOGUIDE_ADAPTER` environment variable (a case-insensitive substring of
-//! the adapter name) if set, else a hardware adapter (discrete, integrated or virtual GPU), else
-//! a CPU adapter (Mesa's lavapipe). The backends searched are Vulkan, Metal and DX12, or those
-//! `WGPU_BACKEND` names (e.g. `gl`).
 
 use std::sync::mpsc;
 
 use bytemuck::Pod;
-use serde::Serialize;
 use tracing::info;
 use wgpu::util::DeviceExt;
 
 use super::SAMPLER_WGSL;
+use super::batch::{Batch, GpuInput, GpuOutput};
+use super::context::{AdapterReport, GpuError, choose, instance};
 use super::layout::{
     GpuParams, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow,
     RESULTS_HEAD, RotorRow,
 };
-
-/// Why the GPU path could not answer.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum GpuError {
-    /// No adapter was found (or none matched `CCOGUIDE_ADAPTER`).
-    #[error(
-        "no GPU adapter found{0}: install a Vulkan driver (on Debian/Ubuntu, Mesa's lavapipe: apt-get install mesa-vulkan-drivers libvulkan1)"
-    )]
-    NoAdapter(String),
-    /// The device could not be created.
-    #[error("cannot open the GPU device: {0}")]
-    Device(String),
-    /// A dispatch or readback failed (device lost, validation, mapping).
-    #[error("GPU dispatch failed: {0}")]
-    Dispatch(String),
-    /// The problem is outside what the kernels take (more than [`MAX_ROTORS`] rotors, tables
-    /// past the adapter's buffer limits); the CPU path answers it.
-    #[error("problem outside the GPU path: {0}")]
-    Unsupported(String),
-}
-
-/// What an adapter is, as `ccoguide info` reports it.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
-pub struct AdapterReport {
-    /// Adapter name (e.g. `llvmpipe (LLVM 15.0.7, 256 bits)`).
-    pub name: String,
-    /// Graphics API backend.
-    pub backend: String,
-    /// Device type (DiscreteGpu, IntegratedGpu, Cpu, …).
-    pub device_type: String,
-    /// Driver name.
-    pub driver: String,
-    /// Driver details.
-    pub driver_info: String,
-}
-
-impl AdapterReport {
-    fn of(info: &wgpu::AdapterInfo) -> Self {
-        Self {
-            name: info.name.clone(),
-            backend: format!("{:?}", info.backend),
-            device_type: format!("{:?}", info.device_type),
-            driver: info.driver.clone(),
-            driver_info: info.driver_info.clone(),
-        }
-    }
-}
-
-fn instance() -> wgpu::Instance {
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-    if std::env::var_os("WGPU_BACKEND").is_none() {
-        // Vulkan, Metal, DX12 (and WebGPU); GL only when WGPU_BACKEND asks for it (its probing
-        // prints EGL noise on machines without a display).
-        desc.backends = wgpu::Backends::PRIMARY;
-    }
-    wgpu::Instance::new(desc)
-}
-
-/// Every adapter the instance finds, with the one `auto` would pick (index), if any.
-#[must_use]
-pub fn adapters() -> (Vec<AdapterReport>, Option<usize>) {
-    let inst = instance();
-    let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
-    let chosen = choose(&list);
-    (
-        list.iter()
-            .map(|a| AdapterReport::of(&a.get_info()))
-            .collect(),
-        chosen,
-    )
-}
-
-/// What `ccoguide info` prints.
-#[derive(Clone, Debug, Serialize)]
-pub struct Info {
-    /// Every adapter found.
-    pub adapters: Vec<AdapterReport>,
-    /// The adapter `auto` and `gpu` would open (index into `adapters`), if any.
-    pub chosen: Option<usize>,
-    /// The backend `auto` would use: `gpu` or `cpu`.
-    pub auto_backend: &'static str,
-    /// Selected limits of the chosen adapter.
-    pub limits: Option<LimitsReport>,
-}
-
-/// The adapter limits that bound the sampler's problem sizes.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct LimitsReport {
-    /// Largest storage buffer binding \[bytes\].
-    pub max_storage_buffer_binding_size: u64,
-    /// Largest buffer \[bytes\].
-    pub max_buffer_size: u64,
-    /// Workgroups per dispatch dimension.
-    pub max_compute_workgroups_per_dimension: u32,
-    /// Storage buffers per shader stage.
-    pub max_storage_buffers_per_shader_stage: u32,
-}
-
-/// The adapters, the choice and its limits.
-#[must_use]
-pub fn info() -> Info {
-    let inst = instance();
-    let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
-    let chosen = choose(&list);
-    let limits = chosen.map(|i| {
-        let l = list[i].limits();
-        LimitsReport {
-            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
-            max_buffer_size: l.max_buffer_size,
-            max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
-            max_storage_buffers_per_shader_stage: l.max_storage_buffers_per_shader_stage,
-        }
-    });
-    Info {
-        adapters: list
-            .iter()
-            .map(|a| AdapterReport::of(&a.get_info()))
-            .collect(),
-        chosen,
-        auto_backend: if chosen.is_some() { "gpu" } else { "cpu" },
-        limits,
-    }
-}
-
-/// The adapter choice of the module docs.
-fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
-    if let Ok(want) = std::env::var("CCOGUIDE_ADAPTER") {
-        let want = want.to_lowercase();
-        return list
-            .iter()
-            .position(|a| a.get_info().name.to_lowercase().contains(&want));
-    }
-    let hardware = list.iter().position(|a| {
-        matches!(
-            a.get_info().device_type,
-            wgpu::DeviceType::DiscreteGpu
-                | wgpu::DeviceType::IntegratedGpu
-                | wgpu::DeviceType::VirtualGpu
-        )
-    });
-    hardware
-        .or_else(|| {
-            list.iter()
-                .position(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
-        })
-        .or(if list.is_empty() { None } else { Some(0) })
-}
-
-/// One problem of an evaluation: the per-tick tables in f32.
-#[derive(Clone, Copy, Debug)]
-pub struct GpuInput<'a> {
-    /// Heading samples.
-    pub n_heading: u32,
-    /// Grid step Δ \[s\].
-    pub step: f32,
-    /// Gravity g [m/s²].
-    pub gravity: f32,
-    /// Mass m \[kg\].
-    pub mass: f32,
-    /// Inertia J_b rows (w unused) [kg·m²].
-    pub inertia: [[f32; 4]; 3],
-    /// Velocity samples (v, ‖v‖).
-    pub velocity: &'a [[f32; 4]],
-    /// (g0, g1, 0, 0) per grid point (K + 1 of them).
-    pub grid: &'a [[f32; 4]],
-    /// Obstacle rows, obstacle-major (K + 1 per obstacle).
-    pub obstacles: &'a [ObstacleRow],
-    /// First interval any sample can flag, per obstacle.
-    pub obstacle_start: &'a [u32],
-    /// Prediction rows per grid point (may be empty without the thrust test).
-    pub pred: &'a [PredRow],
-    /// Heading rows (cos, sin, rate, accel), rank-major (rank · (K + 1) + k).
-    pub heading: &'a [[f32; 4]],
-    /// Rotor rows.
-    pub rotors: &'a [RotorRow],
-    /// Whether to run the thrust test (else every pair counts as feasible).
-    pub check_thrust: bool,
-}
-
-/// What an evaluation returns for one problem.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct GpuOutput {
-    /// Per velocity sample: the first flagged interval k, [`NONE`] outside the CCO.
-    pub first_interval: Vec<u32>,
-    /// Per velocity sample: the smallest feasible heading rank, [`NONE`] if none.
-    pub first_heading_rank: Vec<u32>,
-    /// Feasible pairs.
-    pub feasible_pairs: u32,
-}
 
 /// A storage buffer that grows when a larger batch arrives.
 struct Grown {
@@ -279,189 +87,6 @@ impl Grown {
             queue.write_buffer(&self.buffer, 0, bytes);
         }
         replaced
-    }
-}
-
-/// A batch's tables concatenated, with each problem's row in the shared arrays.
-#[derive(Default)]
-struct Batch {
-    problems: Vec<ProblemRow>,
-    sample_problem: Vec<u32>,
-    velocity: Vec<[f32; 4]>,
-    grid: Vec<[f32; 4]>,
-    obstacles: Vec<ObstacleRow>,
-    obstacle_start: Vec<u32>,
-    pred: Vec<PredRow>,
-    heading: Vec<[f32; 4]>,
-    rotors: Vec<RotorRow>,
-    /// Survivor entries the thrust kernels may append: (sample, chunk of 32 headings); 0 when
-    /// no problem has pairs to test for thrust.
-    chunks: u64,
-    /// Per problem: the input sample at each of its uploaded positions.
-    order: Vec<Vec<u32>>,
-    /// Rotor rows per problem (the thrust pipelines' `ROTORS`).
-    rotor_rows: usize,
-}
-
-/// Cells per axis of the spatial order.
-const CELLS: usize = 16;
-
-/// An order of the velocity samples in which neighbours in the list are neighbours in velocity
-/// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box.
-///
-/// The kernels process samples in SIMD groups that run until their slowest member is done (the
-/// CCO scan until the latest first flagged interval, the thrust scan until the longest
-/// survivor); samples drawn uniformly at random put far-apart velocities in one group, sorted
-/// ones put similar velocities there, which decide after similar numbers of steps.
-fn spatial_order(velocity: &[[f32; 4]]) -> Vec<u32> {
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for v in velocity {
-        for a in 0..3 {
-            lo[a] = lo[a].min(v[a]);
-            hi[a] = hi[a].max(v[a]);
-        }
-    }
-    let scale: [f32; 3] = std::array::from_fn(|a| {
-        if hi[a] > lo[a] {
-            CELLS as f32 / (hi[a] - lo[a])
-        } else {
-            0.0
-        }
-    });
-    let cell = |v: &[f32; 4]| -> usize {
-        let c: [usize; 3] =
-            std::array::from_fn(|a| (((v[a] - lo[a]) * scale[a]) as usize).min(CELLS - 1));
-        // Interleave the 4 bits of each axis.
-        (0..4).fold(0, |m, bit| {
-            m | (0..3).fold(0, |acc, a| acc | (((c[a] >> bit) & 1) << (3 * bit + a)))
-        })
-    };
-    let keys: Vec<usize> = velocity.iter().map(cell).collect();
-    let mut start = vec![0u32; CELLS * CELLS * CELLS + 1];
-    for &k in &keys {
-        start[k + 1] += 1;
-    }
-    for i in 1..start.len() {
-        start[i] += start[i - 1];
-    }
-    let mut order = vec![0u32; velocity.len()];
-    for (i, &k) in keys.iter().enumerate() {
-        order[start[k] as usize] = i as u32;
-        start[k] += 1;
-    }
-    order
-}
-
-fn index(n: usize, what: &str) -> Result<u32, GpuError> {
-    u32::try_from(n).map_err(|_| GpuError::Unsupported(format!("{what} past u32 indices")))
-}
-
-impl Batch {
-    fn new(inputs: &[GpuInput]) -> Result<Self, GpuError> {
-        let mut b = Self {
-            // Rotor rows per problem: the most of any problem with the thrust test.
-            rotor_rows: inputs
-                .iter()
-                .filter(|i| i.check_thrust)
-                .map(|i| i.rotors.len())
-                .max()
-                .unwrap_or(0),
-            ..Self::default()
-        };
-        for (p, inp) in inputs.iter().enumerate() {
-            let n_steps = inp.grid.len();
-            let n_h = inp.n_heading as usize;
-            let n_obs = inp.obstacle_start.len();
-            let shape_ok = n_steps >= 1
-                && inp.obstacles.len() == n_obs * n_steps
-                && (!inp.check_thrust
-                    || (inp.pred.len() == n_steps && inp.heading.len() == n_h * n_steps));
-            if !shape_ok {
-                return Err(GpuError::Unsupported(format!(
-                    "problem {p}: table lengths do not match its grid of {n_steps} points"
-                )));
-            }
-            if inp.check_thrust && inp.rotors.len() > MAX_ROTORS {
-                return Err(GpuError::Unsupported(format!(
-                    "problem {p}: {} rotors, the kernels take at most {MAX_ROTORS}",
-                    inp.rotors.len()
-                )));
-            }
-            let n_v = inp.velocity.len();
-            if (n_v as u64) * (n_h as u64) > u64::from(u32::MAX) {
-                return Err(GpuError::Unsupported(format!(
-                    "problem {p}: {n_v} x {n_h} pairs, past the kernels' u32 pair counts"
-                )));
-            }
-            let sample_base = b.velocity.len();
-            let order = spatial_order(inp.velocity);
-            b.velocity
-                .extend(order.iter().map(|&i| inp.velocity[i as usize]));
-            b.order.push(order);
-            // Padding repeats the last sample (it costs the CCO test no extra intervals).
-            let padded = n_v.next_multiple_of(INVOCATION_SAMPLES);
-            if let Some(last) = b.velocity.last().copied()
-                && n_v > 0
-            {
-                b.velocity.resize(sample_base + padded, last);
-            }
-            b.sample_problem
-                .resize(sample_base + padded, index(p, "problems")?);
-            let step_base = b.grid.len();
-            b.grid.extend_from_slice(inp.grid);
-            if inp.pred.len() == n_steps {
-                b.pred.extend_from_slice(inp.pred);
-            } else {
-                b.pred.resize(step_base + n_steps, PredRow::default());
-            }
-            let problem = ProblemRow {
-                counts: [
-                    inp.n_heading,
-                    index(n_obs, "obstacles")?,
-                    index(n_steps, "grid points")?,
-                    index(b.rotor_rows, "rotors")?,
-                ],
-                bases: [
-                    index(step_base, "grid rows")?,
-                    index(b.obstacles.len(), "obstacle rows")?,
-                    index(b.heading.len(), "heading rows")?,
-                    index(b.rotors.len(), "rotor rows")?,
-                ],
-                samples: [
-                    index(sample_base, "samples")?,
-                    index(n_v, "samples")?,
-                    u32::from(inp.check_thrust),
-                    index(b.obstacle_start.len(), "obstacles")?,
-                ],
-                consts: [inp.step, inp.gravity, inp.mass, 0.0],
-                inertia: inp.inertia,
-            };
-            b.obstacles.extend_from_slice(inp.obstacles);
-            b.obstacle_start.extend_from_slice(inp.obstacle_start);
-            b.heading.extend_from_slice(inp.heading);
-            if inp.check_thrust {
-                // Rows past the vehicle's rotors always pass (f = 0 within ±f32::MAX).
-                let always = RotorRow {
-                    alloc: [0.0; 4],
-                    bounds: [-f32::MAX, f32::MAX, 0.0, 0.0],
-                };
-                b.rotors.extend_from_slice(inp.rotors);
-                b.rotors
-                    .resize(b.rotors.len() + b.rotor_rows - inp.rotors.len(), always);
-            }
-            b.problems.push(problem);
-            if inp.check_thrust {
-                b.chunks += (n_v * n_h.div_ceil(32)) as u64;
-            }
-        }
-        index(b.velocity.len(), "samples")?;
-        if b.chunks > 0 && b.rotor_rows == 0 {
-            return Err(GpuError::Unsupported(
-                "a thrust test without rotor rows".into(),
-            ));
-        }
-        Ok(b)
     }
 }
 
@@ -564,7 +189,8 @@ fn groups(n: u64, workgroup: u32) -> (u32, u32) {
 }
 
 impl GpuSampler {
-    /// Opens the adapter of the module docs' choice and builds the pipelines.
+    /// Opens the adapter of the [`context`](super::context) docs' choice and builds the
+    /// pipelines.
     pub fn new() -> Result<Self, GpuError> {
         let inst = instance();
         let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));

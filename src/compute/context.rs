@@ -1,0 +1,157 @@
+//! The wgpu context of the sampler: the instance, the adapters it finds and the one the sampler
+//! opens (reported by `ccoguide info`), and why the GPU path could not answer ([`GpuError`]).
+//!
+//! Adapter choice: the `CCOGUIDE_ADAPTER` environment variable (a case-insensitive substring of
+//! the adapter name) if set, else a hardware adapter (discrete, integrated or virtual GPU), else
+//! a CPU adapter (Mesa's lavapipe). The backends searched are Vulkan, Metal and DX12, or those
+//! `WGPU_BACKEND` names (e.g. `gl`).
+
+use serde::Serialize;
+
+/// Why the GPU path could not answer.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum GpuError {
+    /// No adapter was found (or none matched `CCOGUIDE_ADAPTER`).
+    #[error(
+        "no GPU adapter found{0}: install a Vulkan driver (on Debian/Ubuntu, Mesa's lavapipe: apt-get install mesa-vulkan-drivers libvulkan1)"
+    )]
+    NoAdapter(String),
+    /// The device could not be created.
+    #[error("cannot open the GPU device: {0}")]
+    Device(String),
+    /// A dispatch or readback failed (device lost, validation, mapping).
+    #[error("GPU dispatch failed: {0}")]
+    Dispatch(String),
+    /// The problem is outside what the kernels take (more than
+    /// [`MAX_ROTORS`](super::layout::MAX_ROTORS) rotors, tables past the adapter's buffer
+    /// limits); the CPU path answers it.
+    #[error("problem outside the GPU path: {0}")]
+    Unsupported(String),
+}
+
+/// What an adapter is, as `ccoguide info` reports it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct AdapterReport {
+    /// Adapter name (e.g. `llvmpipe (LLVM 15.0.7, 256 bits)`).
+    pub name: String,
+    /// Graphics API backend.
+    pub backend: String,
+    /// Device type (DiscreteGpu, IntegratedGpu, Cpu, …).
+    pub device_type: String,
+    /// Driver name.
+    pub driver: String,
+    /// Driver details.
+    pub driver_info: String,
+}
+
+impl AdapterReport {
+    pub(super) fn of(info: &wgpu::AdapterInfo) -> Self {
+        Self {
+            name: info.name.clone(),
+            backend: format!("{:?}", info.backend),
+            device_type: format!("{:?}", info.device_type),
+            driver: info.driver.clone(),
+            driver_info: info.driver_info.clone(),
+        }
+    }
+}
+
+pub(super) fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        // Vulkan, Metal, DX12 (and WebGPU); GL only when WGPU_BACKEND asks for it (its probing
+        // prints EGL noise on machines without a display).
+        desc.backends = wgpu::Backends::PRIMARY;
+    }
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter the instance finds, with the one `auto` would pick (index), if any.
+#[must_use]
+pub fn adapters() -> (Vec<AdapterReport>, Option<usize>) {
+    let inst = instance();
+    let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+    let chosen = choose(&list);
+    (
+        list.iter()
+            .map(|a| AdapterReport::of(&a.get_info()))
+            .collect(),
+        chosen,
+    )
+}
+
+/// What `ccoguide info` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct Info {
+    /// Every adapter found.
+    pub adapters: Vec<AdapterReport>,
+    /// The adapter `auto` and `gpu` would open (index into `adapters`), if any.
+    pub chosen: Option<usize>,
+    /// The backend `auto` would use: `gpu` or `cpu`.
+    pub auto_backend: &'static str,
+    /// Selected limits of the chosen adapter.
+    pub limits: Option<LimitsReport>,
+}
+
+/// The adapter limits that bound the sampler's problem sizes.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct LimitsReport {
+    /// Largest storage buffer binding \[bytes\].
+    pub max_storage_buffer_binding_size: u64,
+    /// Largest buffer \[bytes\].
+    pub max_buffer_size: u64,
+    /// Workgroups per dispatch dimension.
+    pub max_compute_workgroups_per_dimension: u32,
+    /// Storage buffers per shader stage.
+    pub max_storage_buffers_per_shader_stage: u32,
+}
+
+/// The adapters, the choice and its limits.
+#[must_use]
+pub fn info() -> Info {
+    let inst = instance();
+    let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+    let chosen = choose(&list);
+    let limits = chosen.map(|i| {
+        let l = list[i].limits();
+        LimitsReport {
+            max_storage_buffer_binding_size: l.max_storage_buffer_binding_size,
+            max_buffer_size: l.max_buffer_size,
+            max_compute_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
+            max_storage_buffers_per_shader_stage: l.max_storage_buffers_per_shader_stage,
+        }
+    });
+    Info {
+        adapters: list
+            .iter()
+            .map(|a| AdapterReport::of(&a.get_info()))
+            .collect(),
+        chosen,
+        auto_backend: if chosen.is_some() { "gpu" } else { "cpu" },
+        limits,
+    }
+}
+
+/// The adapter choice of the module docs.
+pub(super) fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
+    if let Ok(want) = std::env::var("CCOGUIDE_ADAPTER") {
+        let want = want.to_lowercase();
+        return list
+            .iter()
+            .position(|a| a.get_info().name.to_lowercase().contains(&want));
+    }
+    let hardware = list.iter().position(|a| {
+        matches!(
+            a.get_info().device_type,
+            wgpu::DeviceType::DiscreteGpu
+                | wgpu::DeviceType::IntegratedGpu
+                | wgpu::DeviceType::VirtualGpu
+        )
+    });
+    hardware
+        .or_else(|| {
+            list.iter()
+                .position(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
+        })
+        .or(if list.is_empty() { None } else { Some(0) })
+}
