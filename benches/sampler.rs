@@ -25,7 +25,9 @@ use ccoguide::compute::GpuSampler;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
 use ccoguide::guidance::solver::select;
-use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, solve_batch, solve_gpu_batch};
+use ccoguide::guidance::{
+    EvalJob, Guidance, GuidanceParams, Mode, Problem, solve_batch, solve_gpu_batch,
+};
 use ccoguide::math::filter::ReferenceState;
 use ccoguide::model::vehicle::Vehicle;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -76,14 +78,15 @@ fn problem(c: &Case) -> Problem<'_> {
 }
 
 /// One batch job per (guidance, case).
-fn jobs<'a>(
-    guidance: &'a mut [Guidance],
-    cases: &'a [Case],
-) -> Vec<(&'a mut Guidance, Problem<'a>)> {
+fn jobs<'a>(guidance: &'a mut [Guidance], cases: &'a [Case]) -> Vec<EvalJob<'a>> {
     guidance
         .iter_mut()
         .zip(cases)
-        .map(|(g, c)| (g, problem(c)))
+        .map(|(g, c)| EvalJob {
+            guidance: g,
+            problem: problem(c),
+            exhaustive: true,
+        })
         .collect()
 }
 
@@ -132,7 +135,7 @@ fn sampler(c: &mut Criterion) {
         .map(|_| Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap())
         .collect();
     group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
-        b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &cases), true).len()))
+        b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &cases)).len()))
     });
     if let Some(gpu) = gpu.as_mut() {
         group.bench_function("batch_8x801x50/5obs/gpu_one_submission", |b| {

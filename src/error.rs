@@ -120,6 +120,9 @@ pub enum SimError {
     /// The requested sampler backend is unavailable.
     #[error("backend: {0}")]
     Backend(String),
+    /// The guidance service refused a request or could not be reached.
+    #[error("guidance: {0}")]
+    Guidance(String),
     /// Writing an output failed.
     #[error("cannot write {path}: {source}")]
     Io {

@@ -6,11 +6,15 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use tracing::info;
 
+use ccoguide::guidance::Guidance;
 use ccoguide::guidance::backend::{BackendKind, Evaluator};
+use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
-use ccoguide::service::dto::parse_request;
+use ccoguide::service::ServiceConfig;
+use ccoguide::service::dispatch::DispatchConfig;
+use ccoguide::service::validate::{parse_request, solve_response};
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
-use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
 
@@ -44,8 +48,10 @@ enum Command {
     /// saturated), direct (no guidance: v_pref and the desired heading straight into the
     /// filters; the controller's test bed).
     ///
-    /// Each guidance tick calls the library's session directly (the code path the HTTP service
-    /// will serve); --in-process states it explicitly.
+    /// Each guidance tick is a call to the service's session API: by default over HTTP to a
+    /// service started inside this process on a loopback port; --service URL uses a running
+    /// `ccoguide serve`; --in-process calls the same session code directly (no HTTP). The three
+    /// give the same summary.json (timings aside).
     #[command(verbatim_doc_comment)]
     Sim {
         /// Scenario to run.
@@ -57,10 +63,17 @@ enum Command {
         /// Guidance mode.
         #[arg(long, value_enum, default_value = "robust")]
         mode: SimMode,
-        /// Call the guidance in-process (the only transport until the service lands).
-        #[arg(long)]
+        /// Call the session code directly instead of over HTTP.
+        #[arg(long, conflicts_with = "service")]
         in_process: bool,
-        /// Sampler backend of the guidance ticks (gpu: every pair on the GPU each tick).
+        /// Use the running service at this URL (e.g. http://127.0.0.1:8080).
+        #[arg(long)]
+        service: Option<String>,
+        /// Sample sets (SPEC §4): paper, default, dense.
+        #[arg(long, value_enum, default_value = "default")]
+        samples: SamplePreset,
+        /// Sampler backend of the guidance ticks (gpu: every pair on the GPU each tick; a
+        /// running --service answers with its own).
         #[arg(long, value_enum, default_value = "cpu")]
         backend: BackendKind,
         /// Output directory.
@@ -87,6 +100,39 @@ enum Command {
         /// Evaluator (overrides the request's "backend").
         #[arg(long, value_enum)]
         backend: Option<BackendKind>,
+    },
+    /// Serve the guidance over HTTP (SPEC §5) until SIGINT or SIGTERM.
+    ///
+    /// Routes: POST /v1/solve, POST /v1/solve/batch, POST /v1/sessions,
+    /// POST /v1/sessions/{id}/tick, GET and DELETE /v1/sessions/{id}, GET /healthz,
+    /// GET /v1/info, GET /metrics, GET /openapi.json. Prints {"listening": "ADDR"} on stdout
+    /// once bound. Concurrent solves and ticks are coalesced into one backend call.
+    #[command(verbatim_doc_comment)]
+    Serve {
+        /// Address to bind (port 0: any free port).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: std::net::SocketAddr,
+        /// Evaluator: auto (the GPU when an adapter exists), cpu or gpu.
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendKind,
+        /// Jobs the evaluator's queue holds before answering 503.
+        #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..))]
+        queue: u32,
+        /// Most problems coalesced into one backend call.
+        #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
+        max_batch: u32,
+        /// Time the evaluator waits for more jobs after the first [µs] (0: none).
+        #[arg(long, default_value_t = 0)]
+        batch_window_us: u64,
+        /// Idle time after which a session expires [s].
+        #[arg(long, default_value_t = 300)]
+        session_ttl: u64,
+        /// Most live sessions.
+        #[arg(long, default_value_t = 1024)]
+        max_sessions: usize,
+        /// Longest a request may take [ms].
+        #[arg(long, default_value_t = 30_000)]
+        timeout_ms: u64,
     },
     /// Estimate ε^r, ε^v and the ΔW̄ half-widths by simulating the closed loop (robust guidance
     /// to random goals and headings, with and without obstacles, under random disturbances
@@ -184,19 +230,29 @@ fn solve(backend: Option<BackendKind>) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    match prepared.solve(&mut evaluator) {
-        Ok(resp) => {
-            println!(
-                "{}",
-                serde_json::to_string(&resp).expect("a response serializes")
-            );
-            ExitCode::SUCCESS
-        }
+    let tables = match prepared.tables() {
+        Ok(t) => t,
         Err(e) => {
             eprintln!("error: bad request: {e}");
-            ExitCode::from(2)
+            return ExitCode::from(2);
         }
-    }
+    };
+    let (sol, used) = evaluator.solve(
+        &mut Guidance::from_tables(tables),
+        &prepared.problem.problem(),
+        prepared.diagnostics,
+    );
+    let resp = solve_response(
+        &sol,
+        &prepared.problem.heading_samples,
+        &used,
+        prepared.diagnostics,
+    );
+    println!(
+        "{}",
+        serde_json::to_string(&resp).expect("a response serializes")
+    );
+    ExitCode::SUCCESS
 }
 
 fn execute(command: Command) -> Result<(), String> {
@@ -205,7 +261,9 @@ fn execute(command: Command) -> Result<(), String> {
             scenario,
             seed,
             mode,
-            in_process: _,
+            in_process,
+            service,
+            samples,
             backend,
             out,
             vehicle,
@@ -214,6 +272,12 @@ fn execute(command: Command) -> Result<(), String> {
         } => {
             let mut config = SimConfig::new(scenario, seed, mode);
             config.backend = backend;
+            config.samples = samples.spec();
+            config.transport = match (in_process, service) {
+                (true, _) => Transport::InProcess,
+                (false, Some(url)) => Transport::Service(url),
+                (false, None) => Transport::Loopback,
+            };
             config.vehicle = load_vehicle(&vehicle)?;
             config.record_every = record_every as usize;
             if let Some(d) = duration {
@@ -237,6 +301,33 @@ fn execute(command: Command) -> Result<(), String> {
             Ok(())
         }
         Command::Solve { .. } => unreachable!("handled in main"),
+        Command::Serve {
+            addr,
+            backend,
+            queue,
+            max_batch,
+            batch_window_us,
+            session_ttl,
+            max_sessions,
+            timeout_ms,
+        } => {
+            let config = ServiceConfig {
+                backend,
+                dispatch: DispatchConfig {
+                    queue_capacity: queue as usize,
+                    max_batch: max_batch as usize,
+                    batch_window: std::time::Duration::from_micros(batch_window_us),
+                },
+                session_ttl: std::time::Duration::from_secs(session_ttl),
+                max_sessions,
+                request_timeout: std::time::Duration::from_millis(timeout_ms),
+                ..ServiceConfig::default()
+            };
+            ccoguide::service::server::serve(addr, config, |bound| {
+                println!("{}", serde_json::json!({ "listening": bound.to_string() }));
+            })
+            .map_err(|e| e.to_string())
+        }
         Command::Info => {
             println!(
                 "{}",

@@ -344,7 +344,7 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     // same f32 kernels on the same rows: exact equality), the CPU batch returns exactly each
     // CPU solve, and the two paths agree except near a boundary.
     let Some(mut gpu) = gpu() else { return };
-    use ccoguide::guidance::{solve_batch, solve_gpu_batch};
+    use ccoguide::guidance::{EvalJob, solve_batch, solve_gpu_batch};
     let vehicles = [
         Vehicle::quad_x(),
         Vehicle::new(&common::multirotor(6)).unwrap(),
@@ -367,14 +367,18 @@ fn a_batch_decides_as_its_problems_one_by_one() {
         .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu).unwrap())
         .collect();
     let (batch, cpu_batch) = {
-        let mut jobs: Vec<(&mut Guidance, Problem)> = guidance
+        let mut jobs: Vec<EvalJob> = guidance
             .iter_mut()
             .zip(&problems)
-            .map(|(g, p)| (g, problem(p)))
+            .map(|(g, p)| EvalJob {
+                guidance: g,
+                problem: problem(p),
+                exhaustive: true,
+            })
             .collect();
         (
             solve_gpu_batch(&mut jobs, &mut gpu).unwrap(),
-            solve_batch(&mut jobs, true),
+            solve_batch(&mut jobs),
         )
     };
     let mut totals = Tally::default();

@@ -18,6 +18,7 @@ use tracing::warn;
 
 use super::prediction::Affine;
 use super::samples::heading_order;
+pub use super::solver::EvalJob;
 use super::solver::{Evaluation, Guidance, Problem, Solution, solve_batch};
 use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
 use crate::compute::{GpuError, GpuInput, GpuOutput, GpuSampler};
@@ -78,6 +79,10 @@ pub struct Evaluator {
     reopen: bool,
     /// Whether a problem outside the GPU path was reported already.
     warned_unsupported: bool,
+    /// Backend calls answered on the CPU although a GPU is open.
+    fallbacks: u64,
+    /// Test hook: every GPU dispatch fails.
+    fail_gpu: bool,
 }
 
 impl Evaluator {
@@ -95,12 +100,7 @@ impl Evaluator {
                 }
             },
         };
-        Ok(Self {
-            gpu,
-            cooldown: 0,
-            reopen: false,
-            warned_unsupported: false,
-        })
+        Ok(Self { gpu, ..Self::cpu() })
     }
 
     /// A CPU-only evaluator.
@@ -111,6 +111,24 @@ impl Evaluator {
             cooldown: 0,
             reopen: false,
             warned_unsupported: false,
+            fallbacks: 0,
+            fail_gpu: false,
+        }
+    }
+
+    /// Test hook: from now on every GPU dispatch fails as a lost device would (the calls are
+    /// answered on the CPU, counted in [`Self::gpu_fallbacks`]).
+    pub fn inject_gpu_failures(&mut self) {
+        self.fail_gpu = true;
+    }
+
+    /// The backend this evaluator tries first: the GPU when one is open.
+    #[must_use]
+    pub fn backend(&self) -> Backend {
+        if self.gpu.is_some() {
+            Backend::Gpu
+        } else {
+            Backend::Cpu
         }
     }
 
@@ -120,22 +138,30 @@ impl Evaluator {
         self.gpu.as_ref().map(|g| g.adapter().name.as_str())
     }
 
+    /// Backend calls answered on the CPU although a GPU is open (a failed dispatch, the cool
+    /// down after it, a problem outside the kernels).
+    #[must_use]
+    pub fn gpu_fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+
     /// Solves one tick: on the GPU (every pair) when one is in use and not cooling down after a
     /// failure, else on the CPU (early exit, or every pair with `exhaustive`).
     pub fn solve(&mut self, g: &mut Guidance, p: &Problem, exhaustive: bool) -> (Solution, Used) {
-        let mut jobs = [(g, *p)];
-        let (mut s, used) = self.solve_batch(&mut jobs, exhaustive);
+        let mut jobs = [EvalJob {
+            guidance: g,
+            problem: *p,
+            exhaustive,
+        }];
+        let (mut s, used) = self.solve_batch(&mut jobs);
         (s.remove(0), used)
     }
 
-    /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs): on the
-    /// GPU in one submission ([`solve_gpu_batch`]) when one is in use and not cooling down, else
-    /// on the CPU ([`solve_batch`]); the solutions come in `jobs` order.
-    pub fn solve_batch(
-        &mut self,
-        jobs: &mut [(&mut Guidance, Problem<'_>)],
-        exhaustive: bool,
-    ) -> (Vec<Solution>, Used) {
+    /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs, the
+    /// service's coalesced requests): on the GPU in one submission ([`solve_gpu_batch`]) when
+    /// one is in use and not cooling down, else on the CPU ([`solve_batch`]); the solutions come
+    /// in `jobs` order.
+    pub fn solve_batch(&mut self, jobs: &mut [EvalJob<'_>]) -> (Vec<Solution>, Used) {
         if self.gpu.is_some() && self.cooldown == 0 && self.reopen {
             match GpuSampler::new() {
                 Ok(fresh) => {
@@ -150,7 +176,12 @@ impl Evaluator {
         }
         if let Some(gpu) = &mut self.gpu {
             if self.cooldown == 0 {
-                match solve_gpu_batch(jobs, gpu) {
+                let answer = if self.fail_gpu {
+                    Err(GpuError::Dispatch("injected failure (test hook)".into()))
+                } else {
+                    solve_gpu_batch(jobs, gpu)
+                };
+                match answer {
                     Ok(s) => {
                         let adapter = Some(gpu.adapter().name.clone());
                         return (
@@ -178,9 +209,10 @@ impl Evaluator {
             } else {
                 self.cooldown -= 1;
             }
+            self.fallbacks += 1;
         }
         (
-            solve_batch(jobs, exhaustive),
+            solve_batch(jobs),
             Used {
                 backend: Backend::Cpu,
                 adapter: None,
@@ -248,8 +280,8 @@ impl Guidance {
     /// Whether the GPU kernels take this guidance's problems (checked before any preparation,
     /// so that a refused tick is prepared once, on the CPU).
     fn gpu_supported(&self) -> Result<(), GpuError> {
-        let n_r = self.thrust.rotor_count();
-        if self.mode.checks_thrust() && n_r > MAX_ROTORS {
+        let n_r = self.tables.thrust.rotor_count();
+        if self.tables.mode.checks_thrust() && n_r > MAX_ROTORS {
             return Err(GpuError::Unsupported(format!(
                 "{n_r} rotors, the kernels take at most {MAX_ROTORS}"
             )));
@@ -273,7 +305,7 @@ impl Guidance {
 
     /// The solution of a tick from the GPU's per-sample results.
     fn gpu_finish(&self, p: &Problem, tick: GpuTick, out: &GpuOutput) -> Solution {
-        let step = self.grid.step;
+        let step = self.tables.grid.step;
         let t_col: Vec<Option<f64>> = out
             .first_interval
             .iter()
@@ -309,7 +341,7 @@ impl Guidance {
                 }
             })
             .collect();
-        let heading = if self.mode.checks_thrust() {
+        let heading = if self.tables.mode.checks_thrust() {
             order_h
                 .iter()
                 .flat_map(|&j| {
@@ -321,14 +353,14 @@ impl Guidance {
         } else {
             Vec::new()
         };
-        let (rotors, mass, gravity, inertia) = self.thrust.gpu_rows();
+        let (rotors, mass, gravity, inertia) = self.tables.thrust.gpu_rows();
         GpuTables {
             n_heading: order_h.len() as u32,
-            step: f(self.grid.step),
+            step: f(self.tables.grid.step),
             gravity,
             mass,
             inertia,
-            check_thrust: self.mode.checks_thrust(),
+            check_thrust: self.tables.mode.checks_thrust(),
             velocity,
             grid,
             obstacles,
@@ -344,21 +376,24 @@ impl Guidance {
 /// submission: every tick is prepared on the CPU, all are evaluated in one dispatch per kernel,
 /// and each is selected as [`Guidance::solve_gpu`] would. The solutions come in `jobs` order.
 pub fn solve_gpu_batch(
-    jobs: &mut [(&mut Guidance, Problem<'_>)],
+    jobs: &mut [EvalJob<'_>],
     gpu: &mut GpuSampler,
 ) -> Result<Vec<Solution>, GpuError> {
     use rayon::prelude::*;
-    for (g, _) in jobs.iter() {
-        g.gpu_supported()?;
+    for j in jobs.iter() {
+        j.guidance.gpu_supported()?;
     }
     // The CPU-side preparation and selection of the ticks spread over every core.
-    let ticks: Vec<GpuTick> = jobs.par_iter_mut().map(|(g, p)| g.gpu_begin(p)).collect();
+    let ticks: Vec<GpuTick> = jobs
+        .par_iter_mut()
+        .map(|j| j.guidance.gpu_begin(&j.problem))
+        .collect();
     let inputs: Vec<GpuInput> = ticks.iter().map(|t| t.tables.input()).collect();
     let outputs = gpu.evaluate_batch(&inputs)?;
     drop(inputs);
     Ok(jobs
         .par_iter()
         .zip(ticks.into_par_iter().zip(outputs.par_iter()))
-        .map(|((g, p), (tick, out))| g.gpu_finish(p, tick, out))
+        .map(|(j, (tick, out))| j.guidance.gpu_finish(&j.problem, tick, out))
         .collect())
 }

@@ -26,4 +26,5 @@ pub mod thrust;
 
 pub use backend::{Backend, BackendKind, Evaluator, Used, solve_gpu_batch};
 pub use params::{GuidanceParams, Mode};
+pub use solver::{EvalJob, GuidanceTables};
 pub use solver::{Guidance, Outcome, OwnedProblem, Problem, Solution, Target, solve_batch};

@@ -1,17 +1,31 @@
 //! Sample sets of Algorithm 1 and their cost order (SPEC §2, §4).
+//!
+//! A tick's velocity samples are built by one function, [`SampleSpec::tick_samples`], in three
+//! parts (SPEC §4 *Sample sets*): `velocity` uniform in the sample ball V ⊖ B(0, ε^v) (or V),
+//! `local` uniform in the ball of radius `local_radius` around the held target (clipped to the
+//! sample ball), and the `bridge` toward v_pref; the headings are the `heading` set plus the
+//! heading bridge toward ψ̌. Any sample inside the sample ball is admissible to Algorithm 1, so
+//! where they lie is a design choice, not part of the method; the presets ([`SamplePreset`])
+//! name the measured choices.
 
 use std::f64::consts::PI;
 
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use super::preferred::wrap_angle;
+use super::solver::Target;
+use crate::error::ParamError;
 
 /// Most velocity samples a problem may have (explicit lists included).
 pub const MAX_VELOCITY_SAMPLES: usize = 1 << 20;
 /// Most heading samples a problem may have.
 pub const MAX_HEADING_SAMPLES: usize = 4096;
+
+/// Most bridge steps a sample set may have.
+pub const MAX_BRIDGE: usize = 64;
 
 /// `n` velocities uniform in the ball ‖v‖ ≤ `radius` [m/s], reproducible from `seed`
 /// (ChaCha8; rejection from the enclosing cube, so exactly uniform).
@@ -20,13 +34,50 @@ pub fn velocity_ball(n: usize, radius: f64, seed: u64) -> Vec<Vector3<f64>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(n);
     while out.len() < n {
+        let v = unit_ball_point(&mut rng);
+        out.push(v * radius);
+    }
+    out
+}
+
+/// A point uniform in the unit ball (rejection from the enclosing cube).
+fn unit_ball_point(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    loop {
         let v = Vector3::new(
             rng.random_range(-1.0..1.0),
             rng.random_range(-1.0..1.0),
             rng.random_range(-1.0..1.0),
         );
         if v.norm_squared() <= 1.0 {
-            out.push(v * radius);
+            return v;
+        }
+    }
+}
+
+/// `n` velocities uniform in the intersection of the ball of radius `local_radius` around
+/// `center` with the sample ball ‖v‖ ≤ `radius` [m/s], reproducible from `seed` (ChaCha8 on
+/// stream 1, so that they never repeat the uniform set's draws of the same seed). `center`
+/// lies in the sample ball and `local_radius` ≤ 2 `radius`, so at least 1/8 of the local ball
+/// is kept and the rejection ends; with `local_radius` = 0 every sample is `center`.
+#[must_use]
+pub fn velocity_local(
+    n: usize,
+    center: &Vector3<f64>,
+    local_radius: f64,
+    radius: f64,
+    seed: u64,
+) -> Vec<Vector3<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(1);
+    let mut out = Vec::with_capacity(n);
+    if local_radius <= 0.0 {
+        out.resize(n, *center);
+        return out;
+    }
+    while out.len() < n {
+        let v = center + unit_ball_point(&mut rng) * local_radius;
+        if v.norm() <= radius {
+            out.push(v);
         }
     }
     out
@@ -40,6 +91,231 @@ pub fn headings(n: usize) -> Vec<f64> {
         .collect()
 }
 
+/// A sample set given by a count or an explicit list.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SampleSet<T> {
+    /// This many samples (velocity: uniform in the ball, seeded; heading: equally spaced).
+    Count(usize),
+    /// Exactly these samples.
+    List(Vec<T>),
+}
+
+impl<T> SampleSet<T> {
+    /// Number of samples.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Count(n) => *n,
+            Self::List(v) => v.len(),
+        }
+    }
+
+    /// Whether there are no samples.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Named sample sets (SPEC §4 *Sample sets*; `samples.preset` in JSON, `--samples` on the CLI).
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplePreset {
+    /// The paper's Algorithm 1 set-up: 800 uniform velocity samples, 50 headings, plus the
+    /// bridge (8 steps).
+    Paper,
+    /// The product's choice: 800 uniform + 200 local in a 0.5 m/s ball around the held target,
+    /// 50 headings, bridge 8 (measured on 30 `paper-mc` seeds: robust CR 3% against the paper
+    /// set's 80%; the Monte Carlo refines the choice).
+    #[default]
+    Default,
+    /// The GPU's size: 8 192 uniform + 1 024 local (0.5 m/s), 64 headings, bridge 8.
+    Dense,
+}
+
+impl SamplePreset {
+    /// Every preset.
+    pub const ALL: [SamplePreset; 3] = [Self::Paper, Self::Default, Self::Dense];
+
+    /// The JSON and CLI name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Default => "default",
+            Self::Dense => "dense",
+        }
+    }
+
+    /// The preset's sample sets (seed 7, Δ = 0.05 s).
+    #[must_use]
+    pub fn spec(self) -> SampleSpec {
+        let (velocity, local, heading) = match self {
+            Self::Paper => (800, 0, 50),
+            Self::Default => (800, 200, 50),
+            Self::Dense => (8192, 1024, 64),
+        };
+        SampleSpec {
+            preset: self,
+            velocity: SampleSet::Count(velocity),
+            local,
+            local_radius: 0.5,
+            heading: SampleSet::Count(heading),
+            seed: 7,
+            time_step: 0.05,
+            bridge: DEFAULT_BRIDGE,
+        }
+    }
+}
+
+/// The sampling configuration of a session or request (SPEC §4 *Sample sets*).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleSpec {
+    /// The preset the sets started from (reported; the fields below are what counts).
+    pub preset: SamplePreset,
+    /// Uniform velocity samples in the sample ball (v_pref is always added).
+    pub velocity: SampleSet<Vector3<f64>>,
+    /// Velocity samples uniform in the ball of radius `local_radius` around the held target,
+    /// clipped to the sample ball.
+    pub local: usize,
+    /// Radius of the local ball [m/s] (at most twice the sample ball's).
+    pub local_radius: f64,
+    /// Heading samples.
+    pub heading: SampleSet<f64>,
+    /// Seed of the velocity samples.
+    pub seed: u64,
+    /// Guidance grid step Δ \[s\].
+    pub time_step: f64,
+    /// Bridge steps (see [`super::samples::bridge_velocities`]): each tick adds the held target
+    /// and `bridge` points toward v_pref (and toward ψ̌ for the heading); 0 disables.
+    pub bridge: usize,
+}
+
+/// Default bridge steps: α down to 2^−8 (a step of v_pref − v_hold over 256).
+pub const DEFAULT_BRIDGE: usize = 8;
+
+impl Default for SampleSpec {
+    /// The `default` preset.
+    fn default() -> Self {
+        SamplePreset::Default.spec()
+    }
+}
+
+/// The seed of tick `tick`'s velocity samples: SplitMix64 of (seed, tick), so that every tick
+/// of a session draws a fresh set (Algorithm 1 draws its samples each time it runs) and any tick
+/// replays alone. Tick 0 uses `seed` itself, so a one-tick solve and a session's first tick
+/// agree.
+#[must_use]
+pub fn tick_seed(seed: u64, tick: u64) -> u64 {
+    if tick == 0 {
+        return seed;
+    }
+    let mut z = seed ^ tick.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl SampleSpec {
+    /// Checks the counts and sizes for a sample ball of radius `speed_limit` [m/s]: uniform +
+    /// local velocity samples ≤ [`MAX_VELOCITY_SAMPLES`], 1 to [`MAX_HEADING_SAMPLES`]
+    /// headings, bridge ≤ [`MAX_BRIDGE`], `local_radius` in [0, 2 `speed_limit`], Δ > 0, listed
+    /// samples finite and (velocities) inside the ball.
+    pub fn validate(&self, speed_limit: f64) -> Result<(), ParamError> {
+        let n_v = self.velocity.len().saturating_add(self.local);
+        ParamError::check_range(
+            "samples.velocity",
+            n_v as f64,
+            0.0,
+            MAX_VELOCITY_SAMPLES as f64,
+        )?;
+        ParamError::check_range(
+            "samples.heading",
+            self.heading.len() as f64,
+            1.0,
+            MAX_HEADING_SAMPLES as f64,
+        )?;
+        ParamError::check_range("samples.bridge", self.bridge as f64, 0.0, MAX_BRIDGE as f64)?;
+        ParamError::check_range(
+            "samples.local_radius",
+            self.local_radius,
+            0.0,
+            2.0 * speed_limit,
+        )?;
+        ParamError::check_positive("samples.time_step", self.time_step)?;
+        if let SampleSet::List(vs) = &self.velocity
+            && let Some(i) = vs.iter().position(|v| {
+                !(v.iter().all(|x| x.is_finite()) && v.norm() <= speed_limit * (1.0 + 1e-9))
+            })
+        {
+            return Err(ParamError::invalid(
+                &format!("samples.velocity[{i}]"),
+                format!("must be finite and inside the sample ball of radius {speed_limit} m/s"),
+            ));
+        }
+        if let SampleSet::List(hs) = &self.heading
+            && let Some(i) = hs.iter().position(|h| !h.is_finite())
+        {
+            return Err(ParamError::invalid(
+                &format!("samples.heading[{i}]"),
+                "must be a finite number",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The samples of tick `tick` (SPEC §4 *Sample sets*), the one construction every caller
+    /// uses (sessions, `solve`, the service, tests, benches): velocities = the uniform set
+    /// (drawn from [`tick_seed`], or the list), then `local` samples around the held target
+    /// `hold` (drawn from the same seed on another stream), then the bridge from `hold` toward
+    /// `v_pref`; headings = the heading set, then the bridge from `hold`'s heading toward
+    /// `desired_heading`. `speed_limit` is the sample ball's radius [m/s].
+    #[must_use]
+    pub fn tick_samples(
+        &self,
+        tick: u64,
+        speed_limit: f64,
+        hold: &Target,
+        v_pref: &Vector3<f64>,
+        desired_heading: f64,
+    ) -> (Vec<Vector3<f64>>, Vec<f64>) {
+        let seed = tick_seed(self.seed, tick);
+        let mut velocity = match &self.velocity {
+            SampleSet::Count(n) => velocity_ball(*n, speed_limit, seed),
+            SampleSet::List(v) => v.clone(),
+        };
+        // A held target outside the ball (a reference velocity above the limit) centres the
+        // local samples on its projection into the ball.
+        let center = if hold.velocity_r.norm() > speed_limit {
+            hold.velocity_r * (speed_limit / hold.velocity_r.norm())
+        } else {
+            hold.velocity_r
+        };
+        velocity.extend(velocity_local(
+            self.local,
+            &center,
+            self.local_radius,
+            speed_limit,
+            seed,
+        ));
+        let mut heading = match &self.heading {
+            SampleSet::Count(n) => headings(*n),
+            SampleSet::List(h) => h.clone(),
+        };
+        if self.bridge > 0 {
+            velocity.extend(bridge_velocities(
+                &hold.velocity_r,
+                v_pref,
+                self.bridge,
+                speed_limit,
+            ));
+            heading.extend(bridge_headings(hold.heading, desired_heading, self.bridge));
+        }
+        (velocity, heading)
+    }
+}
 /// Bridge samples (a project extension to Algorithm 1's uniform sets): `from + α (to − from)` for
 /// α = 0, 2^−steps, …, 1/4, 1/2. With `from` the held target and `to` v_pref they give the
 /// sampler small steps toward the goal next to the held target, where the thrust test allows

@@ -6,8 +6,17 @@
 //! 53 over the elapsed time); each obstacle's differentiator is integrated at the control step
 //! up to `t` with its last observation held, then takes the new one ((56)–(58)); the solver
 //! picks the new target, which holds until the next tick.
+//!
+//! A tick is validate-then-commit (SPEC §5): [`Session::begin_tick`] checks everything that
+//! can fail (the time, every obstacle) and computes the tick's new state — filters, trackers,
+//! samples — without touching the session; the caller evaluates the problem (alone, or
+//! batched with other sessions' ticks) and [`Session::commit`]s the answer. A rejected tick
+//! leaves the session exactly as it was, so the next good tick answers as if it had never
+//! come. An obstacle id missing from a tick is forgotten (its differentiator dropped); a new
+//! id starts one. [`Session::tick`] does the three steps with an evaluator of the caller's.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use nalgebra::Vector3;
 
@@ -15,127 +24,13 @@ use super::backend::{Evaluator, Used};
 use super::cco::Obstacle;
 use super::obstacles::ObstacleTracker;
 use super::params::{GuidanceParams, Mode, ObstacleTracking};
-use super::samples::{
-    MAX_HEADING_SAMPLES, MAX_VELOCITY_SAMPLES, bridge_headings, bridge_velocities, headings,
-    velocity_ball,
-};
-use super::solver::{Guidance, OwnedProblem, Problem, Solution, Target};
+use super::samples::SampleSpec;
+use super::solver::{Guidance, GuidanceTables, OwnedProblem, Solution, Target};
 use crate::control::initial_reference;
 use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState};
 use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
-
-/// A sample set given by a count or an explicit list.
-#[derive(Clone, Debug, PartialEq)]
-pub enum SampleSet<T> {
-    /// This many samples (velocity: uniform in the ball, seeded; heading: equally spaced).
-    Count(usize),
-    /// Exactly these samples.
-    List(Vec<T>),
-}
-
-impl<T> SampleSet<T> {
-    /// Number of samples.
-    #[must_use]
-    pub fn len(&self) -> usize {
-        match self {
-            Self::Count(n) => *n,
-            Self::List(v) => v.len(),
-        }
-    }
-
-    /// Whether there are no samples.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
-
-/// The sampling configuration (SPEC §4: 800 velocities, 50 headings, seed, Δ = 0.05 s).
-#[derive(Clone, Debug, PartialEq)]
-pub struct SampleSpec {
-    /// Velocity samples (v_pref is always added).
-    pub velocity: SampleSet<Vector3<f64>>,
-    /// Heading samples.
-    pub heading: SampleSet<f64>,
-    /// Seed of the velocity samples.
-    pub seed: u64,
-    /// Guidance grid step Δ \[s\].
-    pub time_step: f64,
-    /// Bridge steps (see [`super::samples::bridge_velocities`]): each tick adds the held target
-    /// and `bridge` points toward v_pref (and toward ψ̌ for the heading); 0 disables.
-    pub bridge: usize,
-}
-
-/// Default bridge steps: α down to 2^−8 (a step of v_pref − v_hold over 256).
-pub const DEFAULT_BRIDGE: usize = 8;
-
-impl Default for SampleSpec {
-    fn default() -> Self {
-        Self {
-            velocity: SampleSet::Count(800),
-            heading: SampleSet::Count(50),
-            seed: 7,
-            time_step: 0.05,
-            bridge: DEFAULT_BRIDGE,
-        }
-    }
-}
-
-/// The seed of tick `tick`'s velocity samples: SplitMix64 of (seed, tick), so that every tick
-/// of a session draws a fresh set (Algorithm 1 draws its samples each time it runs) and any tick
-/// replays alone. Tick 0 uses `seed` itself, so a one-tick solve and a session's first tick
-/// agree.
-#[must_use]
-pub fn tick_seed(seed: u64, tick: u64) -> u64 {
-    if tick == 0 {
-        return seed;
-    }
-    let mut z = seed ^ tick.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-impl SampleSpec {
-    /// The velocity and heading samples of tick `tick` for speed limit `radius` [m/s]
-    /// (counted velocity samples are drawn from [`tick_seed`]; lists are used as given).
-    pub fn build(
-        &self,
-        radius: f64,
-        tick: u64,
-    ) -> Result<(Vec<Vector3<f64>>, Vec<f64>), ParamError> {
-        let (n_v, n_h) = (self.velocity.len(), self.heading.len());
-        ParamError::check_range(
-            "samples.velocity",
-            n_v as f64,
-            0.0,
-            MAX_VELOCITY_SAMPLES as f64,
-        )?;
-        ParamError::check_range(
-            "samples.heading",
-            n_h as f64,
-            1.0,
-            MAX_HEADING_SAMPLES as f64,
-        )?;
-        let velocity = self.velocity_samples(radius, tick);
-        let heading = match &self.heading {
-            SampleSet::Count(n) => headings(*n),
-            SampleSet::List(h) => h.clone(),
-        };
-        Ok((velocity, heading))
-    }
-
-    /// The velocity samples of tick `tick` (drawn from [`tick_seed`], or the list as given).
-    #[must_use]
-    pub fn velocity_samples(&self, radius: f64, tick: u64) -> Vec<Vector3<f64>> {
-        match &self.velocity {
-            SampleSet::Count(n) => velocity_ball(*n, radius, tick_seed(self.seed, tick)),
-            SampleSet::List(v) => v.clone(),
-        }
-    }
-}
 
 /// An obstacle observation at a tick.
 #[derive(Clone, Debug, PartialEq)]
@@ -174,6 +69,32 @@ pub struct TickOutput {
     pub used: Used,
 }
 
+/// One tick's input.
+#[derive(Clone, Copy, Debug)]
+pub struct TickInput<'a> {
+    /// Time \[s\]: after the last tick's (the first tick may come at the start time).
+    pub t: f64,
+    /// A new goal ř \[m\] from this tick on.
+    pub goal_r: Option<Vector3<f64>>,
+    /// A new desired heading ψ̌ \[rad\] from this tick on.
+    pub desired_heading: Option<f64>,
+    /// Every obstacle observed now.
+    pub obstacles: &'a [ObservedObstacle],
+}
+
+/// A validated tick's new session state, to [`Session::commit`] with the tick's solution.
+#[derive(Debug)]
+pub struct PendingTick {
+    t: f64,
+    reference: ReferenceState,
+    goal_r: Vector3<f64>,
+    desired_heading: f64,
+    trackers: HashMap<String, ObstacleTracker>,
+    tracked: Vec<TrackedObstacle>,
+    /// The tick count this tick was prepared against (a commit must follow its begin).
+    ticks: u64,
+}
+
 /// One vehicle's guidance session.
 #[derive(Debug)]
 pub struct Session {
@@ -191,12 +112,6 @@ pub struct Session {
     samples: SampleSpec,
     speed_limit: f64,
     ticks: u64,
-    velocity_samples: Vec<Vector3<f64>>,
-    heading_samples: Vec<f64>,
-    scratch: Vec<f64>,
-    scratch3: Vec<Vector3<f64>>,
-    obstacles: Vec<Obstacle>,
-    evaluator: Evaluator,
     recorded: Option<Vec<OwnedProblem>>,
 }
 
@@ -221,21 +136,74 @@ impl Session {
         goal_r: Vector3<f64>,
         desired_heading: f64,
     ) -> Result<Self, ParamError> {
+        let tables = GuidanceTables::new(mode, params, vehicle, samples.time_step)?;
+        Self::from_tables(
+            tables,
+            samples,
+            tracking,
+            control_dt,
+            t0,
+            x0,
+            goal_r,
+            desired_heading,
+        )
+    }
+
+    /// [`Self::new`] over shared guidance tables (built once per vehicle and parameters). Every
+    /// parameter a tick could trip on is checked here: the control step, the samples, the
+    /// tracker parameters, the start state and goal.
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a session is defined by all of these"
+    )]
+    pub fn from_tables(
+        tables: Arc<GuidanceTables>,
+        samples: &SampleSpec,
+        tracking: ObstacleTracking,
+        control_dt: f64,
+        t0: f64,
+        x0: &PlantState,
+        goal_r: Vector3<f64>,
+        desired_heading: f64,
+    ) -> Result<Self, ParamError> {
         ParamError::check_positive("control_dt", control_dt)?;
-        let (velocity_samples, heading_samples) = samples.build(params.speed_limit(mode), 0)?;
+        ParamError::check_range("t0", t0, f64::NEG_INFINITY, f64::INFINITY)?;
+        if !x0.is_finite() {
+            return Err(ParamError::invalid("initial_state", "must be finite"));
+        }
+        if !goal_r.iter().all(|x| x.is_finite()) {
+            return Err(ParamError::invalid("desired.position", "must be finite"));
+        }
+        ParamError::check_range(
+            "desired.heading",
+            desired_heading,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+        )?;
+        if (samples.time_step - tables.time_step()).abs() > 0.0 {
+            return Err(ParamError::invalid(
+                "samples.time_step",
+                "differs from the guidance tables' grid step",
+            ));
+        }
+        let params = tables.params().clone();
+        let mode = tables.mode();
+        let speed_limit = params.speed_limit(mode);
+        samples.validate(speed_limit)?;
+        // The tracker parameters, checked once here so that no tick can fail on them.
+        ObstacleTracker::new(&tracking, t0, Vector3::zeros())
+            .map_err(|e| ParamError::invalid("tracking", e.to_string()))?;
         let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
         let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
-        let mass = vehicle.mass();
+        let mass = tables.mass();
         let reference =
             initial_reference(params.h, x0, mass, params.gravity, mass * params.gravity);
         let target = Target {
             velocity_r: reference.position[1],
             heading: reference.heading[0],
         };
-        let params_speed = params.speed_limit(mode);
-        let guidance = Guidance::new(mode, params, vehicle, samples.time_step)?;
         Ok(Self {
-            guidance,
+            guidance: Guidance::from_tables(tables),
             tracking,
             control_dt,
             position,
@@ -247,23 +215,10 @@ impl Session {
             desired_heading,
             trackers: HashMap::new(),
             samples: samples.clone(),
-            speed_limit: params_speed,
+            speed_limit,
             ticks: 0,
-            velocity_samples,
-            heading_samples,
-            scratch: Vec::new(),
-            scratch3: Vec::new(),
-            obstacles: Vec::new(),
-            evaluator: Evaluator::cpu(),
             recorded: None,
         })
-    }
-
-    /// Solves the ticks with `evaluator` (the CPU by default).
-    #[must_use]
-    pub fn with_evaluator(mut self, evaluator: Evaluator) -> Self {
-        self.evaluator = evaluator;
-        self
     }
 
     /// Records every tick's problem from now on (see [`Self::take_recorded`]).
@@ -285,6 +240,13 @@ impl Session {
         self.guidance.mode()
     }
 
+    /// A guidance over this session's tables, with its own scratch space (for evaluating a
+    /// tick elsewhere, e.g. batched with other sessions' ticks).
+    #[must_use]
+    pub fn job_guidance(&self) -> Guidance {
+        Guidance::from_tables(std::sync::Arc::clone(self.guidance.tables()))
+    }
+
     /// The filter state at the last tick.
     #[must_use]
     pub fn reference(&self) -> &ReferenceState {
@@ -297,84 +259,145 @@ impl Session {
         self.target
     }
 
-    /// Changes the goal and desired heading from the next tick on.
-    pub fn set_desired(&mut self, goal_r: Option<Vector3<f64>>, heading: Option<f64>) {
-        if let Some(g) = goal_r {
-            self.goal_r = g;
-        }
-        if let Some(h) = heading {
-            self.desired_heading = h;
-        }
+    /// Time of the last tick (the start time before the first) \[s\].
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        self.t
     }
 
-    /// One tick at time `t` \[s\] ≥ the last tick's, with the obstacles observed now.
-    pub fn tick(
-        &mut self,
-        t: f64,
-        obstacles: &[ObservedObstacle],
-    ) -> Result<TickOutput, ParamError> {
-        if !(t.is_finite() && t >= self.t) {
+    /// Ticks answered.
+    #[must_use]
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// The goal ř \[m\].
+    #[must_use]
+    pub fn goal(&self) -> Vector3<f64> {
+        self.goal_r
+    }
+
+    /// The desired heading ψ̌ \[rad\].
+    #[must_use]
+    pub fn desired_heading(&self) -> f64 {
+        self.desired_heading
+    }
+
+    /// The sample sets.
+    #[must_use]
+    pub fn samples(&self) -> &SampleSpec {
+        &self.samples
+    }
+
+    /// The obstacles tracked now, by id.
+    #[must_use]
+    pub fn tracked(&self) -> Vec<TrackedObstacle> {
+        let mut out: Vec<TrackedObstacle> = self
+            .trackers
+            .iter()
+            .map(|(id, tr)| TrackedObstacle {
+                id: id.clone(),
+                accel_bound: tr.accel_bound(),
+                converged: tr.converged(),
+            })
+            .collect();
+        out.sort_by(|a, b| a.id.cmp(&b.id));
+        out
+    }
+
+    /// Validates tick `input` and computes its problem and the session's state after it,
+    /// changing nothing. Rejected: a time not after the last tick's (the first tick may come
+    /// at the start time), a non-finite goal or heading, a non-finite or negative obstacle
+    /// field, an obstacle id given twice.
+    pub fn begin_tick(
+        &self,
+        input: &TickInput<'_>,
+    ) -> Result<(OwnedProblem, PendingTick), ParamError> {
+        let t = input.t;
+        let after_last = if self.ticks == 0 {
+            t >= self.t
+        } else {
+            t > self.t
+        };
+        if !(t.is_finite() && after_last) {
             return Err(ParamError::OutOfRange {
                 name: "t".into(),
                 value: t,
-                allowed: format!(">= the last tick's time {}", self.t),
+                allowed: if self.ticks == 0 {
+                    format!(">= the session's start time {}", self.t)
+                } else {
+                    format!("> the last tick's time {}", self.t)
+                },
             });
         }
+        let goal_r = input.goal_r.unwrap_or(self.goal_r);
+        if !goal_r.iter().all(|x| x.is_finite()) {
+            return Err(ParamError::invalid("desired.position", "must be finite"));
+        }
+        let desired_heading = input.desired_heading.unwrap_or(self.desired_heading);
+        ParamError::check_range(
+            "desired.heading",
+            desired_heading,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+        )?;
+        let mut seen = std::collections::HashSet::with_capacity(input.obstacles.len());
+        for (i, o) in input.obstacles.iter().enumerate() {
+            let finite = o
+                .position_r
+                .iter()
+                .chain(o.velocity_r.iter())
+                .all(|x| x.is_finite());
+            if !finite {
+                return Err(ParamError::invalid(
+                    &format!("obstacles[{i}]"),
+                    "position and velocity must be finite",
+                ));
+            }
+            ParamError::check_range(
+                &format!("obstacles[{i}].radius"),
+                o.radius,
+                0.0,
+                f64::INFINITY,
+            )?;
+            if !seen.insert(o.id.as_str()) {
+                return Err(ParamError::invalid(
+                    &format!("obstacles[{i}].id"),
+                    format!("{:?} appears twice in this tick", o.id),
+                ));
+            }
+        }
+
+        // The filters, advanced exactly over the elapsed time with the held target.
+        let mut reference = self.reference.clone();
         let dt = t - self.t;
         if dt > 0.0 {
             let tp = self.position.transition(dt);
-            self.scratch3.resize(tp.n, Vector3::zeros());
+            let mut scratch3 = vec![Vector3::zeros(); tp.n];
             tp.apply(
-                &mut self.reference.position,
+                &mut reference.position,
                 self.target.velocity_r,
-                &mut self.scratch3,
+                &mut scratch3,
             );
             let th = self.heading.transition(dt);
-            self.scratch.resize(th.n, 0.0);
-            th.apply(
-                &mut self.reference.heading,
-                self.target.heading,
-                &mut self.scratch,
-            );
-        }
-        self.t = t;
-        if self.ticks > 0 && matches!(self.samples.velocity, SampleSet::Count(_)) {
-            self.velocity_samples = self.samples.velocity_samples(self.speed_limit, self.ticks);
-        }
-        self.ticks += 1;
-        // The bridge is appended for this tick only (truncated again after the solve).
-        let (n_v, n_h) = (self.velocity_samples.len(), self.heading_samples.len());
-        if self.samples.bridge > 0 {
-            let v_pref = self
-                .guidance
-                .preferred_velocity(&self.reference, &self.goal_r);
-            self.velocity_samples.extend(bridge_velocities(
-                &self.target.velocity_r,
-                &v_pref,
-                self.samples.bridge,
-                self.speed_limit,
-            ));
-            self.heading_samples.extend(bridge_headings(
-                self.target.heading,
-                self.desired_heading,
-                self.samples.bridge,
-            ));
+            let mut scratch = vec![0.0; th.n];
+            th.apply(&mut reference.heading, self.target.heading, &mut scratch);
         }
 
-        self.obstacles.clear();
-        let mut tracked = Vec::with_capacity(obstacles.len());
-        for o in obstacles {
-            let tracker = match self.trackers.get_mut(&o.id) {
+        // The trackers of the ids seen now (copies, advanced); the others are dropped.
+        let mut trackers = HashMap::with_capacity(input.obstacles.len());
+        let mut obstacles = Vec::with_capacity(input.obstacles.len());
+        let mut tracked = Vec::with_capacity(input.obstacles.len());
+        for o in input.obstacles {
+            let tracker = match self.trackers.get(&o.id) {
                 Some(tr) => {
+                    let mut tr = tr.clone();
                     tr.observe(t, o.velocity_r, self.control_dt);
                     tr
                 }
-                None => self
-                    .trackers
-                    .entry(o.id.clone())
-                    .or_insert(ObstacleTracker::new(&self.tracking, t, o.velocity_r)?),
+                None => ObstacleTracker::new(&self.tracking, t, o.velocity_r)?,
             };
-            self.obstacles.push(Obstacle {
+            obstacles.push(Obstacle {
                 position_r: o.position_r,
                 velocity_r: o.velocity_r,
                 radius: o.radius,
@@ -385,28 +408,84 @@ impl Session {
                 accel_bound: tracker.accel_bound(),
                 converged: tracker.converged(),
             });
+            trackers.insert(o.id.clone(), tracker);
         }
-        let problem = Problem {
-            reference: &self.reference,
-            goal_r: self.goal_r,
-            desired_heading: self.desired_heading,
-            obstacles: &self.obstacles,
-            velocity_samples: &self.velocity_samples,
-            heading_samples: &self.heading_samples,
+
+        let v_pref = self.guidance.preferred_velocity(&reference, &goal_r);
+        let (velocity_samples, heading_samples) = self.samples.tick_samples(
+            self.ticks,
+            self.speed_limit,
+            &self.target,
+            &v_pref,
+            desired_heading,
+        );
+        let problem = OwnedProblem {
+            reference: reference.clone(),
+            goal_r,
+            desired_heading,
+            obstacles,
+            velocity_samples,
+            heading_samples,
             previous_target: Some(self.target),
         };
-        if let Some(rec) = &mut self.recorded {
-            rec.push(OwnedProblem::from(&problem));
+        let pending = PendingTick {
+            t,
+            reference,
+            goal_r,
+            desired_heading,
+            trackers,
+            tracked,
+            ticks: self.ticks,
+        };
+        Ok((problem, pending))
+    }
+
+    /// Commits a tick begun by [`Self::begin_tick`] with its `solution` (answered by `used`);
+    /// the target then holds until the next tick. With [`Self::record_problems`] on, the
+    /// tick's `problem` is kept.
+    ///
+    /// # Panics
+    /// If another tick was committed since `pending` was begun (a caller's bug: a session's
+    /// ticks run one at a time).
+    pub fn commit(
+        &mut self,
+        pending: PendingTick,
+        solution: Solution,
+        used: Used,
+        problem: Option<OwnedProblem>,
+    ) -> TickOutput {
+        assert_eq!(
+            pending.ticks, self.ticks,
+            "a tick was committed since this one began"
+        );
+        if let (Some(rec), Some(p)) = (&mut self.recorded, problem) {
+            rec.push(p);
         }
-        let (solution, used) = self.evaluator.solve(&mut self.guidance, &problem, false);
-        self.velocity_samples.truncate(n_v);
-        self.heading_samples.truncate(n_h);
+        self.t = pending.t;
+        self.reference = pending.reference;
+        self.goal_r = pending.goal_r;
+        self.desired_heading = pending.desired_heading;
+        self.trackers = pending.trackers;
+        self.ticks += 1;
         self.target = solution.target;
-        Ok(TickOutput {
+        TickOutput {
             solution,
             reference: self.reference.clone(),
-            obstacles: tracked,
+            obstacles: pending.tracked,
             used,
-        })
+        }
+    }
+
+    /// One tick with `evaluator`: [`Self::begin_tick`], the early-exit solve on this session's
+    /// own guidance, [`Self::commit`].
+    pub fn tick(
+        &mut self,
+        evaluator: &mut Evaluator,
+        input: &TickInput<'_>,
+    ) -> Result<TickOutput, ParamError> {
+        let (problem, pending) = self.begin_tick(input)?;
+        let (solution, used) = evaluator.solve(&mut self.guidance, &problem.problem(), false);
+        let keep = self.recorded.is_some().then_some(problem);
+        Ok(self.commit(pending, solution, used, keep))
     }
 }

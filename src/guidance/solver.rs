@@ -16,6 +16,7 @@
 //! The chosen heading sample is unwrapped to the representative nearest the current heading
 //! command before it is used (in the thrust test too): the filter is linear in ψ.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector3;
@@ -205,15 +206,70 @@ pub struct Solution {
     pub elapsed_us: f64,
 }
 
-/// The guidance for one vehicle, mode and parameter set; keeps its tables and scratch space
-/// between ticks.
+/// What a guidance needs that does not change from tick to tick: mode, parameters, the grid
+/// and the thrust test's tables for one vehicle. Built once per (vehicle, parameters, grid
+/// step) and shared (`Arc`) by every session and request that flies them.
 #[derive(Clone, Debug)]
-pub struct Guidance {
+pub struct GuidanceTables {
     pub(super) mode: Mode,
-    params: GuidanceParams,
-    rho_b: f64,
+    pub(super) params: GuidanceParams,
+    pub(super) rho_b: f64,
+    pub(super) mass: f64,
     pub(super) grid: GridTables,
     pub(super) thrust: ThrustTables,
+}
+
+impl GuidanceTables {
+    /// The tables for `vehicle` in `mode` with `params` and grid step `time_step` \[s\].
+    pub fn new(
+        mode: Mode,
+        params: GuidanceParams,
+        vehicle: &Vehicle,
+        time_step: f64,
+    ) -> Result<Arc<Self>, ParamError> {
+        let grid = GridTables::new(&params, time_step)?;
+        let thrust = ThrustTables::new(vehicle, &params);
+        Ok(Arc::new(Self {
+            mode,
+            rho_b: vehicle.radius(),
+            mass: vehicle.mass(),
+            grid,
+            thrust,
+            params,
+        }))
+    }
+
+    /// The mode.
+    #[must_use]
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &GuidanceParams {
+        &self.params
+    }
+
+    /// The vehicle's mass m \[kg\].
+    #[must_use]
+    pub fn mass(&self) -> f64 {
+        self.mass
+    }
+
+    /// The grid step Δ \[s\].
+    #[must_use]
+    pub fn time_step(&self) -> f64 {
+        self.grid.step
+    }
+}
+
+/// The guidance for one vehicle, mode and parameter set: the shared [`GuidanceTables`] and
+/// this guidance's own per-tick scratch space (prediction, CCO tables, samples, heading
+/// tables), kept between ticks.
+#[derive(Clone, Debug)]
+pub struct Guidance {
+    pub(super) tables: Arc<GuidanceTables>,
     pub(super) pred: Prediction,
     pub(super) cco: CcoTables,
     pub(super) samples: Vec<Vector3<f64>>,
@@ -230,45 +286,53 @@ impl Guidance {
         vehicle: &Vehicle,
         time_step: f64,
     ) -> Result<Self, ParamError> {
-        let grid = GridTables::new(&params, time_step)?;
-        let thrust = ThrustTables::new(vehicle, &params);
-        Ok(Self {
-            mode,
-            rho_b: vehicle.radius(),
-            grid,
-            thrust,
-            params,
+        Ok(Self::from_tables(GuidanceTables::new(
+            mode, params, vehicle, time_step,
+        )?))
+    }
+
+    /// A guidance over shared tables, with empty scratch space.
+    #[must_use]
+    pub fn from_tables(tables: Arc<GuidanceTables>) -> Self {
+        Self {
+            tables,
             pred: Prediction::default(),
             cco: CcoTables::default(),
             samples: Vec::new(),
             headings_unwrapped: Vec::new(),
             heading_tables: Vec::new(),
             steps: VelocitySteps::default(),
-        })
+        }
+    }
+
+    /// The shared tables.
+    #[must_use]
+    pub fn tables(&self) -> &Arc<GuidanceTables> {
+        &self.tables
     }
 
     /// The mode.
     #[must_use]
     pub fn mode(&self) -> Mode {
-        self.mode
+        self.tables.mode
     }
 
     /// The parameters.
     #[must_use]
     pub fn params(&self) -> &GuidanceParams {
-        &self.params
+        &self.tables.params
     }
 
     /// The grid tables.
     #[must_use]
     pub fn grid(&self) -> &GridTables {
-        &self.grid
+        &self.tables.grid
     }
 
     /// The thrust test's tables.
     #[must_use]
     pub fn thrust_tables(&self) -> &ThrustTables {
-        &self.thrust
+        &self.tables.thrust
     }
 
     /// The last tick's prediction.
@@ -299,17 +363,17 @@ impl Guidance {
         preferred_velocity(
             &reference.position[0],
             goal_r,
-            self.params.speed_limit(self.mode),
-            self.params.k_pref,
+            self.tables.params.speed_limit(self.tables.mode),
+            self.tables.params.k_pref,
         )
     }
 
     /// Prepares the tick: prediction, CCO tables, v_pref, samples and heading tables.
     pub(super) fn prepare(&mut self, p: &Problem) -> Vector3<f64> {
-        let mode = self.mode;
-        self.pred.compute(&self.grid, p.reference);
+        let mode = self.tables.mode;
+        self.pred.compute(&self.tables.grid, p.reference);
         let eps_r = if mode.tightens() {
-            self.params.epsilon_r
+            self.tables.params.epsilon_r
         } else {
             0.0
         };
@@ -320,10 +384,10 @@ impl Guidance {
         self.samples.push(v_pref);
         let speed_max = self.samples.iter().map(|v| v.norm()).fold(0.0, f64::max);
         self.cco.build(
-            &self.grid,
+            &self.tables.grid,
             &self.pred,
             p.obstacles,
-            self.rho_b,
+            self.tables.rho_b,
             eps_r,
             mode.uses_acceleration_bounds(),
             speed_max,
@@ -340,25 +404,6 @@ impl Guidance {
             }
         }
         v_pref
-    }
-
-    /// First feasible heading (in `order_h`) of velocity sample `v`.
-    fn first_feasible_heading(&mut self, v: &Vector3<f64>, order_h: &[usize]) -> Option<usize> {
-        if !self.mode.checks_thrust() {
-            return order_h.first().copied();
-        }
-        if self.thrust.impossible() {
-            return None;
-        }
-        self.steps.reset(v);
-        order_h.iter().copied().find(|&j| {
-            pair_feasible(
-                &self.thrust,
-                &self.pred,
-                &mut self.steps,
-                &self.heading_tables[j],
-            )
-        })
     }
 
     /// Solves one tick: Algorithm 1 with early exit, or, with `exhaustive`, every pair evaluated
@@ -446,14 +491,18 @@ impl Guidance {
         }
     }
 
-    /// Algorithm 1: the sequential scan with early exit. A sample inside the CCO whose t_col
+    /// Algorithm 1: the scan in cost order with early exit. A sample inside the CCO whose t_col
     /// cannot beat the best fallback so far is skipped without its thrust scan (a tie goes to
-    /// the lower cost, which was seen first), which leaves the answer unchanged.
+    /// the lower cost, which was seen first), which leaves the answer unchanged. From
+    /// [`PARALLEL_PAIRS`] pairs the scan runs over every core ([`Self::scan_parallel`]).
     fn scan(
         &mut self,
         order_v: &[usize],
         order_h: &[usize],
     ) -> Option<(usize, usize, Option<f64>)> {
+        if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
+            return self.scan_parallel(order_v, order_h);
+        }
         let mut best: Option<(usize, usize, f64)> = None;
         for &vi in order_v {
             let v = self.samples[vi];
@@ -463,7 +512,14 @@ impl Guidance {
             {
                 continue;
             }
-            let Some(hj) = self.first_feasible_heading(&v, order_h) else {
+            let Some(hj) = first_feasible_heading(
+                &self.tables,
+                &self.pred,
+                &mut self.steps,
+                &self.heading_tables,
+                &v,
+                order_h,
+            ) else {
                 continue;
             };
             match t_col {
@@ -474,14 +530,71 @@ impl Guidance {
         best.map(|(vi, hj, t)| (vi, hj, Some(t)))
     }
 
+    /// [`Self::scan`] over every core: the samples in cost order, in chunks that double from
+    /// [`FIRST_CHUNK`]; each chunk's samples are tested in parallel (the CCO test, then the
+    /// thrust scan unless the sample's t_col cannot beat the best fallback found before the
+    /// chunk), then taken in order exactly as the sequential scan takes them. The answer is the
+    /// same; the early exit comes after the first chunk that holds a collision-free pair, and
+    /// when none does (every sample inside the CCO) the work is spread over every core instead
+    /// of running on one.
+    fn scan_parallel(
+        &self,
+        order_v: &[usize],
+        order_h: &[usize],
+    ) -> Option<(usize, usize, Option<f64>)> {
+        use rayon::prelude::*;
+        let mut best: Option<(usize, usize, f64)> = None;
+        let (mut start, mut len) = (0, FIRST_CHUNK);
+        while start < order_v.len() {
+            let chunk = &order_v[start..(start + len).min(order_v.len())];
+            let beat = best.map(|b| b.2);
+            let tested: Vec<(Option<f64>, Option<usize>)> = chunk
+                .par_iter()
+                .map_init(VelocitySteps::default, |steps, &vi| {
+                    let v = self.samples[vi];
+                    let t_col = self.cco.time_to_collision(&v);
+                    if let (Some(t), Some(bt)) = (t_col, beat)
+                        && t <= bt
+                    {
+                        return (t_col, None);
+                    }
+                    let h = first_feasible_heading(
+                        &self.tables,
+                        &self.pred,
+                        steps,
+                        &self.heading_tables,
+                        &v,
+                        order_h,
+                    );
+                    (t_col, h)
+                })
+                .collect();
+            for (&vi, (t_col, h)) in chunk.iter().zip(tested) {
+                if let (Some(t), Some((_, _, bt))) = (t_col, best)
+                    && t <= bt
+                {
+                    continue;
+                }
+                let Some(hj) = h else { continue };
+                match t_col {
+                    None => return Some((vi, hj, None)),
+                    Some(t) => best = Some((vi, hj, t)),
+                }
+            }
+            start += chunk.len();
+            len *= 2;
+        }
+        best.map(|(vi, hj, t)| (vi, hj, Some(t)))
+    }
+
     /// Every sample's CCO membership and every pair's feasibility: per velocity sample, grid
     /// step 0 of every heading at once ([`step_feasible_columns`], vectorized across headings;
     /// most pairs fail there, where the snap and ψ̈ jump), then the remaining steps of the pairs
     /// that passed.
     fn evaluate_all(&mut self, order_h: &[usize]) -> Evaluation {
         use rayon::prelude::*;
-        let possible = self.mode.checks_thrust() && !self.thrust.impossible();
-        let columns = if possible && !self.grid.delta.is_empty() {
+        let possible = self.tables.mode.checks_thrust() && !self.tables.thrust.impossible();
+        let columns = if possible && !self.tables.grid.delta.is_empty() {
             HeadingColumns::at_step(&self.heading_tables, order_h, 0)
         } else {
             HeadingColumns::default()
@@ -491,23 +604,23 @@ impl Guidance {
                    v: &Vector3<f64>|
          -> (Option<f64>, Option<usize>, usize) {
             let t = self.cco.time_to_collision(v);
-            if !self.mode.checks_thrust() {
+            if !self.tables.mode.checks_thrust() {
                 return (t, order_h.first().copied(), order_h.len());
             }
             if !possible || order_h.is_empty() {
                 return (t, None, 0);
             }
             steps.reset(v);
-            let Some(s0) = steps.get(&self.thrust, &self.pred, 0) else {
+            let Some(s0) = steps.get(&self.tables.thrust, &self.pred, 0) else {
                 return (t, None, 0);
             };
-            let at_0 = step_feasible_columns(&self.thrust, &s0, &columns, scratch);
+            let at_0 = step_feasible_columns(&self.tables.thrust, &s0, &columns, scratch);
             let mut best: Option<usize> = None;
             let mut count = 0;
             for (rank, &j) in order_h.iter().enumerate() {
                 if at_0[rank]
                     && pair_feasible_from(
-                        &self.thrust,
+                        &self.tables.thrust,
                         &self.pred,
                         steps,
                         &self.heading_tables[j],
@@ -544,10 +657,37 @@ impl Guidance {
     }
 }
 
-/// Pairs from which the exhaustive CPU evaluation spreads the velocity samples over every core
-/// (rayon); below it one thread answers (the same results either way: each sample is evaluated
-/// alone).
+/// Pairs from which the CPU evaluation (the early-exit scan and the exhaustive one) spreads the
+/// velocity samples over every core (rayon); below it one thread answers (the same results
+/// either way: each sample is evaluated alone).
 pub const PARALLEL_PAIRS: usize = 50_000;
+
+/// Samples in the first chunk of the parallel early-exit scan (the chunks double after it):
+/// small, so that a tick whose answer lies among the cheapest samples exits after little work.
+pub const FIRST_CHUNK: usize = 64;
+
+/// First feasible heading (in `order_h`) of velocity sample `v`, the thrust test scanned
+/// heading by heading (each pair stops at its first violated step).
+fn first_feasible_heading(
+    tables: &GuidanceTables,
+    pred: &Prediction,
+    steps: &mut VelocitySteps,
+    heading_tables: &[Vec<HeadingStep>],
+    v: &Vector3<f64>,
+    order_h: &[usize],
+) -> Option<usize> {
+    if !tables.mode.checks_thrust() {
+        return order_h.first().copied();
+    }
+    if tables.thrust.impossible() {
+        return None;
+    }
+    steps.reset(v);
+    order_h
+        .iter()
+        .copied()
+        .find(|&j| pair_feasible(&tables.thrust, pred, steps, &heading_tables[j]))
+}
 
 /// The selection of SPEC §2 from per-sample results (what the exhaustive and GPU paths do after
 /// evaluating everything): `(velocity index, heading index, t_col)`. `cost` is each sample's
@@ -580,14 +720,27 @@ pub fn select(
     best
 }
 
-/// The CPU twin of [`solve_gpu_batch`](super::backend::solve_gpu_batch): every tick of the batch solved on the CPU (the ticks
-/// spread over every core), early exit or exhaustive as [`Guidance::solve`].
-pub fn solve_batch(jobs: &mut [(&mut Guidance, Problem<'_>)], exhaustive: bool) -> Vec<Solution> {
+/// One tick of a batch: the guidance that solves it, its problem, and whether every pair must
+/// be evaluated (per-sample results, diagnostics).
+#[derive(Debug)]
+pub struct EvalJob<'a> {
+    /// The guidance (its scratch space is used).
+    pub guidance: &'a mut Guidance,
+    /// The tick's problem.
+    pub problem: Problem<'a>,
+    /// Evaluate every pair (else the early-exit scan).
+    pub exhaustive: bool,
+}
+
+/// The CPU twin of [`solve_gpu_batch`](super::backend::solve_gpu_batch): every tick of the
+/// batch solved on the CPU (the ticks spread over every core), early exit or exhaustive as each
+/// job asks ([`Guidance::solve`]).
+pub fn solve_batch(jobs: &mut [EvalJob<'_>]) -> Vec<Solution> {
     use rayon::prelude::*;
-    if let [(g, p)] = jobs {
-        return vec![g.solve(p, exhaustive)];
+    if let [j] = jobs {
+        return vec![j.guidance.solve(&j.problem, j.exhaustive)];
     }
     jobs.par_iter_mut()
-        .map(|(g, p)| g.solve(p, exhaustive))
+        .map(|j| j.guidance.solve(&j.problem, j.exhaustive))
         .collect()
 }

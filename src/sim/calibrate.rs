@@ -34,7 +34,7 @@ use tracing::info;
 use super::closed_loop::{SimConfig, SimMode, run};
 use super::scenario::{ScenarioKind, paper_mc_obstacles};
 use crate::error::{ParamError, SimError};
-use crate::guidance::session::{SampleSet, tick_seed};
+use crate::guidance::samples::{SampleSet, tick_seed};
 use crate::model::disturbance::SumOfSines;
 
 /// What to simulate.

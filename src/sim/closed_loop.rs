@@ -4,7 +4,8 @@
 //!
 //! Order within control step k (t_k = k/f_control):
 //! 1. on a guidance tick, the guidance sets the filter inputs (v*, ψ*) from what is observed at
-//!    t_k (a [`Session`] tick in a guided mode; v_pref and ψ̌(t) in [`SimMode::Direct`]);
+//!    t_k (a session tick of the service's session API in a guided mode, over the
+//!    [`Transport`] of the config; v_pref and ψ̌(t) in [`SimMode::Direct`]);
 //! 2. the controller reads the plant state and the filter state at t_k and commands rotor thrusts;
 //! 3. the plant integrates [t_k, t_k+1] with those thrusts held; the controller is told the
 //!    thrust actually produced; the filters advance exactly over the step with (v*, ψ*) held.
@@ -24,16 +25,24 @@ use crate::control::command::Tilt;
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
 use crate::guidance::OwnedProblem;
-use crate::guidance::backend::{Backend, BackendKind, Evaluator};
+use crate::guidance::backend::{Backend, BackendKind};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
-use crate::guidance::session::{ObservedObstacle, SampleSpec, Session};
+use crate::guidance::samples::SampleSpec;
 use crate::guidance::{GuidanceParams, Mode, Outcome};
 use crate::math::filter::ReferenceFilters;
 use crate::math::so3::{Euler123, rotation_angle};
 use crate::model::disturbance::{Disturbance, Sinusoidal};
 use crate::model::plant::{Plant, PlantState};
 use crate::model::vehicle::Vehicle;
+use crate::service::ServiceConfig;
+use crate::service::client::{GuidanceClient, HttpClient, InProcess};
+use crate::service::server::Loopback;
+use crate::service::validate::{samples_dto, state_dto};
+use crate::service::wire::{
+    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SessionObstacleDto, SessionTickRequest,
+    VehicleSpec,
+};
 
 /// What chooses the filter inputs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -79,6 +88,17 @@ impl From<Mode> for SimMode {
     }
 }
 
+/// How the closed loop reaches the guidance's session API (SPEC §5 `sim`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Transport {
+    /// The library's session code called directly (the code path behind the handlers).
+    InProcess,
+    /// A service started in this process on a loopback port, called over HTTP.
+    Loopback,
+    /// A running service at this URL (`http://host:port`), called over HTTP.
+    Service(String),
+}
+
 /// Everything one closed-loop run needs.
 #[derive(Debug)]
 pub struct SimConfig {
@@ -108,8 +128,11 @@ pub struct SimConfig {
     pub saturate_rotors: bool,
     /// Record one time-series row every this many control steps (0: none).
     pub record_every: usize,
-    /// Sampler backend of the guidance ticks.
+    /// Sampler backend of the guidance ticks (in-process and loopback; a running service
+    /// answers with its own).
     pub backend: BackendKind,
+    /// How the guidance is reached.
+    pub transport: Transport,
     /// Keep every tick's problem in [`RunOutput::ticks`] (to replay them on another backend).
     pub record_ticks: bool,
 }
@@ -136,6 +159,7 @@ impl SimConfig {
             saturate_rotors: mode.guidance().is_some_and(Mode::saturates_rotors),
             record_every: 1,
             backend: BackendKind::Cpu,
+            transport: Transport::InProcess,
             record_ticks: false,
         }
     }
@@ -161,7 +185,27 @@ pub struct RunOutput {
 /// The guidance stage of the loop.
 enum Stage {
     Direct,
-    Guided(Box<Session>),
+    /// In process; the session can record its tick problems.
+    InProcess(Box<InProcess>),
+    /// Over HTTP, to a loopback service kept alive for the run (or a running one).
+    Http {
+        client: HttpClient,
+        _server: Option<Loopback>,
+    },
+}
+
+impl Stage {
+    fn client(&mut self) -> Option<&mut dyn GuidanceClient> {
+        match self {
+            Self::Direct => None,
+            Self::InProcess(c) => Some(c.as_mut()),
+            Self::Http { client, .. } => Some(client),
+        }
+    }
+}
+
+fn guidance_error(e: crate::service::client::ClientError) -> SimError {
+    SimError::Guidance(e.to_string())
 }
 
 /// δω̄ of (70): the commanded `ω̄̇ − J⁻¹[J ω̄×] ω̄` minus its nominal value from the reference
@@ -237,30 +281,49 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         Arc::clone(&config.disturbance),
         config.saturate_rotors,
     );
-    let mut stage = match config.mode.guidance() {
-        None => Stage::Direct,
-        Some(mode) => Stage::Guided(Box::new(
-            Session::new(
-                mode,
-                gp.clone(),
-                &vehicle,
-                &config.samples,
-                config.tracking.clone(),
-                dt,
-                0.0,
-                &x,
-                sc.goal_r,
-                sc.desired_heading(0.0),
-            )?
-            .with_evaluator(
-                Evaluator::new(config.backend).map_err(|e| SimError::Backend(e.to_string()))?,
-            ),
-        )),
+    let mut stage = match (config.mode.guidance(), &config.transport) {
+        (None, _) => Stage::Direct,
+        (Some(_), Transport::InProcess) => {
+            let mut c =
+                InProcess::new(config.backend).map_err(|e| SimError::Backend(e.to_string()))?;
+            if config.record_ticks {
+                c.record_problems();
+            }
+            Stage::InProcess(Box::new(c))
+        }
+        (Some(_), Transport::Loopback) => {
+            let server = Loopback::start(ServiceConfig {
+                backend: config.backend,
+                log_requests: false,
+                ..ServiceConfig::default()
+            })
+            .map_err(|e| SimError::Backend(e.to_string()))?;
+            Stage::Http {
+                client: HttpClient::new(&server.url()),
+                _server: Some(server),
+            }
+        }
+        (Some(_), Transport::Service(url)) => Stage::Http {
+            client: HttpClient::new(url),
+            _server: None,
+        },
     };
-    if config.record_ticks
-        && let Stage::Guided(session) = &mut stage
-    {
-        session.record_problems();
+    if let (Some(mode), Some(client)) = (config.mode.guidance(), stage.client()) {
+        client
+            .start(&CreateSessionRequest {
+                mode,
+                vehicle: VehicleSpec::Params(vehicle.params()),
+                params: Some(serde_json::to_value(gp).expect("params serialize")),
+                samples: samples_dto(&config.samples),
+                tracking: Some(config.tracking.clone()),
+                control_dt: Some(dt),
+                initial_state: state_dto(&x, Some(0.0)),
+                desired: DesiredDto {
+                    position: sc.goal_r.into(),
+                    heading: Some(sc.desired_heading(0.0)),
+                },
+            })
+            .map_err(guidance_error)?;
     }
     let collision_distance: Vec<f64> = sc
         .obstacles
@@ -273,7 +336,6 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
     let mut series = Vec::new();
     let mut tick_us = Vec::with_capacity((n_steps / steps_per_tick + 1) as usize);
     let mut scratch = Vec::with_capacity(vehicle.rotor_count());
-    let mut observed = Vec::with_capacity(sc.obstacles.len());
     let mut inside = vec![false; sc.obstacles.len()];
     let mut depth = vec![0.0_f64; sc.obstacles.len()];
     let (mut gpu_ticks, mut adapter) = (0u64, None);
@@ -295,28 +357,42 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
                     );
                     psi_star = unwrap_near(sc.desired_heading(t), reference.heading[0]);
                 }
-                Stage::Guided(session) => {
-                    observed.clear();
-                    observed.extend(sc.obstacles.iter().enumerate().map(|(i, o)| {
-                        ObservedObstacle {
-                            id: format!("o{i}"),
-                            position_r: o.position(t),
-                            velocity_r: o.velocity(t),
-                            radius: o.radius,
-                        }
-                    }));
-                    session.set_desired(None, Some(sc.desired_heading(t)));
-                    let out = session.tick(t, &observed)?;
+                Stage::InProcess(_) | Stage::Http { .. } => {
+                    let client = stage.client().expect("a guided stage has a client");
+                    let out = client
+                        .tick(&SessionTickRequest {
+                            t,
+                            state: state_dto(&x, None),
+                            desired: Some(DesiredUpdateDto {
+                                position: None,
+                                heading: Some(sc.desired_heading(t)),
+                            }),
+                            obstacles: sc
+                                .obstacles
+                                .iter()
+                                .enumerate()
+                                .map(|(i, o)| SessionObstacleDto {
+                                    id: format!("o{i}"),
+                                    position: o.position(t).into(),
+                                    velocity: o.velocity(t).into(),
+                                    radius: o.radius,
+                                })
+                                .collect(),
+                        })
+                        .map_err(guidance_error)?;
                     // The session is the source of truth for the reference (it advanced it
                     // exactly over the tick; the local copy agrees to roundoff).
-                    reference = out.reference;
-                    v_star = out.solution.target.velocity_r;
-                    if out.used.backend == Backend::Gpu {
-                        gpu_ticks += 1;
-                        adapter = out.used.adapter.clone();
+                    for (row, r) in reference.position.iter_mut().zip(&out.reference.position) {
+                        *row = Vector3::from(*r);
                     }
-                    psi_star = out.solution.target.heading;
-                    match out.solution.outcome {
+                    reference.heading.clone_from(&out.reference.heading);
+                    v_star = Vector3::from(out.target_velocity);
+                    psi_star = out.target_heading;
+                    if out.backend == Backend::Gpu {
+                        gpu_ticks += 1;
+                        adapter.clone_from(&out.adapter);
+                    }
+                    match out.outcome {
                         Outcome::CollisionFree => acc.outcomes[0] += 1,
                         Outcome::MaxTimeToCollision => acc.outcomes[1] += 1,
                         Outcome::NoFeasibleSample => acc.outcomes[2] += 1,
@@ -469,8 +545,8 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         wall_s: started.elapsed().as_secs_f64(),
     };
     let ticks = match &mut stage {
-        Stage::Guided(session) => session.take_recorded(),
-        Stage::Direct => Vec::new(),
+        Stage::InProcess(c) => c.take_recorded(),
+        Stage::Direct | Stage::Http { .. } => Vec::new(),
     };
     Ok(RunOutput {
         ticks,

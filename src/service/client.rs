@@ -1,0 +1,226 @@
+//! Clients of the session API, the guidance interface of the simulator: one trait,
+//! [`GuidanceClient`], with two transports that answer alike — [`HttpClient`] (a real HTTP
+//! client, `ureq`, one keep-alive connection) and [`InProcess`] (the same validation, session
+//! and response code the handlers run, called directly, with the caller's own evaluator).
+
+use std::sync::Arc;
+
+use super::error::ErrorBody;
+use super::validate::{RequestError, reference_dto, resolved_samples, tick_response};
+use super::wire::{CreateSessionRequest, SessionCreated, SessionTickRequest, TickResponse};
+use crate::guidance::GuidanceTables;
+use crate::guidance::backend::{BackendKind, Evaluator};
+use crate::guidance::session::Session;
+
+/// Why a call failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The service refused the request (its JSON error).
+    #[error("HTTP {status} {}: {}", body.error.code, body.error.message)]
+    Refused {
+        /// HTTP status.
+        status: u16,
+        /// The error body.
+        body: ErrorBody,
+    },
+    /// The request never got an answer (connection, protocol, a body that is not JSON).
+    #[error("transport: {0}")]
+    Transport(String),
+    /// The in-process transport refused the request.
+    #[error("bad request: {0}")]
+    Request(#[from] RequestError),
+    /// A call out of order (a tick before the session exists).
+    #[error("{0}")]
+    State(&'static str),
+}
+
+/// One vehicle's guidance over the session API.
+pub trait GuidanceClient {
+    /// `POST /v1/sessions`.
+    fn start(&mut self, req: &CreateSessionRequest) -> Result<SessionCreated, ClientError>;
+    /// `POST /v1/sessions/{id}/tick`.
+    fn tick(&mut self, req: &SessionTickRequest) -> Result<TickResponse, ClientError>;
+    /// Where the answers come from (`in-process`, or the service's URL).
+    fn describe(&self) -> String;
+}
+
+/// The session API over HTTP.
+pub struct HttpClient {
+    agent: ureq::Agent,
+    base: String,
+    id: Option<String>,
+}
+
+impl std::fmt::Debug for HttpClient {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HttpClient")
+            .field("base", &self.base)
+            .field("id", &self.id)
+            .finish_non_exhaustive()
+    }
+}
+
+impl HttpClient {
+    /// A client of the service at `base` (`http://host:port`), keeping its connection alive.
+    #[must_use]
+    pub fn new(base: &str) -> Self {
+        let agent: ureq::Agent = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .build()
+            .into();
+        Self {
+            agent,
+            base: base.trim_end_matches('/').to_owned(),
+            id: None,
+        }
+    }
+
+    /// POSTs `body` as JSON to `path` and parses the answer (or its JSON error).
+    pub fn post<B: serde::Serialize, R: serde::de::DeserializeOwned>(
+        &self,
+        path: &str,
+        body: &B,
+    ) -> Result<R, ClientError> {
+        let text = serde_json::to_string(body).expect("a request serializes");
+        let mut resp = self
+            .agent
+            .post(format!("{}{path}", self.base))
+            .header("content-type", "application/json")
+            .send(text)
+            .map_err(|e| ClientError::Transport(e.to_string()))?;
+        let status = resp.status().as_u16();
+        let text = resp
+            .body_mut()
+            .read_to_string()
+            .map_err(|e| ClientError::Transport(e.to_string()))?;
+        if (200..300).contains(&status) {
+            serde_json::from_str(&text).map_err(|e| ClientError::Transport(e.to_string()))
+        } else {
+            let body = serde_json::from_str(&text).map_err(|e| {
+                ClientError::Transport(format!("HTTP {status} without a JSON error ({e})"))
+            })?;
+            Err(ClientError::Refused { status, body })
+        }
+    }
+}
+
+impl GuidanceClient for HttpClient {
+    fn start(&mut self, req: &CreateSessionRequest) -> Result<SessionCreated, ClientError> {
+        let created: SessionCreated = self.post("/v1/sessions", req)?;
+        self.id = Some(created.id.clone());
+        Ok(created)
+    }
+
+    fn tick(&mut self, req: &SessionTickRequest) -> Result<TickResponse, ClientError> {
+        let id = self
+            .id
+            .as_ref()
+            .ok_or(ClientError::State("tick before the session was started"))?;
+        self.post(&format!("/v1/sessions/{id}/tick"), req)
+    }
+
+    fn describe(&self) -> String {
+        self.base.clone()
+    }
+}
+
+/// The session API called in this process: the handlers' validation, session and response
+/// code, without HTTP and JSON, on the caller's evaluator.
+#[derive(Debug)]
+pub struct InProcess {
+    evaluator: Evaluator,
+    session: Option<Session>,
+    record: bool,
+}
+
+impl InProcess {
+    /// With an evaluator of `backend`.
+    pub fn new(backend: BackendKind) -> Result<Self, crate::compute::GpuError> {
+        Ok(Self {
+            evaluator: Evaluator::new(backend)?,
+            session: None,
+            record: false,
+        })
+    }
+
+    /// Records every tick's problem (to replay them on another backend).
+    pub fn record_problems(&mut self) {
+        self.record = true;
+        if let Some(s) = &mut self.session {
+            s.record_problems();
+        }
+    }
+
+    /// The recorded problems (emptied).
+    pub fn take_recorded(&mut self) -> Vec<crate::guidance::OwnedProblem> {
+        self.session
+            .as_mut()
+            .map(Session::take_recorded)
+            .unwrap_or_default()
+    }
+}
+
+/// The session a validated `POST /v1/sessions` asks for, and the answer's body (without its
+/// id): what the handler and [`InProcess`] both build.
+pub fn open_session(
+    prepared: &super::validate::PreparedSession,
+    tables: Arc<GuidanceTables>,
+) -> Result<(Session, SessionCreated), RequestError> {
+    let session = Session::from_tables(
+        tables,
+        &prepared.samples,
+        prepared.tracking.clone(),
+        prepared.control_dt,
+        prepared.t0,
+        &prepared.state,
+        prepared.goal_r,
+        prepared.desired_heading,
+    )?;
+    let created = SessionCreated {
+        id: String::new(),
+        mode: prepared.mode,
+        t: prepared.t0,
+        samples: resolved_samples(&prepared.samples),
+        ttl_s: 0.0,
+        reference: reference_dto(session.reference()),
+    };
+    Ok((session, created))
+}
+
+impl GuidanceClient for InProcess {
+    fn start(&mut self, req: &CreateSessionRequest) -> Result<SessionCreated, ClientError> {
+        let prepared = req.prepare()?;
+        let tables = GuidanceTables::new(
+            prepared.mode,
+            prepared.params.clone(),
+            &prepared.vehicle,
+            prepared.samples.time_step,
+        )
+        .map_err(RequestError::from)?;
+        let (mut session, created) = open_session(&prepared, tables)?;
+        if self.record {
+            session.record_problems();
+        }
+        self.session = Some(session);
+        Ok(SessionCreated {
+            id: "in-process".into(),
+            ..created
+        })
+    }
+
+    fn tick(&mut self, req: &SessionTickRequest) -> Result<TickResponse, ClientError> {
+        let session = self
+            .session
+            .as_mut()
+            .ok_or(ClientError::State("tick before the session was started"))?;
+        let tick = req.prepare()?;
+        let out = session
+            .tick(&mut self.evaluator, &tick.input())
+            .map_err(RequestError::from)?;
+        Ok(tick_response(&out, tick.t))
+    }
+
+    fn describe(&self) -> String {
+        "in-process".into()
+    }
+}

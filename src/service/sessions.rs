@@ -1,0 +1,177 @@
+//! The session table: live sessions by id, each behind its own lock (a session's ticks run one
+//! at a time; different sessions tick concurrently), an idle TTL after which a session expires,
+//! and a cap on live sessions (past it: 503 with `Retry-After`).
+//!
+//! Expiry is checked on every access and swept by [`SessionStore::sweep`] (the server runs it
+//! every second). Ids are 128 random bits in hex.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use rand::RngExt;
+
+use super::error::ApiError;
+use super::metrics::Metrics;
+use super::validate::PreparedSession;
+use crate::guidance::session::Session;
+use crate::model::plant::PlantState;
+
+/// One live session and what the service reports of it.
+#[derive(Debug)]
+pub struct Entry {
+    /// The library's session.
+    pub session: Session,
+    /// The request it was built from (validated).
+    pub prepared: PreparedSession,
+    /// The last state reported (the initial state before the first tick).
+    pub state: PlantState,
+}
+
+/// A session slot: the entry behind its lock, and when it was last used.
+#[derive(Debug)]
+pub struct Slot {
+    /// The entry.
+    pub entry: tokio::sync::Mutex<Entry>,
+    last_used: Mutex<Instant>,
+}
+
+impl Slot {
+    /// Marks the slot used now.
+    pub fn touch(&self) {
+        *self.last_used.lock().expect("slot lock") = Instant::now();
+    }
+
+    /// Time since the last use.
+    #[must_use]
+    pub fn idle(&self) -> Duration {
+        self.last_used.lock().expect("slot lock").elapsed()
+    }
+}
+
+/// The table.
+#[derive(Debug)]
+pub struct SessionStore {
+    slots: Mutex<HashMap<String, Arc<Slot>>>,
+    ttl: Duration,
+    cap: usize,
+    metrics: Arc<Metrics>,
+}
+
+impl SessionStore {
+    /// An empty table whose sessions expire after `ttl` idle, at most `cap` live.
+    #[must_use]
+    pub fn new(ttl: Duration, cap: usize, metrics: Arc<Metrics>) -> Self {
+        Self {
+            slots: Mutex::new(HashMap::new()),
+            ttl,
+            cap,
+            metrics,
+        }
+    }
+
+    /// The idle TTL.
+    #[must_use]
+    pub fn ttl(&self) -> Duration {
+        self.ttl
+    }
+
+    /// The cap.
+    #[must_use]
+    pub fn cap(&self) -> usize {
+        self.cap
+    }
+
+    /// Live sessions.
+    #[must_use]
+    pub fn live(&self) -> usize {
+        self.slots.lock().expect("session table lock").len()
+    }
+
+    /// Adds a session; 503 when the table is full (after dropping expired ones).
+    pub fn insert(&self, entry: Entry) -> Result<String, ApiError> {
+        let mut slots = self.slots.lock().expect("session table lock");
+        if slots.len() >= self.cap {
+            self.expire(&mut slots);
+        }
+        if slots.len() >= self.cap {
+            self.metrics.reject("session_cap");
+            return Err(ApiError::overloaded(
+                format!(
+                    "{} live sessions, the most this server keeps (idle ones expire after {} s)",
+                    self.cap,
+                    self.ttl.as_secs_f64()
+                ),
+                self.ttl.as_secs().clamp(1, 60) as u32,
+            ));
+        }
+        let id = loop {
+            let id = format!("{:032x}", rand::rng().random::<u128>());
+            if !slots.contains_key(&id) {
+                break id;
+            }
+        };
+        slots.insert(
+            id.clone(),
+            Arc::new(Slot {
+                entry: tokio::sync::Mutex::new(entry),
+                last_used: Mutex::new(Instant::now()),
+            }),
+        );
+        self.metrics.sessions_live.set(slots.len() as i64);
+        Ok(id)
+    }
+
+    /// The live session `id` (marked used); 404 when unknown or expired.
+    pub fn get(&self, id: &str) -> Result<Arc<Slot>, ApiError> {
+        let mut slots = self.slots.lock().expect("session table lock");
+        let slot = match slots.get(id) {
+            Some(s) if s.idle() <= self.ttl => Arc::clone(s),
+            Some(_) => {
+                slots.remove(id);
+                self.metrics.sessions_expired.inc();
+                self.metrics.sessions_live.set(slots.len() as i64);
+                return Err(unknown(id));
+            }
+            None => return Err(unknown(id)),
+        };
+        slot.touch();
+        Ok(slot)
+    }
+
+    /// Removes session `id`; 404 when unknown or expired.
+    pub fn remove(&self, id: &str) -> Result<(), ApiError> {
+        let mut slots = self.slots.lock().expect("session table lock");
+        let found = slots.remove(id);
+        self.metrics.sessions_live.set(slots.len() as i64);
+        match found {
+            Some(s) if s.idle() <= self.ttl => Ok(()),
+            Some(_) => {
+                self.metrics.sessions_expired.inc();
+                Err(unknown(id))
+            }
+            None => Err(unknown(id)),
+        }
+    }
+
+    /// Drops every expired session; how many.
+    pub fn sweep(&self) -> usize {
+        let mut slots = self.slots.lock().expect("session table lock");
+        self.expire(&mut slots)
+    }
+
+    fn expire(&self, slots: &mut HashMap<String, Arc<Slot>>) -> usize {
+        let before = slots.len();
+        slots.retain(|_, s| s.idle() <= self.ttl);
+        let gone = before - slots.len();
+        self.metrics.sessions_expired.inc_by(gone as u64);
+        self.metrics.sessions_live.set(slots.len() as i64);
+        gone
+    }
+}
+
+fn unknown(id: &str) -> ApiError {
+    // The id is echoed only when it is short and printable (it may be any junk).
+    let shown: String = id.chars().take(64).filter(|c| !c.is_control()).collect();
+    ApiError::not_found(format!("unknown or expired session {shown:?}"))
+}
