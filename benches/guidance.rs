@@ -12,8 +12,9 @@
 
 use std::hint::black_box;
 
+use ccoguide::guidance::Target;
 use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{bridge_headings, bridge_velocities, headings, velocity_ball};
+use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
 use ccoguide::math::filter::ReferenceState;
 use ccoguide::model::vehicle::Vehicle;
@@ -48,17 +49,20 @@ fn tick(c: &mut Criterion) {
     for t in [1.0, 2.5] {
         let (reference, obstacles, goal) = problem_at(t);
         let g0 = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
-        // The product's samples: 800 uniform + the bridge from the held (cruise) target.
-        let mut vs = velocity_ball(800, params.speed_limit(Mode::Robust), 7);
-        let mut hs = headings(50);
+        // The paper's samples as a session builds them: 800 uniform + the bridge from the held
+        // (cruise) target.
+        let hold = Target {
+            velocity_r: reference.position[1],
+            heading: 0.0,
+        };
         let v_pref = g0.preferred_velocity(&reference, &goal);
-        vs.extend(bridge_velocities(
-            &reference.position[1],
-            &v_pref,
-            8,
+        let (vs, hs) = SamplePreset::Paper.spec().tick_samples(
+            0,
             params.speed_limit(Mode::Robust),
-        ));
-        hs.extend(bridge_headings(0.0, 0.0, 8));
+            &hold,
+            &v_pref,
+            0.0,
+        );
         let problem = Problem {
             reference: &reference,
             goal_r: goal,

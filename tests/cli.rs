@@ -152,6 +152,10 @@ fn every_command_has_help() {
     for args in [
         vec!["--help"],
         vec!["sim", "--help"],
+        vec!["solve", "--help"],
+        vec!["serve", "--help"],
+        vec!["calibrate", "--help"],
+        vec!["info", "--help"],
         vec!["vehicle", "--help"],
     ] {
         let out = bin().args(&args).output().unwrap();
@@ -325,4 +329,61 @@ fn bad_requests_exit_2_naming_the_field() {
         assert!(line.contains(field), "{to}: {line}");
         assert_eq!(err.lines().filter(|l| l.starts_with("error:")).count(), 1);
     }
+}
+
+/// `summary.json` of `ccoguide sim --seed 3 --mode robust` with `extra` flags, timings removed.
+fn sim_summary(name: &str, extra: &[&str]) -> serde_json::Value {
+    let dir = tmp(name);
+    run_ok(
+        bin()
+            .args([
+                "sim",
+                "--seed",
+                "3",
+                "--mode",
+                "robust",
+                "--record-every",
+                "100",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&dir),
+    );
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    for k in ["guidance_p50_us", "guidance_p99_us", "wall_s"] {
+        v.as_object_mut()
+            .unwrap()
+            .remove(k)
+            .expect("a timing field");
+    }
+    v
+}
+
+#[test]
+fn sim_answers_alike_over_http_in_process_and_a_running_service() {
+    // Given `sim --seed 3 --mode robust` over its own loopback service (the default), with
+    // --in-process, and with --service URL against a separate `ccoguide serve`, the three
+    // summaries are identical but for the timings.
+    use std::io::BufRead;
+    let mut serve = bin()
+        .args(["serve", "--addr", "127.0.0.1:0", "--backend", "cpu"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(serve.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    let url = format!("http://{}", v["listening"].as_str().unwrap());
+    let http = sim_summary("sim_http", &[]);
+    let direct = sim_summary("sim_in_process", &["--in-process"]);
+    let remote = sim_summary("sim_service", &["--service", &url]);
+    let _ = serve.kill();
+    let _ = serve.wait();
+    assert_eq!(http, direct);
+    assert_eq!(http, remote);
+    assert_eq!(http["guidance_ticks"], 1001);
 }

@@ -6,7 +6,7 @@ mod common;
 use common::{RandomProblem, problem, random_problem};
 
 use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{bridge_headings, bridge_velocities, headings, velocity_ball};
+use ccoguide::guidance::samples::{SamplePreset, headings, velocity_ball};
 use ccoguide::guidance::thrust::{VelocitySteps, pair_feasible};
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Problem, Solution, Target};
 use ccoguide::math::filter::ReferenceState;
@@ -127,6 +127,42 @@ fn selection_equals_a_plain_sequential_algorithm_1_in_every_mode() {
 }
 
 #[test]
+fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
+    // Given 40 random problems per mode of 50 000 pairs or more (where the early-exit scan runs
+    // over every core, in chunks), with 0–24 obstacles so that every outcome occurs, the
+    // early-exit answer equals the exhaustive one and a plain sequential Algorithm 1 (exact
+    // equality: the same f64 primitives in the same order).
+    use ccoguide::guidance::solver::PARALLEL_PAIRS;
+    let vehicle = Vehicle::quad_x();
+    let mut outcomes = [0usize; 3];
+    for mode in Mode::ALL {
+        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut rng = common::rng(900 + mode as u64);
+        for case in 0..40 {
+            let nv = common::uniform(&mut rng, 1_600.0, 6_000.0) as usize;
+            let nh = common::uniform(&mut rng, 32.0, 64.0) as usize;
+            let n_obs = common::uniform(&mut rng, 0.0, 25.0) as usize;
+            let p = common::random_problem_with(&mut rng, mode, nv, nh, n_obs);
+            assert!(nv * nh >= PARALLEL_PAIRS);
+            let early = g.solve(&problem(&p), false);
+            let all = g.solve(&problem(&p), true);
+            let plain = plain_algorithm_1(&mut g, &p, early.preferred_velocity);
+            assert_eq!(chosen(&early), chosen(&all), "{mode:?} case {case}");
+            assert_eq!(
+                chosen(&early),
+                plain,
+                "{mode:?} case {case}: early vs plain"
+            );
+            assert_eq!(early.target, all.target);
+            assert_eq!(early.time_to_collision, all.time_to_collision);
+            outcomes[early.outcome as usize] += 1;
+        }
+    }
+    eprintln!("outcomes (collision_free, max_time_to_collision, no_feasible_sample): {outcomes:?}");
+    assert!(outcomes[0] > 0 && outcomes[1] > 0, "{outcomes:?}");
+}
+
+#[test]
 fn sound_grid_never_misses_a_membership_that_a_50x_finer_grid_finds() {
     // Given random problems, the default grid (Δ = 0.05 s) with the soundness bound declares
     // membership wherever a grid 50× finer (Δ = 1 ms, plain point test) finds it; the sound
@@ -180,22 +216,20 @@ fn solve(
 ) -> (Solution, Vec<Vector3<f64>>) {
     let vehicle = Vehicle::quad_x();
     let mut g = Guidance::new(mode, params.clone(), &vehicle, 0.05).unwrap();
-    // The product's sample sets: 800 uniform + the bridge from the hold target toward v_pref
-    // and ψ̌ (as sessions and solve requests add it).
-    let mut vs = velocity_ball(800, params.speed_limit(mode), 7);
-    let mut hs = headings(50);
+    // The paper's sample sets as sessions and solve requests build them: 800 uniform + the
+    // bridge from the hold target toward v_pref and ψ̌.
     let goal = Vector3::new(20.0, 20.0, 10.0);
     let hold = previous.unwrap_or(Target {
         velocity_r: reference.position[1],
         heading: reference.heading[0],
     });
-    vs.extend(bridge_velocities(
-        &hold.velocity_r,
-        &g.preferred_velocity(reference, &goal),
-        8,
+    let (vs, hs) = SamplePreset::Paper.spec().tick_samples(
+        0,
         params.speed_limit(mode),
-    ));
-    hs.extend(bridge_headings(hold.heading, desired, 8));
+        &hold,
+        &g.preferred_velocity(reference, &goal),
+        desired,
+    );
     let p = Problem {
         reference,
         goal_r: goal,
