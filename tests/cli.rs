@@ -219,7 +219,8 @@ fn solve_answers_the_spec_request() {
     }
     assert_eq!(r["target_velocity"].as_array().unwrap().len(), 3);
     assert_eq!(r["counts"]["heading_samples"], 20 + 9);
-    // `auto` answers on the GPU when an adapter exists, naming it; `cpu` on the CPU.
+    // `auto` answers on a hardware GPU when one exists, naming it, else on the CPU (a CPU
+    // driver such as lavapipe is not taken); `cpu` on the CPU.
     match r["backend"].as_str() {
         Some("gpu") => assert!(r["adapter"].is_string()),
         Some("cpu") => assert!(r["adapter"].is_null()),

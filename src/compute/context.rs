@@ -87,7 +87,8 @@ pub struct Info {
     pub adapters: Vec<AdapterReport>,
     /// The adapter `auto` and `gpu` would open (index into `adapters`), if any.
     pub chosen: Option<usize>,
-    /// The backend `auto` would use: `gpu` or `cpu`.
+    /// The backend `auto` would use: `gpu` for a hardware GPU (or an adapter named by
+    /// `CCOGUIDE_ADAPTER`), else `cpu`.
     pub auto_backend: &'static str,
     /// Selected limits of the chosen adapter.
     pub limits: Option<LimitsReport>,
@@ -126,10 +127,32 @@ pub fn info() -> Info {
             .iter()
             .map(|a| AdapterReport::of(&a.get_info()))
             .collect(),
+        auto_backend: if chosen.is_some_and(|i| auto_takes(&list[i].get_info())) {
+            "gpu"
+        } else {
+            "cpu"
+        },
         chosen,
-        auto_backend: if chosen.is_some() { "gpu" } else { "cpu" },
         limits,
     }
+}
+
+/// Whether `auto` takes this adapter: a hardware (or virtual) GPU, or any adapter named by
+/// `CCOGUIDE_ADAPTER`. A CPU driver (Mesa's lavapipe) runs the kernels on the cores the CPU path
+/// would use, and slower than the CPU path's early exit (README, *Service*): `auto` answers on
+/// the CPU then, and `gpu` still opens it.
+fn auto_takes(info: &wgpu::AdapterInfo) -> bool {
+    std::env::var_os("CCOGUIDE_ADAPTER").is_some() || info.device_type != wgpu::DeviceType::Cpu
+}
+
+/// The adapter `auto` would open, if any (see [`Info::auto_backend`]).
+#[must_use]
+pub fn auto_adapter() -> Option<AdapterReport> {
+    let inst = instance();
+    let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+    let i = choose(&list)?;
+    let info = list[i].get_info();
+    auto_takes(&info).then(|| AdapterReport::of(&info))
 }
 
 /// The adapter choice of the module docs.

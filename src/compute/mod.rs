@@ -14,7 +14,7 @@ pub mod layout;
 pub mod sampler;
 
 pub use batch::{GpuInput, GpuOutput};
-pub use context::{AdapterReport, GpuError, Info, LimitsReport, adapters, info};
+pub use context::{AdapterReport, GpuError, Info, LimitsReport, adapters, auto_adapter, info};
 pub use sampler::GpuSampler;
 
 /// WGSL source of the sampler: the shared types and bindings, the CCO test, the thrust test

@@ -4,8 +4,9 @@
 //! ([`GpuInput`]), evaluates every pair there, and selects from the per-sample results as the
 //! exhaustive CPU evaluation does ([`Guidance::solve_gpu`], [`solve_gpu_batch`]).
 //!
-//! Backend choice for the sampler: `auto` (the GPU when an adapter exists, else the CPU), `cpu`
-//! or `gpu`. A failed GPU dispatch (device lost, validation) falls back to the CPU for that tick
+//! Backend choice for the sampler: `auto` (a hardware GPU when one exists, else the CPU: a CPU
+//! driver such as lavapipe runs on the CPU path's cores and loses to its early exit), `cpu`, or
+//! `gpu` (any adapter, lavapipe included). A failed GPU dispatch (device lost, validation) falls back to the CPU for that tick
 //! with a warning, and the GPU is tried again after [`RETRY_AFTER`] ticks; a problem outside the
 //! kernels (more rotors than they take, tables past the adapter's limits) is answered on the
 //! CPU with a warning the first time. The caller always gets an answer.
@@ -30,12 +31,12 @@ pub const RETRY_AFTER: u32 = 50;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum BackendKind {
-    /// The GPU when an adapter exists, else the CPU.
+    /// A hardware GPU when one exists (or the adapter `CCOGUIDE_ADAPTER` names), else the CPU.
     #[default]
     Auto,
     /// The CPU path.
     Cpu,
-    /// The GPU path (an error when no adapter exists).
+    /// The GPU path on any adapter, a CPU driver included (an error when none exists).
     Gpu,
 }
 
@@ -92,12 +93,20 @@ impl Evaluator {
         let gpu = match kind {
             BackendKind::Cpu => None,
             BackendKind::Gpu => Some(GpuSampler::new()?),
-            BackendKind::Auto => match GpuSampler::new() {
-                Ok(g) => Some(g),
-                Err(e) => {
-                    tracing::info!("auto backend: using the CPU ({e})");
+            BackendKind::Auto => match crate::compute::auto_adapter() {
+                None => {
+                    tracing::info!(
+                        "auto backend: using the CPU (no hardware GPU adapter; `gpu` opens a CPU driver such as lavapipe)"
+                    );
                     None
                 }
+                Some(_) => match GpuSampler::new() {
+                    Ok(g) => Some(g),
+                    Err(e) => {
+                        tracing::info!("auto backend: using the CPU ({e})");
+                        None
+                    }
+                },
             },
         };
         Ok(Self { gpu, ..Self::cpu() })
