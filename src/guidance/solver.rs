@@ -416,8 +416,7 @@ impl Guidance {
             let eval = self.evaluate_all(&order_h);
             (self.select_from(&v_pref, &eval), Some(eval))
         } else {
-            let order_v = velocity_order(&self.samples, &v_pref);
-            (self.scan(&order_v, &order_h), None)
+            (self.scan(&v_pref, &order_h), None)
         };
         self.solution(p, v_pref, choice, evaluation, started)
     }
@@ -497,14 +496,15 @@ impl Guidance {
     /// [`PARALLEL_PAIRS`] pairs the scan runs over every core ([`Self::scan_parallel`]).
     fn scan(
         &mut self,
-        order_v: &[usize],
+        v_pref: &Vector3<f64>,
         order_h: &[usize],
     ) -> Option<(usize, usize, Option<f64>)> {
         if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
-            return self.scan_parallel(order_v, order_h);
+            return self.scan_parallel(v_pref, order_h);
         }
+        let order_v = velocity_order(&self.samples, v_pref);
         let mut best: Option<(usize, usize, f64)> = None;
-        for &vi in order_v {
+        for &vi in &order_v {
             let v = self.samples[vi];
             let t_col = self.cco.time_to_collision(&v);
             if let (Some(t), Some((_, _, bt))) = (t_col, best)
@@ -532,17 +532,29 @@ impl Guidance {
 
     /// [`Self::scan`] over every core: the samples in cost order, in chunks that double from
     /// [`FIRST_CHUNK`]; each chunk's samples are tested in parallel (the CCO test, then the
-    /// thrust scan unless the sample's t_col cannot beat the best fallback found before the
-    /// chunk), then taken in order exactly as the sequential scan takes them. The answer is the
+    /// thrust test as the exhaustive evaluation runs it, [`Self::feasible_headings`], stopping
+    /// at the first feasible heading, unless the sample's t_col cannot beat the best fallback
+    /// found before the chunk), then taken in order exactly as the sequential scan takes them. The answer is the
     /// same; the early exit comes after the first chunk that holds a collision-free pair, and
     /// when none does (every sample inside the CCO) the work is spread over every core instead
     /// of running on one.
     fn scan_parallel(
         &self,
-        order_v: &[usize],
+        v_pref: &Vector3<f64>,
         order_h: &[usize],
     ) -> Option<(usize, usize, Option<f64>)> {
         use rayon::prelude::*;
+        // The cost order of SPEC §2 (cost, then index: the order of a stable sort by cost),
+        // sorted on every core.
+        let mut keyed: Vec<(f64, usize)> = self
+            .samples
+            .par_iter()
+            .enumerate()
+            .map(|(i, v)| ((v_pref - v).norm(), i))
+            .collect();
+        keyed.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let order_v: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+        let columns = self.step_0_columns(order_h);
         let mut best: Option<(usize, usize, f64)> = None;
         let (mut start, mut len) = (0, FIRST_CHUNK);
         while start < order_v.len() {
@@ -550,24 +562,20 @@ impl Guidance {
             let beat = best.map(|b| b.2);
             let tested: Vec<(Option<f64>, Option<usize>)> = chunk
                 .par_iter()
-                .map_init(VelocitySteps::default, |steps, &vi| {
-                    let v = self.samples[vi];
-                    let t_col = self.cco.time_to_collision(&v);
-                    if let (Some(t), Some(bt)) = (t_col, beat)
-                        && t <= bt
-                    {
-                        return (t_col, None);
-                    }
-                    let h = first_feasible_heading(
-                        &self.tables,
-                        &self.pred,
-                        steps,
-                        &self.heading_tables,
-                        &v,
-                        order_h,
-                    );
-                    (t_col, h)
-                })
+                .map_init(
+                    || (VelocitySteps::default(), ColumnScratch::default()),
+                    |scratch, &vi| {
+                        let v = self.samples[vi];
+                        let t_col = self.cco.time_to_collision(&v);
+                        if let (Some(t), Some(bt)) = (t_col, beat)
+                            && t <= bt
+                        {
+                            return (t_col, None);
+                        }
+                        let (h, _) = self.feasible_headings(&columns, scratch, &v, order_h, false);
+                        (t_col, h)
+                    },
+                )
                 .collect();
             for (&vi, (t_col, h)) in chunk.iter().zip(tested) {
                 if let (Some(t), Some((_, _, bt))) = (t_col, best)
@@ -587,51 +595,79 @@ impl Guidance {
         best.map(|(vi, hj, t)| (vi, hj, Some(t)))
     }
 
+    /// Grid step 0 of every heading (in `order_h`) as columns, for [`step_feasible_columns`]
+    /// (empty when the mode has no thrust test or no pair can be feasible).
+    fn step_0_columns(&self, order_h: &[usize]) -> HeadingColumns {
+        let possible = self.tables.mode.checks_thrust() && !self.tables.thrust.impossible();
+        if possible && !self.tables.grid.delta.is_empty() {
+            HeadingColumns::at_step(&self.heading_tables, order_h, 0)
+        } else {
+            HeadingColumns::default()
+        }
+    }
+
+    /// The thrust test of velocity sample `v` against the headings in `order_h`: grid step 0
+    /// of every heading at once ([`step_feasible_columns`], vectorized across headings; most
+    /// pairs fail there, where the snap and ψ̈ jump), then the remaining steps of the pairs that
+    /// passed, in heading cost order. Returns the first feasible heading and, with `all`, the
+    /// number of feasible pairs (without `all` the scan stops at the first feasible heading and
+    /// the count is 0 or 1).
+    fn feasible_headings(
+        &self,
+        columns: &HeadingColumns,
+        (steps, scratch): &mut (VelocitySteps, ColumnScratch),
+        v: &Vector3<f64>,
+        order_h: &[usize],
+        all: bool,
+    ) -> (Option<usize>, usize) {
+        if !self.tables.mode.checks_thrust() {
+            return (order_h.first().copied(), order_h.len());
+        }
+        if self.tables.thrust.impossible() || order_h.is_empty() {
+            return (None, 0);
+        }
+        steps.reset(v);
+        let Some(s0) = steps.get(&self.tables.thrust, &self.pred, 0) else {
+            return (None, 0);
+        };
+        let at_0 = step_feasible_columns(&self.tables.thrust, &s0, columns, scratch);
+        let mut best: Option<usize> = None;
+        let mut count = 0;
+        for (rank, &j) in order_h.iter().enumerate() {
+            if at_0[rank]
+                && pair_feasible_from(
+                    &self.tables.thrust,
+                    &self.pred,
+                    steps,
+                    &self.heading_tables[j],
+                    1,
+                )
+            {
+                count += 1;
+                best.get_or_insert(rank);
+                if !all {
+                    break;
+                }
+            }
+        }
+        (best.map(|r| order_h[r]), count)
+    }
+
     /// Every sample's CCO membership and every pair's feasibility: per velocity sample, grid
     /// step 0 of every heading at once ([`step_feasible_columns`], vectorized across headings;
     /// most pairs fail there, where the snap and ψ̈ jump), then the remaining steps of the pairs
     /// that passed.
     fn evaluate_all(&mut self, order_h: &[usize]) -> Evaluation {
         use rayon::prelude::*;
-        let possible = self.tables.mode.checks_thrust() && !self.tables.thrust.impossible();
-        let columns = if possible && !self.tables.grid.delta.is_empty() {
-            HeadingColumns::at_step(&self.heading_tables, order_h, 0)
-        } else {
-            HeadingColumns::default()
-        };
+        let mut seq_scratch = (std::mem::take(&mut self.steps), ColumnScratch::default());
+        let columns = self.step_0_columns(order_h);
         // One velocity sample: (t_col, first feasible heading, feasible pairs).
-        let one = |(steps, scratch): &mut (VelocitySteps, ColumnScratch),
+        let one = |scratch: &mut (VelocitySteps, ColumnScratch),
                    v: &Vector3<f64>|
          -> (Option<f64>, Option<usize>, usize) {
             let t = self.cco.time_to_collision(v);
-            if !self.tables.mode.checks_thrust() {
-                return (t, order_h.first().copied(), order_h.len());
-            }
-            if !possible || order_h.is_empty() {
-                return (t, None, 0);
-            }
-            steps.reset(v);
-            let Some(s0) = steps.get(&self.tables.thrust, &self.pred, 0) else {
-                return (t, None, 0);
-            };
-            let at_0 = step_feasible_columns(&self.tables.thrust, &s0, &columns, scratch);
-            let mut best: Option<usize> = None;
-            let mut count = 0;
-            for (rank, &j) in order_h.iter().enumerate() {
-                if at_0[rank]
-                    && pair_feasible_from(
-                        &self.tables.thrust,
-                        &self.pred,
-                        steps,
-                        &self.heading_tables[j],
-                        1,
-                    )
-                {
-                    count += 1;
-                    best.get_or_insert(rank);
-                }
-            }
-            (t, best.map(|r| order_h[r]), count)
+            let (first, count) = self.feasible_headings(&columns, scratch, v, order_h, true);
+            (t, first, count)
         };
         let results: Vec<(Option<f64>, Option<usize>, usize)> =
             if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
@@ -643,11 +679,12 @@ impl Guidance {
                     )
                     .collect()
             } else {
-                let mut scratch = (std::mem::take(&mut self.steps), ColumnScratch::default());
-                let r = self.samples.iter().map(|v| one(&mut scratch, v)).collect();
-                self.steps = scratch.0;
-                r
+                self.samples
+                    .iter()
+                    .map(|v| one(&mut seq_scratch, v))
+                    .collect()
             };
+        self.steps = seq_scratch.0;
         Evaluation::new(
             &self.samples,
             results.iter().map(|r| r.0).collect(),
