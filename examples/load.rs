@@ -13,7 +13,8 @@
 //!
 //! Prints one JSON object: throughput, latency percentiles of the 200s and of the 503s, status
 //! counts, the evaluator's batch sizes (from `/metrics`), and with `--rss-every S` the resident
-//! memory of this process sampled every S seconds (server and clients together).
+//! memory sampled every S seconds: of this process (server and clients together, the clients'
+//! latency records included), or with `--url` and `--rss-pid` of the separate server alone.
 //!
 //! Traffic goes to loopback only; every loop is bounded by its count or its duration.
 
@@ -61,9 +62,12 @@ struct Args {
     /// Untimed warm-up requests per client before the measurement.
     #[arg(long, default_value_t = 5)]
     warmup: usize,
-    /// Sample this process's resident memory every S seconds.
+    /// Sample the server's resident memory every S seconds (this process's, or --rss-pid's).
     #[arg(long)]
     rss_every: Option<f64>,
+    /// The server's process id (with --url: a separate `ccoguide serve`).
+    #[arg(long)]
+    rss_pid: Option<u32>,
 }
 
 fn agent() -> ureq::Agent {
@@ -133,8 +137,12 @@ fn percentile(v: &mut [f64], p: f64) -> Option<f64> {
     Some(v[rank - 1])
 }
 
-fn rss_kib() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+fn rss_kib(pid: Option<u32>) -> Option<u64> {
+    let path = pid.map_or_else(
+        || "/proc/self/status".to_owned(),
+        |p| format!("/proc/{p}/status"),
+    );
+    let s = std::fs::read_to_string(path).ok()?;
     let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
     line.split_whitespace().nth(1)?.parse().ok()
 }
@@ -221,7 +229,8 @@ fn main() {
         .url
         .clone()
         .unwrap_or_else(|| server.as_ref().unwrap().url());
-    let rss_before = rss_kib();
+    let rss_pid = args.rss_pid;
+    let rss_before = rss_kib(rss_pid);
     let deadline = args
         .duration
         .map(|d| Instant::now() + Duration::from_secs_f64(d));
@@ -232,7 +241,10 @@ fn main() {
         std::thread::spawn(move || {
             let mut samples = Vec::new();
             while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                samples.push((started.elapsed().as_secs_f64(), rss_kib().unwrap_or(0)));
+                samples.push((
+                    started.elapsed().as_secs_f64(),
+                    rss_kib(rss_pid).unwrap_or(0),
+                ));
                 let until = Instant::now() + Duration::from_secs_f64(every);
                 while Instant::now() < until && !stop.load(std::sync::atomic::Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(50));

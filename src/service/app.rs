@@ -209,12 +209,15 @@ impl<T: DeserializeOwned> FromRequest<AppState> for JsonBody<T> {
 /// The router of SPEC §5 over `state`.
 pub fn app(state: AppState) -> Router {
     let inner = &state.0;
-    let mut router = Router::new()
+    // The routes that need the evaluator refuse at once when its queue is full.
+    let evaluating = Router::new()
         .route("/v1/solve", post(solve))
         .route("/v1/solve/batch", post(solve_batch))
+        .route("/v1/sessions/{id}/tick", post(tick_session))
+        .route_layer(middleware::from_fn_with_state(state.clone(), admit));
+    let mut router = evaluating
         .route("/v1/sessions", post(create_session))
         .route("/v1/sessions/{id}", get(get_session).delete(delete_session))
-        .route("/v1/sessions/{id}/tick", post(tick_session))
         .route("/healthz", get(healthz))
         .route("/v1/info", get(info_route))
         .route("/metrics", get(metrics_route))
@@ -230,6 +233,18 @@ pub fn app(state: AppState) -> Router {
         .layer(DefaultBodyLimit::max(limit))
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(on_panic))
         .with_state(state)
+}
+
+/// Admission: 503 before the body is parsed when the evaluator's queue is full (the body is
+/// still read, unparsed, so that the connection stays usable for the client's next request).
+async fn admit(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    match state.0.dispatcher.admit() {
+        Ok(()) => next.run(req).await,
+        Err(e) => {
+            let _ = axum::body::to_bytes(req.into_body(), state.0.config.body_limit).await;
+            e.into_response()
+        }
+    }
 }
 
 /// Logs and counts each request, and applies the timeout.

@@ -136,6 +136,27 @@ impl Dispatcher {
         self.depth.load(Ordering::Relaxed)
     }
 
+    /// Refuses at once when the queue is full (before a request is even parsed: past capacity
+    /// a refusal costs no parsing, no validation and no sample drawing); the send itself is
+    /// still checked in [`Self::evaluate`].
+    pub fn admit(&self) -> Result<(), ApiError> {
+        if self.depth() >= self.config.queue_capacity.max(1) {
+            self.metrics.reject("queue_full");
+            return Err(self.full());
+        }
+        Ok(())
+    }
+
+    fn full(&self) -> ApiError {
+        ApiError::overloaded(
+            format!(
+                "the evaluator's queue is full ({} jobs waiting)",
+                self.config.queue_capacity
+            ),
+            1,
+        )
+    }
+
     /// Evaluates `items` (answers in their order); 503 at once when the queue is full.
     pub async fn evaluate(&self, items: Vec<EvalItem>) -> Result<Vec<EvalResult>, ApiError> {
         let (reply, rx) = oneshot::channel();
@@ -158,13 +179,7 @@ impl Dispatcher {
             }
             Err(TrySendError::Full(_)) => {
                 self.metrics.reject("queue_full");
-                return Err(ApiError::overloaded(
-                    format!(
-                        "the evaluator's queue is full ({} jobs waiting)",
-                        self.config.queue_capacity
-                    ),
-                    1,
-                ));
+                return Err(self.full());
             }
             Err(TrySendError::Disconnected(_)) => {
                 error!("the evaluator thread is gone");
