@@ -1,7 +1,7 @@
 //! Closed loops through the guidance: `track` in robust mode and `paper-mc` in every mode.
 
 use ccoguide::guidance::Mode;
-use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
+use ccoguide::sim::closed_loop::{FailureKind, SimConfig, SimMode, run};
 use ccoguide::sim::scenario::ScenarioKind;
 
 #[test]
@@ -50,18 +50,13 @@ fn paper_mc_runs_in_every_mode() {
         for seed in 0..3 {
             let mut c = SimConfig::new(ScenarioKind::PaperMc, seed, mode.into());
             c.record_every = 0;
-            let s = match run(&c) {
-                Ok(out) => out.summary,
-                Err(e) => {
-                    assert!(!mode.checks_thrust(), "{} seed {seed}: {e}", mode.name());
-                    assert!(
-                        e.to_string().contains("singularity") || e.to_string().contains("upright"),
-                        "{e}"
-                    );
-                    eprintln!("{:>16} seed {seed}: stopped: {e}", mode.name());
-                    continue;
-                }
-            };
+            let s = run(&c).unwrap().summary;
+            if let Some(f) = &s.failed {
+                assert!(!mode.checks_thrust(), "{} seed {seed}: {f}", mode.name());
+                assert_eq!(f.kind, FailureKind::Command, "{f}");
+                eprintln!("{:>16} seed {seed}: stopped: {f}", mode.name());
+                continue;
+            }
             eprintln!(
                 "{:>16} seed {seed}: collisions {} (>5 cm: {}), min clearance {:.2} m, final {:.2} m, thrust ok {}, speed ok {}, ticks {:?}, p50 {:.0} µs",
                 mode.name(),

@@ -128,22 +128,22 @@ fn selection_equals_a_plain_sequential_algorithm_1_in_every_mode() {
 
 #[test]
 fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
-    // Given 40 random problems per mode of 50 000 pairs or more (where the early-exit scan runs
+    // Given 40 random problems per mode of 200 000 pairs or more (where the early-exit scan runs
     // over every core, in chunks), with 0–24 obstacles so that every outcome occurs, the
     // early-exit answer equals the exhaustive one and a plain sequential Algorithm 1 (exact
     // equality: the same f64 primitives in the same order).
-    use ccoguide::guidance::solver::PARALLEL_PAIRS;
+    use ccoguide::guidance::solver::PARALLEL_SCAN_PAIRS;
     let vehicle = Vehicle::quad_x();
     let mut outcomes = [0usize; 3];
     for mode in Mode::ALL {
         let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
         let mut rng = common::rng(900 + mode as u64);
         for case in 0..40 {
-            let nv = common::uniform(&mut rng, 1_600.0, 6_000.0) as usize;
+            let nv = common::uniform(&mut rng, 6_300.0, 12_000.0) as usize;
             let nh = common::uniform(&mut rng, 32.0, 64.0) as usize;
             let n_obs = common::uniform(&mut rng, 0.0, 25.0) as usize;
             let p = common::random_problem_with(&mut rng, mode, nv, nh, n_obs);
-            assert!(nv * nh >= PARALLEL_PAIRS);
+            assert!(nv * nh >= PARALLEL_SCAN_PAIRS);
             let early = g.solve(&problem(&p), false);
             let all = g.solve(&problem(&p), true);
             let plain = plain_algorithm_1(&mut g, &p, early.preferred_velocity);
@@ -159,7 +159,7 @@ fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
         }
     }
     eprintln!("outcomes (collision_free, max_time_to_collision, no_feasible_sample): {outcomes:?}");
-    assert!(outcomes[0] > 0 && outcomes[1] > 0, "{outcomes:?}");
+    assert!(outcomes.iter().all(|&n| n > 0), "{outcomes:?}");
 }
 
 #[test]

@@ -324,6 +324,14 @@ fn a_full_queue_answers_503_at_once() {
     });
     let refused: Vec<_> = answers.iter().filter(|a| a.0 == 503).collect();
     assert!(!refused.is_empty(), "{answers:?}");
+    // At once: every refusal came back faster than the fastest answered solve.
+    let fastest_ok = answers
+        .iter()
+        .filter(|a| a.0 == 200)
+        .map(|a| a.2)
+        .min()
+        .unwrap();
+    assert!(refused.iter().all(|a| a.2 < fastest_ok), "{answers:?}");
     assert!(
         answers.iter().all(|a| a.0 == 200 || a.0 == 503),
         "{answers:?}"
@@ -446,6 +454,11 @@ fn a_rejected_tick_leaves_the_session_as_it_was() {
         v.push(tick_request(1, &["a", "a"]));
         // A time before the last.
         v.push(tick_request(0, &["a"]).tap(|t| t["t"] = json!(-1.0)));
+        // A time past the longest gap between ticks, and one far past it.
+        v.push(tick_request(0, &["a"]).tap(|t| t["t"] = json!(61.0)));
+        v.push(tick_request(0, &["a"]).tap(|t| t["t"] = json!(1e300)));
+        // A negative radius of a new id.
+        v.push(tick_request(1, &["a", "z"]).tap(|t| t["obstacles"][1]["radius"] = json!(-2.0)));
         v
     };
     let tick = |id: &str, body: &Value| {
@@ -739,12 +752,20 @@ fn junk(
                 good.as_bytes().to_vec(),
             )
         }
-        // Unicode junk in session ids (percent-encoded into the path).
+        // Unicode junk in session ids (percent-encoded into the path), and bytes that are
+        // not UTF-8 at all.
         6 => {
-            let id: String = (0..r.random_range(1..40))
-                .map(|_| char::from_u32(r.random_range(0x20..0x2FFF)).unwrap_or('?'))
-                .collect();
-            let enc: String = id.bytes().map(|b| format!("%{b:02X}")).collect();
+            let bytes: Vec<u8> = if r.random_bool(0.3) {
+                (0..r.random_range(1..40))
+                    .map(|_| r.random_range(0x80..=0xFFu8))
+                    .collect()
+            } else {
+                let id: String = (0..r.random_range(1..40))
+                    .map(|_| char::from_u32(r.random_range(0x20..0x2FFF)).unwrap_or('?'))
+                    .collect();
+                id.into_bytes()
+            };
+            let enc: String = bytes.iter().map(|b| format!("%{b:02X}")).collect();
             let (m, p) = [
                 ("GET", format!("/v1/sessions/{enc}")),
                 ("DELETE", format!("/v1/sessions/{enc}")),
@@ -944,7 +965,7 @@ fn five_thousand_malformed_bodies_never_give_a_5xx() {
                 "case {i}: {m} {p} {ct:?} -> {st}: {}",
                 String::from_utf8_lossy(&bytes)
             );
-            if st >= 400 && m != "OPTIONS" {
+            if st >= 400 {
                 let v: Value =
                     serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("case {i}: {e}"));
                 assert!(

@@ -56,6 +56,10 @@ pub struct TrackedObstacle {
     pub converged: bool,
 }
 
+/// Longest time between two ticks of a session \[s\]: the obstacle differentiators integrate
+/// the gap at the control step, and a flight stack paused longer should start a new session.
+pub const MAX_TICK_GAP: f64 = 60.0;
+
 /// What a tick returns.
 #[derive(Clone, Debug)]
 pub struct TickOutput {
@@ -319,6 +323,16 @@ impl Session {
         } else {
             t > self.t
         };
+        if t.is_finite() && after_last && t - self.t > MAX_TICK_GAP {
+            return Err(ParamError::OutOfRange {
+                name: "t".into(),
+                value: t,
+                allowed: format!(
+                    "at most {MAX_TICK_GAP} s after the last tick's time {} (start a new session after a longer pause)",
+                    self.t
+                ),
+            });
+        }
         if !(t.is_finite() && after_last) {
             return Err(ParamError::OutOfRange {
                 name: "t".into(),
@@ -382,6 +396,18 @@ impl Session {
             let th = self.heading.transition(dt);
             let mut scratch = vec![0.0; th.n];
             th.apply(&mut reference.heading, self.target.heading, &mut scratch);
+        }
+
+        if !reference
+            .position
+            .iter()
+            .all(|v| v.iter().all(|x| x.is_finite()))
+            || !reference.heading.iter().all(|x| x.is_finite())
+        {
+            return Err(ParamError::invalid(
+                "t",
+                "the reference filters do not stay finite over this gap",
+            ));
         }
 
         // The trackers of the ids seen now (copies, advanced); the others are dropped.

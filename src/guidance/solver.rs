@@ -493,13 +493,13 @@ impl Guidance {
     /// Algorithm 1: the scan in cost order with early exit. A sample inside the CCO whose t_col
     /// cannot beat the best fallback so far is skipped without its thrust scan (a tie goes to
     /// the lower cost, which was seen first), which leaves the answer unchanged. From
-    /// [`PARALLEL_PAIRS`] pairs the scan runs over every core ([`Self::scan_parallel`]).
+    /// [`PARALLEL_SCAN_PAIRS`] pairs the scan runs over every core ([`Self::scan_parallel`]).
     fn scan(
         &mut self,
         v_pref: &Vector3<f64>,
         order_h: &[usize],
     ) -> Option<(usize, usize, Option<f64>)> {
-        if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
+        if self.samples.len() * order_h.len().max(1) >= PARALLEL_SCAN_PAIRS {
             return self.scan_parallel(v_pref, order_h);
         }
         let order_v = velocity_order(&self.samples, v_pref);
@@ -694,10 +694,17 @@ impl Guidance {
     }
 }
 
-/// Pairs from which the CPU evaluation (the early-exit scan and the exhaustive one) spreads the
-/// velocity samples over every core (rayon); below it one thread answers (the same results
-/// either way: each sample is evaluated alone).
+/// Pairs from which the exhaustive CPU evaluation spreads the velocity samples over every core
+/// (rayon); below it one thread answers (the same results either way: each sample is
+/// evaluated alone).
 pub const PARALLEL_PAIRS: usize = 50_000;
+
+/// Pairs from which the early-exit scan runs over every core. Lower than this the parallel
+/// scan's fixed costs (a parallel sort, a first chunk of [`FIRST_CHUNK`] samples tested in full,
+/// waking the pool) outweigh what it saves on the ticks that exit early: on `paper-mc` with
+/// the `default` preset (1 010 × 59 = 59 590 pairs), the sequential scan's tick p50 was
+/// 226–363 µs against 522–812 µs for the parallel one (seeds 3, 4, two runs each).
+pub const PARALLEL_SCAN_PAIRS: usize = 200_000;
 
 /// Samples in the first chunk of the parallel early-exit scan (the chunks double after it):
 /// small, so that a tick whose answer lies among the cheapest samples exits after little work.

@@ -40,8 +40,33 @@ use crate::guidance::prediction::MAX_GRID_STEPS;
 use crate::guidance::samples::MAX_BRIDGE;
 use crate::guidance::{Guidance, GuidanceTables};
 
+/// Work in a handler (obstacle differentiator steps, samples drawn) above which it runs under
+/// `block_in_place`, so that the async worker's other connections move to another thread.
+const BLOCKING_WORK: f64 = 100_000.0;
+
+/// Whether preparing `req` draws enough samples to count as blocking work.
+fn large(req: &SolveRequest) -> bool {
+    let count = |c: &Option<super::wire::CountOrList<[f64; 3]>>| {
+        c.as_ref().map_or(0, |c| match c {
+            super::wire::CountOrList::Count(n) => *n,
+            super::wire::CountOrList::List(v) => v.len(),
+        })
+    };
+    let preset = req.samples.preset.unwrap_or_default().spec();
+    let drawn = req
+        .samples
+        .velocity
+        .as_ref()
+        .map_or(preset.velocity.len(), |_| count(&req.samples.velocity))
+        + req.samples.local.unwrap_or(preset.local);
+    drawn as f64 > BLOCKING_WORK / 10.0
+}
+
 /// Most requests in one `/v1/solve/batch`.
 pub const MAX_BATCH_REQUESTS: usize = 256;
+/// Most pair-steps of one `/v1/solve/batch` (four times one request's
+/// [`super::validate::MAX_PAIR_STEPS`]).
+pub const MAX_BATCH_PAIR_STEPS: u64 = 4 * super::validate::MAX_PAIR_STEPS;
 
 /// The service's settings (`ccoguide serve` flags).
 #[derive(Clone, Debug, PartialEq)]
@@ -206,6 +231,26 @@ impl<T: DeserializeOwned> FromRequest<AppState> for JsonBody<T> {
     }
 }
 
+/// A session id from the path; any id the router cannot decode (not UTF-8) is an unknown
+/// session, answered as JSON like every error.
+pub struct SessionId(pub String);
+
+impl<S: Send + Sync> axum::extract::FromRequestParts<S> for SessionId {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<Self, ApiError> {
+        match Path::<String>::from_request_parts(parts, state).await {
+            Ok(Path(id)) => Ok(Self(id)),
+            Err(_) => Err(ApiError::not_found(
+                "unknown or expired session (the id in the path is not valid UTF-8)",
+            )),
+        }
+    }
+}
+
 /// The router of SPEC §5 over `state`.
 pub fn app(state: AppState) -> Router {
     let inner = &state.0;
@@ -292,11 +337,7 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
 }
 
 fn on_panic(panic: Box<dyn std::any::Any + Send + 'static>) -> Response {
-    let why = panic
-        .downcast_ref::<&str>()
-        .map(|s| (*s).to_owned())
-        .or_else(|| panic.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "unknown panic".into());
+    let why = super::error::panic_message(panic.as_ref());
     error!("a handler panicked: {why}");
     ApiError::internal().into_response()
 }
@@ -327,7 +368,13 @@ async fn solve(
     JsonBody(req): JsonBody<SolveRequest>,
 ) -> Result<Response, ApiError> {
     let s = &state.0;
-    let (item, headings, diagnostics) = solve_item(s, &req)?;
+    // Validation draws the samples: blocking work for large requests.
+    let prepare = || solve_item(s, &req);
+    let (item, headings, diagnostics, _) = if large(&req) {
+        tokio::task::block_in_place(prepare)
+    } else {
+        prepare()
+    }?;
     let mut out = s.dispatcher.evaluate(vec![item]).await?;
     let r = out.pop().ok_or_else(ApiError::internal)?;
     Ok(json(
@@ -337,7 +384,11 @@ async fn solve(
 }
 
 /// A validated solve request as an evaluator job (with what its response needs).
-fn solve_item(s: &Inner, req: &SolveRequest) -> Result<(EvalItem, Vec<f64>, bool), RequestError> {
+/// (The job, the heading samples its diagnostics need, diagnostics, its work in pair-steps.)
+fn solve_item(
+    s: &Inner,
+    req: &SolveRequest,
+) -> Result<(EvalItem, Vec<f64>, bool, u64), RequestError> {
     let prepared = req.prepare()?;
     let tables = s.tables.get(
         prepared.mode,
@@ -358,6 +409,7 @@ fn solve_item(s: &Inner, req: &SolveRequest) -> Result<(EvalItem, Vec<f64>, bool
         },
         headings,
         prepared.diagnostics,
+        prepared.work,
     ))
 }
 
@@ -378,27 +430,28 @@ async fn solve_batch(
     }
     let mut slots: Vec<Result<(Vec<f64>, bool), ApiError>> = Vec::with_capacity(reqs.len());
     let mut items = Vec::new();
-    for (i, value) in reqs.into_iter().enumerate() {
-        let parsed: Result<SolveRequest, RequestError> = serde_path_to_error::deserialize(value)
-            .map_err(|e| {
-                let path = e.path().to_string();
-                let field = if path == "." {
-                    format!("[{i}]")
-                } else {
-                    format!("[{i}].{path}")
-                };
-                RequestError::new(field, e.into_inner().to_string())
+    let mut work = 0u64;
+    tokio::task::block_in_place(|| {
+        for (i, value) in reqs.into_iter().enumerate() {
+            let at = format!("[{i}]");
+            let item = super::validate::from_value::<SolveRequest>(value, &at).and_then(|r| {
+                solve_item(s, &r)
+                    .map_err(|e| RequestError::new(format!("{at}.{}", e.field), e.problem))
             });
-        match parsed.and_then(|r| {
-            solve_item(s, &r)
-                .map_err(|e| RequestError::new(format!("[{i}].{}", e.field), e.problem))
-        }) {
-            Ok((item, headings, diagnostics)) => {
-                items.push(item);
-                slots.push(Ok((headings, diagnostics)));
+            match item {
+                Ok((item, headings, diagnostics, w)) => {
+                    work += w;
+                    items.push(item);
+                    slots.push(Ok((headings, diagnostics)));
+                }
+                Err(e) => slots.push(Err(ApiError::from(e))),
             }
-            Err(e) => slots.push(Err(ApiError::from(e))),
         }
+    });
+    if work > MAX_BATCH_PAIR_STEPS {
+        return Err(ApiError::bad_request(format!(
+            "request: the elements add up to {work} pair-steps, at most {MAX_BATCH_PAIR_STEPS} per batch"
+        )));
     }
     let mut results = if items.is_empty() {
         Vec::new()
@@ -450,6 +503,7 @@ async fn create_session(
         session,
         prepared,
         state: state_now,
+        scratch: None,
     })?;
     Ok(json(StatusCode::CREATED, &SessionCreated { id, ..body }))
 }
@@ -461,24 +515,37 @@ async fn create_session(
               (status = 404, body = ErrorBody), (status = 503, body = ErrorBody)))]
 async fn tick_session(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
     JsonBody(req): JsonBody<SessionTickRequest>,
 ) -> Result<Response, ApiError> {
     let s = &state.0;
     let slot = s.sessions.get(&id)?;
     let tick = req.prepare()?;
     let mut entry = slot.entry.lock().await;
-    let (problem, pending) = entry
-        .session
-        .begin_tick(&tick.input())
-        .map_err(RequestError::from)?;
+    // The obstacle differentiators integrate the time since the last tick at the control
+    // step: after a long gap with many obstacles that is blocking work (a typical 20 ms tick
+    // with a few obstacles is a few tens of µs, cheaper than handing the thread over).
+    let steps = tick.obstacles.len() as f64 * (tick.t - entry.session.time()).max(0.0)
+        / entry.prepared.control_dt;
+    let begin = || entry.session.begin_tick(&tick.input());
+    let (problem, pending) = if steps > BLOCKING_WORK {
+        tokio::task::block_in_place(begin)
+    } else {
+        begin()
+    }
+    .map_err(RequestError::from)?;
+    let guidance = match entry.scratch.take() {
+        Some(g) => g,
+        None => entry.session.job_guidance(),
+    };
     let item = EvalItem {
-        guidance: entry.session.job_guidance(),
+        guidance,
         problem,
         exhaustive: false,
     };
     let mut out = s.dispatcher.evaluate(vec![item]).await?;
     let r = out.pop().ok_or_else(ApiError::internal)?;
+    entry.scratch = Some(r.guidance);
     let output = entry.session.commit(pending, r.solution, r.used, None);
     entry.state = tick.state;
     slot.touch();
@@ -491,10 +558,10 @@ async fn tick_session(
     responses((status = 200, body = SessionView), (status = 404, body = ErrorBody)))]
 async fn get_session(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
 ) -> Result<Response, ApiError> {
     let s = &state.0;
-    let slot = s.sessions.get(&id)?;
+    let (slot, idle) = s.sessions.get_idle(&id)?;
     let entry = slot.entry.lock().await;
     let session = &entry.session;
     let target = session.target();
@@ -525,7 +592,7 @@ async fn get_session(
             .collect(),
         state: state_dto(&entry.state, None),
         samples: resolved_samples(&entry.prepared.samples),
-        idle_s: 0.0,
+        idle_s: idle.as_secs_f64(),
         ttl_s: s.sessions.ttl().as_secs_f64(),
     };
     Ok(json(StatusCode::OK, &view))
@@ -537,7 +604,7 @@ async fn get_session(
     responses((status = 204), (status = 404, body = ErrorBody)))]
 async fn delete_session(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    SessionId(id): SessionId,
 ) -> Result<Response, ApiError> {
     state.0.sessions.remove(&id)?;
     Ok(StatusCode::NO_CONTENT.into_response())

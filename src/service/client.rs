@@ -40,6 +40,9 @@ pub trait GuidanceClient {
     fn start(&mut self, req: &CreateSessionRequest) -> Result<SessionCreated, ClientError>;
     /// `POST /v1/sessions/{id}/tick`.
     fn tick(&mut self, req: &SessionTickRequest) -> Result<TickResponse, ClientError>;
+    /// Ends the session (`DELETE /v1/sessions/{id}`); a session never ended expires after
+    /// the service's TTL.
+    fn finish(&mut self) -> Result<(), ClientError>;
     /// Where the answers come from (`in-process`, or the service's URL).
     fn describe(&self) -> String;
 }
@@ -117,6 +120,25 @@ impl GuidanceClient for HttpClient {
             .as_ref()
             .ok_or(ClientError::State("tick before the session was started"))?;
         self.post(&format!("/v1/sessions/{id}/tick"), req)
+    }
+
+    fn finish(&mut self) -> Result<(), ClientError> {
+        let Some(id) = self.id.take() else {
+            return Ok(());
+        };
+        let mut resp = self
+            .agent
+            .delete(format!("{}/v1/sessions/{id}", self.base))
+            .call()
+            .map_err(|e| ClientError::Transport(e.to_string()))?;
+        let status = resp.status().as_u16();
+        if status == 204 {
+            return Ok(());
+        }
+        let text = resp.body_mut().read_to_string().unwrap_or_default();
+        let body = serde_json::from_str(&text)
+            .map_err(|e| ClientError::Transport(format!("HTTP {status} ({e})")))?;
+        Err(ClientError::Refused { status, body })
     }
 
     fn describe(&self) -> String {
@@ -218,6 +240,10 @@ impl GuidanceClient for InProcess {
             .tick(&mut self.evaluator, &tick.input())
             .map_err(RequestError::from)?;
         Ok(tick_response(&out, tick.t))
+    }
+
+    fn finish(&mut self) -> Result<(), ClientError> {
+        Ok(())
     }
 
     fn describe(&self) -> String {

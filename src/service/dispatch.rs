@@ -37,12 +37,14 @@ pub struct EvalItem {
 }
 
 /// One problem's answer.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct EvalResult {
     /// The solution.
     pub solution: Solution,
     /// Who answered.
     pub used: Used,
+    /// The item's guidance, back for its next tick (its scratch space stays allocated).
+    pub guidance: Guidance,
 }
 
 type Reply = oneshot::Sender<Result<Vec<EvalResult>, ()>>;
@@ -238,8 +240,13 @@ fn work(
         }
         let d = depth.fetch_sub(jobs.len(), Ordering::Relaxed) - jobs.len();
         metrics.queue_depth.set(d as i64);
+        // A caller that went away (timeout, closed connection) needs no answer.
+        jobs.retain(|j| !j.reply.is_closed());
+        let n: usize = jobs.iter().map(|j| j.items.len()).sum();
+        if n == 0 {
+            continue;
+        }
         metrics.batch_size.observe(n as f64);
-
         let answered = std::panic::catch_unwind(AssertUnwindSafe(|| {
             let mut eval_jobs: Vec<EvalJob> = jobs
                 .iter_mut()
@@ -271,13 +278,14 @@ fn work(
                 );
                 let mut it = solutions.into_iter();
                 for job in jobs {
-                    let k = job.items.len();
-                    let results = it
-                        .by_ref()
-                        .take(k)
-                        .map(|solution| EvalResult {
+                    let results = job
+                        .items
+                        .into_iter()
+                        .zip(it.by_ref())
+                        .map(|(item, solution)| EvalResult {
                             solution,
                             used: used.clone(),
+                            guidance: item.guidance,
                         })
                         .collect();
                     // A caller that went away (timeout, closed connection) is no error.
@@ -285,11 +293,7 @@ fn work(
                 }
             }
             Err(panic) => {
-                let why = panic
-                    .downcast_ref::<&str>()
-                    .map(|s| (*s).to_owned())
-                    .or_else(|| panic.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "unknown panic".into());
+                let why = super::error::panic_message(panic.as_ref());
                 error!(problems = n, "a backend call panicked: {why}");
                 metrics.reject("internal");
                 for job in jobs {

@@ -158,3 +158,13 @@ impl IntoResponse for ApiError {
         resp
     }
 }
+
+/// The message of a caught panic (a `&str` or `String` payload; else a placeholder).
+#[must_use]
+pub fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}

@@ -26,6 +26,8 @@ pub struct Entry {
     pub prepared: PreparedSession,
     /// The last state reported (the initial state before the first tick).
     pub state: PlantState,
+    /// The session's guidance scratch between ticks (None while a tick is evaluated).
+    pub scratch: Option<crate::guidance::Guidance>,
 }
 
 /// A session slot: the entry behind its lock, and when it was last used.
@@ -124,6 +126,11 @@ impl SessionStore {
 
     /// The live session `id` (marked used); 404 when unknown or expired.
     pub fn get(&self, id: &str) -> Result<Arc<Slot>, ApiError> {
+        self.get_idle(id).map(|(slot, _)| slot)
+    }
+
+    /// [`Self::get`] with the time the session had been idle before this request.
+    pub fn get_idle(&self, id: &str) -> Result<(Arc<Slot>, Duration), ApiError> {
         let mut slots = self.slots.lock().expect("session table lock");
         let slot = match slots.get(id) {
             Some(s) if s.idle() <= self.ttl => Arc::clone(s),
@@ -135,8 +142,9 @@ impl SessionStore {
             }
             None => return Err(unknown(id)),
         };
+        let idle = slot.idle();
         slot.touch();
-        Ok(slot)
+        Ok((slot, idle))
     }
 
     /// Removes session `id`; 404 when unknown or expired.

@@ -5,10 +5,9 @@
 //!
 //! Limits (a request over them is rejected): velocity samples (uniform + local) ≤
 //! [`MAX_REQUEST_VELOCITIES`], heading samples ≤ [`MAX_REQUEST_HEADINGS`], obstacles ≤
-//! [`MAX_REQUEST_OBSTACLES`], bridge steps ≤ [`MAX_BRIDGE`], grid steps round(horizon /
+//! [`MAX_REQUEST_OBSTACLES`], bridge steps ≤ [`crate::guidance::samples::MAX_BRIDGE`],
+//! work ≤ [`MAX_PAIR_STEPS`] pair-steps, grid steps round(horizon /
 //! time_step) ≤ [`crate::guidance::prediction::MAX_GRID_STEPS`].
-
-use std::collections::HashSet;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::de::DeserializeOwned;
@@ -22,7 +21,7 @@ use crate::error::ParamError;
 use crate::guidance::backend::{BackendKind, Used};
 use crate::guidance::cco::Obstacle;
 use crate::guidance::params::ObstacleTracking;
-use crate::guidance::samples::{MAX_BRIDGE, SampleSet, SampleSpec};
+use crate::guidance::samples::{SampleSet, SampleSpec};
 use crate::guidance::session::{ObservedObstacle, TickInput, TickOutput};
 use crate::guidance::solver::{Solution, Target};
 use crate::guidance::{GuidanceParams, GuidanceTables, Mode, OwnedProblem};
@@ -38,6 +37,9 @@ pub const MAX_REQUEST_HEADINGS: usize = 1_024;
 pub const MAX_REQUEST_OBSTACLES: usize = 1_024;
 /// Longest obstacle id \[bytes\].
 pub const MAX_OBSTACLE_ID: usize = 128;
+/// Most pair-steps (velocity × heading samples × grid points) in one problem: 65 536 × 640 ×
+/// 101, or 65 536 × 64 × 1 001 (about a second of every core here at worst).
+pub const MAX_PAIR_STEPS: u64 = 1 << 32;
 /// Largest |heading| accepted for a held target \[rad\].
 const MAX_HEADING_ABS: f64 = 1e6;
 
@@ -66,11 +68,20 @@ impl RequestError {
 }
 
 impl From<ParamError> for RequestError {
+    /// The field is the parameter's name; the problem says the rest (not the name again).
     fn from(e: ParamError) -> Self {
-        match &e {
-            ParamError::OutOfRange { name, .. }
-            | ParamError::Length { name, .. }
-            | ParamError::Invalid { name, .. } => Self::new(name.clone(), e.to_string()),
+        match e {
+            ParamError::OutOfRange {
+                name,
+                value,
+                allowed,
+            } => Self::new(name, format!("is {value}, out of range: allowed {allowed}")),
+            ParamError::Length {
+                name,
+                expected,
+                got,
+            } => Self::new(name, format!("has {got} entries, expected {expected}")),
+            ParamError::Invalid { name, reason } => Self::new(name, reason),
         }
     }
 }
@@ -79,16 +90,32 @@ impl From<ParamError> for RequestError {
 /// whole body: not JSON, not an object, truncated, too deeply nested).
 pub fn parse<T: DeserializeOwned>(text: &str) -> Result<T, RequestError> {
     let de = &mut serde_json::Deserializer::from_str(text);
-    let value = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let field = if path == "." {
-            "request".to_owned()
-        } else {
-            path
-        };
-        RequestError::new(field, e.into_inner().to_string())
-    })?;
-    Ok(value)
+    serde_path_to_error::deserialize(de).map_err(|e| path_error(e, None))
+}
+
+/// A deserialization error as the field it happened at: the JSON path, under `prefix` when
+/// given (the whole value is `prefix`, or `request`).
+fn path_error<E: std::fmt::Display>(
+    e: serde_path_to_error::Error<E>,
+    prefix: Option<&str>,
+) -> RequestError {
+    let path = e.path().to_string();
+    let field = match (path.as_str(), prefix) {
+        (".", None) => "request".to_owned(),
+        (".", Some(p)) => p.to_owned(),
+        (_, None) => path,
+        (_, Some(p)) => format!("{p}.{path}"),
+    };
+    RequestError::new(field, e.into_inner().to_string())
+}
+
+/// Converts a parsed JSON value into `T`, naming the offending field under `prefix` (a batch
+/// element: `[3]`).
+pub fn from_value<T: DeserializeOwned>(
+    value: serde_json::Value,
+    prefix: &str,
+) -> Result<T, RequestError> {
+    serde_path_to_error::deserialize(value).map_err(|e| path_error(e, Some(prefix)))
 }
 
 /// Parses a solve request from JSON text.
@@ -179,21 +206,7 @@ pub fn sample_spec(s: &SamplesDto, speed_limit: f64) -> Result<SampleSpec, Reque
         spec.velocity = match v {
             CountOrList::Count(n) => SampleSet::Count(*n),
             CountOrList::List(list) => {
-                if list.len() > MAX_REQUEST_VELOCITIES {
-                    return Err(RequestError::new(
-                        "samples.velocity",
-                        format!(
-                            "has {} entries, at most {MAX_REQUEST_VELOCITIES} allowed",
-                            list.len()
-                        ),
-                    ));
-                }
-                let mut out = Vec::with_capacity(list.len());
-                for (i, x) in list.iter().enumerate() {
-                    let field = format!("samples.velocity[{i}]");
-                    out.push(within_speed(&field, finite3(&field, x)?, speed_limit)?);
-                }
-                SampleSet::List(out)
+                SampleSet::List(list.iter().map(|x| Vector3::from(*x)).collect())
             }
         };
     }
@@ -201,28 +214,24 @@ pub fn sample_spec(s: &SamplesDto, speed_limit: f64) -> Result<SampleSpec, Reque
         spec.local = n;
     }
     if let Some(r) = s.local_radius {
-        spec.local_radius = finite("samples.local_radius", r)?;
+        spec.local_radius = r;
     }
     if let Some(h) = &s.heading {
         spec.heading = match h {
             CountOrList::Count(n) => SampleSet::Count(*n),
-            CountOrList::List(list) => {
-                for (i, &x) in list.iter().enumerate() {
-                    finite(&format!("samples.heading[{i}]"), x)?;
-                }
-                SampleSet::List(list.clone())
-            }
+            CountOrList::List(list) => SampleSet::List(list.clone()),
         };
     }
     if let Some(seed) = s.seed {
         spec.seed = seed;
     }
     if let Some(dt) = s.time_step {
-        spec.time_step = finite("samples.time_step", dt)?;
+        spec.time_step = dt;
     }
     if let Some(b) = s.bridge {
         spec.bridge = b;
     }
+    // The request's limits (tighter than the library's), then the library's own checks.
     let drawn = spec.velocity.len().saturating_add(spec.local);
     if drawn > MAX_REQUEST_VELOCITIES {
         return Err(RequestError::new(
@@ -245,20 +254,33 @@ pub fn sample_spec(s: &SamplesDto, speed_limit: f64) -> Result<SampleSpec, Reque
             format!("{n_h} heading samples, must be 1 to {MAX_REQUEST_HEADINGS}"),
         ));
     }
-    if spec.time_step <= 0.0 {
-        return Err(RequestError::new(
-            "samples.time_step",
-            format!("is {}, must be > 0", spec.time_step),
-        ));
-    }
-    if spec.bridge > MAX_BRIDGE {
-        return Err(RequestError::new(
-            "samples.bridge",
-            format!("is {}, at most {MAX_BRIDGE} allowed", spec.bridge),
-        ));
-    }
     spec.validate(speed_limit).map_err(RequestError::from)?;
     Ok(spec)
+}
+
+/// Pair-steps of a problem with these samples: (velocity samples + local + bridge + v_pref) ×
+/// (headings + bridge) × grid points; the evaluator's work is at most proportional to it.
+fn pair_steps(spec: &SampleSpec, grid_steps: usize) -> u64 {
+    let n_v = (spec.velocity.len() + spec.local + spec.bridge + 2) as u64;
+    let n_h = (spec.heading.len() + spec.bridge + 1) as u64;
+    n_v * n_h * (grid_steps as u64 + 1)
+}
+
+/// The grid of `samples` fits the horizon, and the problem's work stays under
+/// [`MAX_PAIR_STEPS`]; the work in pair-steps.
+fn check_work(params: &GuidanceParams, samples: &SampleSpec) -> Result<u64, RequestError> {
+    let k = crate::guidance::prediction::GridTables::steps_for(params, samples.time_step)
+        .map_err(RequestError::from)?;
+    let work = pair_steps(samples, k);
+    if work > MAX_PAIR_STEPS {
+        return Err(RequestError::new(
+            "samples",
+            format!(
+                "velocity × heading samples × grid points = {work}, at most {MAX_PAIR_STEPS} allowed (fewer samples, or a coarser samples.time_step)"
+            ),
+        ));
+    }
+    Ok(work)
 }
 
 /// What the service reports of a resolved sample spec.
@@ -347,6 +369,8 @@ pub struct Prepared {
     pub problem: OwnedProblem,
     /// The resolved sample sets.
     pub samples: SampleSpec,
+    /// The problem's size in pair-steps (see [`MAX_PAIR_STEPS`]).
+    pub work: u64,
     /// Evaluator asked for.
     pub backend: BackendKind,
     /// Whether to evaluate every pair and return diagnostics.
@@ -378,9 +402,9 @@ impl SolveRequest {
             });
         }
         let samples = sample_spec(&self.samples, speed_limit)?;
-        // The grid must fit the horizon (checked here, before any backend is opened).
-        crate::guidance::prediction::GridTables::steps_for(&params, samples.time_step)
-            .map_err(RequestError::from)?;
+        // The grid must fit the horizon and the work stay bounded (checked here, before any
+        // backend is opened).
+        let work = check_work(&params, &samples)?;
         let previous_target = match &self.previous_target {
             Some(t) => Some(target(t, speed_limit)?),
             None => None,
@@ -411,6 +435,7 @@ impl SolveRequest {
                 previous_target,
             },
             samples,
+            work,
             backend: self.backend,
             diagnostics: self.diagnostics,
         })
@@ -533,8 +558,7 @@ impl CreateSessionRequest {
         let speed_limit = params.speed_limit(self.mode);
         let vehicle = vehicle(&self.vehicle)?;
         let samples = sample_spec(&self.samples, speed_limit)?;
-        crate::guidance::prediction::GridTables::steps_for(&params, samples.time_step)
-            .map_err(RequestError::from)?;
+        check_work(&params, &samples)?;
         let control_dt = finite("control_dt", self.control_dt.unwrap_or(1e-3))?;
         if !(control_dt > 0.0 && control_dt <= 0.1) {
             return Err(RequestError::new(
@@ -545,7 +569,12 @@ impl CreateSessionRequest {
         let state = plant_state("initial_state", &self.initial_state)?;
         let t0 = finite("initial_state.t", self.initial_state.t.unwrap_or(0.0))?;
         let goal_r = finite3("desired.position", &self.desired.position)?;
-        let desired_heading = finite("desired.heading", self.desired.heading.unwrap_or(0.0))?;
+        // Without a desired heading, the vehicle keeps the one it starts with.
+        let start_heading = crate::math::so3::Euler123::from_dcm(&state.d_br()).psi;
+        let desired_heading = finite(
+            "desired.heading",
+            self.desired.heading.unwrap_or(start_heading),
+        )?;
         let tracking = self.tracking.clone().unwrap_or_default();
         Ok(PreparedSession {
             mode: self.mode,
@@ -616,7 +645,6 @@ impl SessionTickRequest {
             None => (None, None),
         };
         obstacle_count(self.obstacles.len())?;
-        let mut seen = HashSet::with_capacity(self.obstacles.len());
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         for (i, o) in self.obstacles.iter().enumerate() {
             let f = |name: &str| format!("obstacles[{i}].{name}");
@@ -626,17 +654,13 @@ impl SessionTickRequest {
                     format!("has {} bytes, must have 1 to {MAX_OBSTACLE_ID}", o.id.len()),
                 ));
             }
-            if !seen.insert(o.id.as_str()) {
-                return Err(RequestError::new(
-                    f("id"),
-                    format!("{:?} appears twice in this tick", o.id),
-                ));
-            }
+            // Values are checked by the session (`Session::begin_tick`), the one place every
+            // caller of the library goes through.
             obstacles.push(ObservedObstacle {
                 id: o.id.clone(),
-                position_r: finite3(&f("position"), &o.position)?,
-                velocity_r: finite3(&f("velocity"), &o.velocity)?,
-                radius: radius(&f("radius"), o.radius)?,
+                position_r: Vector3::from(o.position),
+                velocity_r: Vector3::from(o.velocity),
+                radius: o.radius,
             });
         }
         Ok(PreparedTick {

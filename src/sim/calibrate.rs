@@ -32,6 +32,7 @@ use serde::Serialize;
 use tracing::info;
 
 use super::closed_loop::{SimConfig, SimMode, run};
+use super::runner::run_parallel;
 use super::scenario::{ScenarioKind, paper_mc_obstacles};
 use crate::error::{ParamError, SimError};
 use crate::guidance::samples::{SampleSet, tick_seed};
@@ -171,7 +172,7 @@ fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
         5.0,
     ));
     match run(&c) {
-        Ok(out) => {
+        Ok(out) if out.summary.failed.is_none() => {
             let s = out.summary;
             RunMaxima {
                 run: i,
@@ -187,7 +188,7 @@ fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
                 error: None,
             }
         }
-        Err(e) => RunMaxima {
+        other => RunMaxima {
             run: i,
             seed,
             obstacles: !c.scenario.obstacles.is_empty(),
@@ -198,42 +199,30 @@ fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
                 delta_w: [0.0; 3],
             },
             thrust_constraint_ok: false,
-            error: Some(e.to_string()),
+            error: Some(match other {
+                Ok(out) => out
+                    .summary
+                    .failed
+                    .map(|f| f.to_string())
+                    .unwrap_or_default(),
+                Err(e) => e.to_string(),
+            }),
         },
     }
 }
 
 /// Runs every run of one iteration in parallel, with ΔW̄ = `delta_w`.
 fn iterate(cfg: &CalibrateConfig, delta_w: [f64; 3], threads: usize) -> Vec<RunMaxima> {
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let mut per_run: Vec<RunMaxima> = std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..threads)
-            .map(|_| {
-                scope.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        if i >= cfg.runs {
-                            break mine;
-                        }
-                        let r = one_run(cfg, delta_w, i);
-                        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                        if n.is_multiple_of(8) || n == cfg.runs {
-                            info!(done = n, of = cfg.runs, "calibration runs");
-                        }
-                        mine.push(r);
-                    }
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| w.join().expect("a calibration worker panicked"))
-            .collect()
-    });
-    per_run.sort_by_key(|r| r.run);
-    per_run
+    run_parallel(
+        cfg.runs,
+        threads,
+        |i| one_run(cfg, delta_w, i),
+        |_, n| {
+            if n.is_multiple_of(8) || n == cfg.runs {
+                info!(done = n, of = cfg.runs, "calibration runs");
+            }
+        },
+    )
 }
 
 fn maxima(per_run: &[RunMaxima]) -> Bounds {
@@ -258,11 +247,7 @@ pub fn calibrate(cfg: &CalibrateConfig) -> Result<Calibration, SimError> {
     ParamError::check_positive_at_most("duration", cfg.duration, 3600.0)?;
     ParamError::check_range("margin", cfg.margin, 1.0, 100.0)?;
     ParamError::check_range("iterations", cfg.iterations as f64, 1.0, 100.0)?;
-    let threads = if cfg.threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        cfg.threads
-    };
+    let threads = cfg.threads;
     let m = cfg.margin;
     let mut delta_w = [0.0; 3];
     let mut iterations = Vec::with_capacity(cfg.iterations);

@@ -40,8 +40,8 @@ use crate::service::client::{GuidanceClient, HttpClient, InProcess};
 use crate::service::server::Loopback;
 use crate::service::validate::{samples_dto, state_dto};
 use crate::service::wire::{
-    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SessionObstacleDto, SessionTickRequest,
-    VehicleSpec,
+    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SamplesDto, SessionObstacleDto,
+    SessionTickRequest, TickResponse, VehicleSpec,
 };
 
 /// What chooses the filter inputs.
@@ -182,7 +182,7 @@ pub struct RunOutput {
     pub ticks: Vec<OwnedProblem>,
 }
 
-/// The guidance stage of the loop.
+/// The guidance stage of [`run`]: how a loop's ticks reach the session API.
 enum Stage {
     Direct,
     /// In process; the session can record its tick problems.
@@ -195,6 +195,36 @@ enum Stage {
 }
 
 impl Stage {
+    fn new(config: &SimConfig) -> Result<Self, SimError> {
+        Ok(match (config.mode.guidance(), &config.transport) {
+            (None, _) => Self::Direct,
+            (Some(_), Transport::InProcess) => {
+                let mut c =
+                    InProcess::new(config.backend).map_err(|e| SimError::Backend(e.to_string()))?;
+                if config.record_ticks {
+                    c.record_problems();
+                }
+                Self::InProcess(Box::new(c))
+            }
+            (Some(_), Transport::Loopback) => {
+                let server = Loopback::start(ServiceConfig {
+                    backend: config.backend,
+                    log_requests: false,
+                    ..ServiceConfig::default()
+                })
+                .map_err(|e| SimError::Backend(e.to_string()))?;
+                Self::Http {
+                    client: HttpClient::new(&server.url()),
+                    _server: Some(server),
+                }
+            }
+            (Some(_), Transport::Service(url)) => Self::Http {
+                client: HttpClient::new(url),
+                _server: None,
+            },
+        })
+    }
+
     fn client(&mut self) -> Option<&mut dyn GuidanceClient> {
         match self {
             Self::Direct => None,
@@ -204,8 +234,511 @@ impl Stage {
     }
 }
 
-fn guidance_error(e: crate::service::client::ClientError) -> SimError {
-    SimError::Guidance(e.to_string())
+/// Why a run stopped before the scenario's end (`failed` in `summary.json`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunFailure {
+    /// What stopped it.
+    pub kind: FailureKind,
+    /// Simulated time \[s\].
+    pub t: f64,
+    /// The reason, for a person.
+    pub message: String,
+}
+
+impl std::fmt::Display for RunFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let kind = match self.kind {
+            FailureKind::Command => "command",
+            FailureKind::NonFinite => "non-finite state",
+            FailureKind::Guidance => "guidance",
+        };
+        write!(f, "{kind} at t = {:.3} s: {}", self.t, self.message)
+    }
+}
+
+/// The kinds of [`RunFailure`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureKind {
+    /// The controller refused the commanded attitude (a pitch command at the 1-2-3 Euler
+    /// singularity, a force command pointing down).
+    Command,
+    /// The state or the rotor commands stopped being finite.
+    NonFinite,
+    /// The guidance service refused a tick or could not be reached.
+    Guidance,
+}
+
+/// One closed-loop run, stepped from outside: one control step at a time, with the guidance
+/// ticks asked for and answered by the caller (over any transport of the session API, or
+/// batched with other runs: `sim::montecarlo` advances many in lockstep).
+///
+/// ```text
+/// loop { if l.needs_tick() { l.apply_tick(&answer_to(l.tick_request()), us) } ; if !l.step() { break } }
+/// ```
+pub struct ClosedLoop {
+    sc: Scenario,
+    seed: u64,
+    mode: SimMode,
+    samples_preset: String,
+    gp: GuidanceParams,
+    vehicle: Vehicle,
+    gravity: f64,
+    rate: f64,
+    dt: f64,
+    steps_per_tick: u64,
+    n_steps: u64,
+    record_every: usize,
+    filters: ReferenceFilters,
+    x: PlantState,
+    reference: crate::math::filter::ReferenceState,
+    controller: Controller,
+    plant: Plant,
+    collision_distance: Vec<f64>,
+    goal_dir: Vector3<f64>,
+    acc: Accumulator,
+    series: Vec<Row>,
+    tick_us: Vec<f64>,
+    scratch: Vec<f64>,
+    inside: Vec<bool>,
+    depth: Vec<f64>,
+    gpu_ticks: u64,
+    adapter: Option<String>,
+    v_star: Vector3<f64>,
+    psi_star: f64,
+    k: u64,
+    ticked: bool,
+    time_to_goal: Option<f64>,
+    failed: Option<RunFailure>,
+    done: bool,
+    started: Instant,
+    ticks: Vec<OwnedProblem>,
+}
+
+/// Distance to the goal that counts as reached \[m\] (`time_to_goal_s`).
+pub const GOAL_RADIUS: f64 = 0.5;
+
+impl ClosedLoop {
+    /// Sets the loop up at t = 0 (hovering at the scenario's start; SPEC §4 rates).
+    pub fn new(config: &SimConfig) -> Result<Self, SimError> {
+        let sc = config.scenario.clone();
+        ParamError::check_range("control_rate_hz", config.control_rate_hz as f64, 1.0, 1e6)?;
+        ParamError::check_range(
+            "guidance_rate_hz",
+            config.guidance_rate_hz as f64,
+            1.0,
+            config.control_rate_hz as f64,
+        )?;
+        if !config
+            .control_rate_hz
+            .is_multiple_of(config.guidance_rate_hz)
+        {
+            return Err(
+                ParamError::invalid("guidance_rate_hz", "must divide the control rate").into(),
+            );
+        }
+        ParamError::check_positive("duration", sc.duration)?;
+        if sc.heading_profile.is_empty() {
+            return Err(ParamError::invalid("heading_profile", "needs at least one entry").into());
+        }
+        if config.guidance.h != config.control.h {
+            return Err(ParamError::invalid("guidance.h", "must equal the controller's h").into());
+        }
+        config.guidance.validate()?;
+        let rate = f64::from(config.control_rate_hz);
+        let dt = 1.0 / rate;
+        let vehicle = config.vehicle.clone();
+        let mass = vehicle.mass();
+        let gravity = config.control.gravity;
+        let gp = config.guidance.clone();
+        let h = config.control.h;
+        let filters = ReferenceFilters::new(h, gp.tau_p, gp.tau_psi, dt)?;
+        let x = PlantState::at_rest(sc.start_r, sc.start_psi);
+        // Hovering: the initial total thrust is m g.
+        let reference = initial_reference(h, &x, mass, gravity, mass * gravity);
+        let controller = Controller::new(
+            config.control.clone(),
+            vehicle.clone(),
+            dt,
+            0.0,
+            &x,
+            &reference,
+        )?;
+        let plant = Plant::new(
+            vehicle.clone(),
+            gravity,
+            Arc::clone(&config.disturbance),
+            config.saturate_rotors,
+        );
+        let collision_distance: Vec<f64> = sc
+            .obstacles
+            .iter()
+            .map(|o| vehicle.radius() + o.radius)
+            .collect();
+        let n_obs = sc.obstacles.len();
+        let steps_per_tick = u64::from(config.control_rate_hz / config.guidance_rate_hz);
+        let n_steps = (sc.duration * rate).round() as u64;
+        Ok(Self {
+            goal_dir: (sc.goal_r - sc.start_r).normalize(),
+            seed: config.seed,
+            mode: config.mode,
+            samples_preset: config.samples.preset.name().to_owned(),
+            gravity,
+            rate,
+            dt,
+            steps_per_tick,
+            n_steps,
+            record_every: config.record_every,
+            filters,
+            v_star: reference.position[1],
+            psi_star: reference.heading[0],
+            x,
+            reference,
+            controller,
+            plant,
+            collision_distance,
+            acc: Accumulator::default(),
+            series: Vec::new(),
+            tick_us: Vec::with_capacity((n_steps / steps_per_tick + 1) as usize),
+            scratch: Vec::with_capacity(vehicle.rotor_count()),
+            inside: vec![false; n_obs],
+            depth: vec![0.0; n_obs],
+            gpu_ticks: 0,
+            adapter: None,
+            k: 0,
+            ticked: false,
+            time_to_goal: None,
+            failed: None,
+            done: false,
+            started: Instant::now(),
+            ticks: Vec::new(),
+            gp,
+            vehicle,
+            sc,
+        })
+    }
+
+    /// The session this run's guidance needs (`POST /v1/sessions`), None in `direct`.
+    #[must_use]
+    pub fn session_request(&self) -> Option<CreateSessionRequest> {
+        let mode = self.mode.guidance()?;
+        Some(CreateSessionRequest {
+            mode,
+            vehicle: VehicleSpec::Params(self.vehicle.params()),
+            params: Some(serde_json::to_value(&self.gp).expect("params serialize")),
+            samples: SamplesDto::default(),
+            tracking: None,
+            control_dt: Some(self.dt),
+            initial_state: state_dto(&self.x, Some(0.0)),
+            desired: DesiredDto {
+                position: self.sc.goal_r.into(),
+                heading: Some(self.sc.desired_heading(0.0)),
+            },
+        })
+    }
+
+    /// Whether the current control step starts with a guidance tick the caller must answer.
+    #[must_use]
+    pub fn needs_tick(&self) -> bool {
+        !self.done
+            && self.mode.guidance().is_some()
+            && self.k.is_multiple_of(self.steps_per_tick)
+            && !self.ticked
+    }
+
+    /// Simulated time of the current control step \[s\].
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        self.k as f64 / self.rate
+    }
+
+    /// The tick the guidance must answer now: the state, the desired heading, every obstacle
+    /// as observed now (SPEC §4: position and velocity at the guidance rate).
+    #[must_use]
+    pub fn tick_request(&self) -> SessionTickRequest {
+        let t = self.time();
+        SessionTickRequest {
+            t,
+            state: state_dto(&self.x, None),
+            desired: Some(DesiredUpdateDto {
+                position: None,
+                heading: Some(self.sc.desired_heading(t)),
+            }),
+            obstacles: self
+                .sc
+                .obstacles
+                .iter()
+                .enumerate()
+                .map(|(i, o)| SessionObstacleDto {
+                    id: format!("o{i}"),
+                    position: o.position(t).into(),
+                    velocity: o.velocity(t).into(),
+                    radius: o.radius,
+                })
+                .collect(),
+        }
+    }
+
+    /// Applies the guidance's answer to [`Self::tick_request`], which took `elapsed_us`.
+    pub fn apply_tick(&mut self, out: &TickResponse, elapsed_us: f64) {
+        // The session is the source of truth for the reference (it advanced it exactly over
+        // the tick; the local copy agrees to roundoff).
+        for (row, r) in self
+            .reference
+            .position
+            .iter_mut()
+            .zip(&out.reference.position)
+        {
+            *row = Vector3::from(*r);
+        }
+        self.reference.heading.clone_from(&out.reference.heading);
+        self.v_star = Vector3::from(out.target_velocity);
+        self.psi_star = out.target_heading;
+        if out.backend == Backend::Gpu {
+            self.gpu_ticks += 1;
+            self.adapter.clone_from(&out.adapter);
+        }
+        match out.outcome {
+            Outcome::CollisionFree => self.acc.outcomes[0] += 1,
+            Outcome::MaxTimeToCollision => self.acc.outcomes[1] += 1,
+            Outcome::NoFeasibleSample => self.acc.outcomes[2] += 1,
+        }
+        self.tick_us.push(elapsed_us);
+        self.ticked = true;
+    }
+
+    /// Stops the run here with `kind` and `message` (recorded in `failed`).
+    pub fn fail(&mut self, kind: FailureKind, message: String) {
+        self.failed = Some(RunFailure {
+            kind,
+            t: self.time(),
+            message,
+        });
+        self.done = true;
+    }
+
+    /// Whether the run is over (the scenario's end, or a failure).
+    #[must_use]
+    pub fn done(&self) -> bool {
+        self.done
+    }
+
+    /// One control step: the direct stage's targets on a tick step, the controller, the
+    /// metrics over this step, the plant and the filters over [t_k, t_k+1]. Returns whether
+    /// the run goes on.
+    ///
+    /// # Panics
+    /// When a guidance tick is due and [`Self::apply_tick`] was not called.
+    pub fn step(&mut self) -> bool {
+        if self.done {
+            return false;
+        }
+        let k = self.k;
+        let t = self.time();
+        if k.is_multiple_of(self.steps_per_tick) {
+            match self.mode.guidance() {
+                None => {
+                    let t0 = Instant::now();
+                    self.v_star = preferred_velocity(
+                        &self.reference.position[0],
+                        &self.sc.goal_r,
+                        // v_pref in V ⊖ B(0, ε^v), as the tightening modes use.
+                        self.gp.speed_limit(Mode::Robust),
+                        self.gp.k_pref,
+                    );
+                    self.psi_star =
+                        unwrap_near(self.sc.desired_heading(t), self.reference.heading[0]);
+                    self.tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
+                }
+                Some(_) => assert!(self.ticked, "a guidance tick is due at t = {t}"),
+            }
+        }
+        self.ticked = false;
+        let signals = ReferenceSignals::from_state(
+            &self.filters,
+            &self.reference,
+            self.v_star,
+            self.psi_star,
+        );
+        let out = match self.controller.command(t, &self.x, &signals) {
+            Ok(out) => out,
+            Err(e) => {
+                self.fail(FailureKind::Command, e.to_string());
+                return false;
+            }
+        };
+        let rotor = self.controller.rotor_commands();
+        if !self.x.is_finite() || !rotor.iter().all(|f| f.is_finite()) {
+            self.fail(
+                FailureKind::NonFinite,
+                "the state or the rotor commands are not finite".into(),
+            );
+            return false;
+        }
+        let (x, acc) = (&self.x, &mut self.acc);
+        // Metrics over every step.
+        let d_br = x.d_br();
+        let att_err = rotation_angle(&(d_br * out.command.d_br.transpose()));
+        let speed = x.v_r.norm();
+        acc.max_speed = acc.max_speed.max(speed);
+        if speed > self.gp.v_max {
+            acc.speed_violations += 1;
+        }
+        if !self.vehicle.thrusts_in_bounds(rotor) {
+            acc.thrust_violations += 1;
+        }
+        for &f in rotor {
+            let r = acc.rotor_range.get_or_insert([f, f]);
+            r[0] = r[0].min(f);
+            r[1] = r[1].max(f);
+        }
+        acc.max_position_error = acc.max_position_error.max(out.position.r_err.norm());
+        acc.max_velocity_error = acc.max_velocity_error.max(out.position.v_err.norm());
+        if k > 0 {
+            acc.max_attitude_error = acc.max_attitude_error.max(att_err);
+        }
+        acc.max_sliding_norm = acc.max_sliding_norm.max(out.attitude.s.norm());
+        let dw = delta_w(
+            &signals,
+            &out,
+            self.vehicle.inertia_b(),
+            self.vehicle.inertia_inv_b(),
+            self.gravity,
+        );
+        for (m, d) in acc.max_delta_w.iter_mut().zip(dw.iter()) {
+            *m = m.max(d.abs());
+        }
+        let to_goal = x.r_r - self.sc.goal_r;
+        acc.max_goal_advance = acc.max_goal_advance.max(to_goal.dot(&self.goal_dir));
+        if self.time_to_goal.is_none() && to_goal.norm() < GOAL_RADIUS {
+            self.time_to_goal = Some(t);
+        }
+        let mut clearances = Vec::new();
+        for (i, ob) in self.sc.obstacles.iter().enumerate() {
+            let clearance = (x.r_r - ob.position(t)).norm() - self.collision_distance[i];
+            acc.min_clearance = Some(
+                acc.min_clearance
+                    .map_or(clearance, |c: f64| c.min(clearance)),
+            );
+            if clearance <= 0.0 {
+                if !self.inside[i] {
+                    self.inside[i] = true;
+                    acc.collisions += 1;
+                    self.depth[i] = 0.0;
+                }
+                self.depth[i] = self.depth[i].max(-clearance);
+            } else if self.inside[i] {
+                self.inside[i] = false;
+                acc.collision_depths.push(self.depth[i]);
+            }
+            if self.record_every > 0 {
+                clearances.push(clearance);
+            }
+        }
+
+        if self.record_every > 0 && k.is_multiple_of(self.record_every as u64) {
+            let e = Euler123::from_dcm(&d_br);
+            let ec = out.command.euler;
+            // ψ̄ is the filter's (unwrapped) heading; show ψ on the same branch.
+            let psi = unwrap_near(e.psi, ec.psi);
+            self.series.push(Row {
+                t,
+                r: x.r_r,
+                r_cmd: self.reference.position[0],
+                v: x.v_r,
+                v_cmd: self.reference.position[1],
+                euler: Vector3::new(e.phi, e.theta, psi),
+                euler_cmd: Vector3::new(ec.phi, ec.theta, ec.psi),
+                omega_b: x.omega_b,
+                omega_cmd_b: out.command.omega_b,
+                rotor: rotor.to_vec(),
+                force_cmd: out.position.force.f_r,
+                torque_cmd_b: out.attitude.torque_b,
+                sliding_norm: out.attitude.s.norm(),
+                attitude_error: att_err,
+                fd_hat: out.position.fd_hat_r,
+                fd: self.plant.disturbance().force_r(t, x),
+                clearance: clearances,
+                delta_w: dw,
+            });
+        }
+        if k == self.n_steps {
+            self.done = true;
+            return false;
+        }
+        let (next, applied) = self
+            .plant
+            .step(t, &self.x, rotor, self.dt, &mut self.scratch);
+        self.controller.applied(applied.thrust);
+        self.filters
+            .step(&mut self.reference, self.v_star, self.psi_star);
+        self.x = next;
+        self.k += 1;
+        true
+    }
+
+    /// Keeps the tick problems a transport recorded (see [`SimConfig::record_ticks`]).
+    pub fn set_recorded_ticks(&mut self, ticks: Vec<OwnedProblem>) {
+        self.ticks = ticks;
+    }
+
+    /// The run's outputs: the SPEC §5 summary (over every step flown), the series, the
+    /// plot data.
+    #[must_use]
+    pub fn finish(mut self) -> RunOutput {
+        for (i, &ins) in self.inside.iter().enumerate() {
+            if ins {
+                self.acc.collision_depths.push(self.depth[i]);
+            }
+        }
+        let acc = &self.acc;
+        let summary = Summary {
+            scenario: self.sc.kind.name().to_owned(),
+            seed: self.seed,
+            mode: self.mode.name().to_owned(),
+            samples: self.samples_preset.clone(),
+            duration_s: self.sc.duration,
+            failed: self.failed.clone(),
+            collisions: acc.collisions,
+            collisions_5cm: acc.collision_depths.iter().filter(|&&d| d > 0.05).count() as u32,
+            min_clearance_m: acc.min_clearance,
+            max_speed_mps: acc.max_speed,
+            velocity_constraint_ok: acc.speed_violations == 0,
+            thrust_constraint_ok: acc.thrust_violations == 0,
+            thrust_violation_steps: acc.thrust_violations,
+            rotor_thrust_range_n: acc.rotor_range.unwrap_or([0.0, 0.0]),
+            max_position_error_m: acc.max_position_error,
+            max_velocity_error_mps: acc.max_velocity_error,
+            max_attitude_error_rad: acc.max_attitude_error,
+            max_sliding_norm: acc.max_sliding_norm,
+            max_delta_w: acc.max_delta_w,
+            final_distance_m: (self.x.r_r - self.sc.goal_r).norm(),
+            time_to_goal_s: self.time_to_goal,
+            goal_overshoot_m: acc.max_goal_advance.max(0.0),
+            guidance_ticks: self.tick_us.len() as u64,
+            outcomes: super::record::OutcomeCounts {
+                collision_free: acc.outcomes[0],
+                max_time_to_collision: acc.outcomes[1],
+                no_feasible_sample: acc.outcomes[2],
+            },
+            gpu_ticks: self.gpu_ticks,
+            adapter: self.adapter.clone(),
+            guidance_p50_us: percentile(&mut self.tick_us.clone(), 0.5),
+            guidance_p99_us: percentile(&mut self.tick_us, 0.99),
+            wall_s: self.started.elapsed().as_secs_f64(),
+        };
+        RunOutput {
+            ticks: self.ticks,
+            summary,
+            series: self.series,
+            rotor_bounds: (
+                self.vehicle.rotor_min().to_vec(),
+                self.vehicle.rotor_max().to_vec(),
+            ),
+            v_max: self.gp.v_max,
+            collision_distance: self.collision_distance,
+        }
+    }
 }
 
 /// δω̄ of (70): the commanded `ω̄̇ − J⁻¹[J ω̄×] ω̄` minus its nominal value from the reference
@@ -229,331 +762,42 @@ fn delta_w(
     (out.command.omega_dot_b - gyro(&w)) - (wn_dot - gyro(&wn))
 }
 
-/// Runs one closed loop to the scenario's end.
+/// Runs one closed loop to the scenario's end, the guidance over `config.transport`. A run that
+/// cannot go on (a command the controller refuses, a non-finite state, a refused tick) stops
+/// there and says why in `summary.failed`; an invalid configuration is an error.
 pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
-    let started = Instant::now();
-    let sc = &config.scenario;
-    ParamError::check_range("control_rate_hz", config.control_rate_hz as f64, 1.0, 1e6)?;
-    ParamError::check_range(
-        "guidance_rate_hz",
-        config.guidance_rate_hz as f64,
-        1.0,
-        config.control_rate_hz as f64,
-    )?;
-    if !config
-        .control_rate_hz
-        .is_multiple_of(config.guidance_rate_hz)
-    {
-        return Err(ParamError::invalid("guidance_rate_hz", "must divide the control rate").into());
-    }
-    ParamError::check_positive("duration", sc.duration)?;
-    if sc.heading_profile.is_empty() {
-        return Err(ParamError::invalid("heading_profile", "needs at least one entry").into());
-    }
-    if config.guidance.h != config.control.h {
-        return Err(ParamError::invalid("guidance.h", "must equal the controller's h").into());
-    }
-    let rate = f64::from(config.control_rate_hz);
-    let dt = 1.0 / rate;
-    let steps_per_tick = u64::from(config.control_rate_hz / config.guidance_rate_hz);
-    let n_steps = (sc.duration * rate).round() as u64;
-
-    let vehicle = config.vehicle.clone();
-    let mass = vehicle.mass();
-    let gravity = config.control.gravity;
-    let gp = &config.guidance;
-    let h = config.control.h;
-    let mut filters = ReferenceFilters::new(h, gp.tau_p, gp.tau_psi, dt)?;
-    let mut x = PlantState::at_rest(sc.start_r, sc.start_psi);
-    // Hovering: the initial total thrust is m g.
-    let mut reference = initial_reference(h, &x, mass, gravity, mass * gravity);
-    let mut controller = Controller::new(
-        config.control.clone(),
-        vehicle.clone(),
-        dt,
-        0.0,
-        &x,
-        &reference,
-    )?;
-    let plant = Plant::new(
-        vehicle.clone(),
-        gravity,
-        Arc::clone(&config.disturbance),
-        config.saturate_rotors,
-    );
-    let mut stage = match (config.mode.guidance(), &config.transport) {
-        (None, _) => Stage::Direct,
-        (Some(_), Transport::InProcess) => {
-            let mut c =
-                InProcess::new(config.backend).map_err(|e| SimError::Backend(e.to_string()))?;
-            if config.record_ticks {
-                c.record_problems();
-            }
-            Stage::InProcess(Box::new(c))
+    let mut cl = ClosedLoop::new(config)?;
+    let mut stage = Stage::new(config)?;
+    if let (Some(req), Some(client)) = (cl.session_request(), stage.client()) {
+        let req = CreateSessionRequest {
+            samples: samples_dto(&config.samples),
+            tracking: Some(config.tracking.clone()),
+            ..req
+        };
+        if let Err(e) = client.start(&req) {
+            cl.fail(FailureKind::Guidance, e.to_string());
         }
-        (Some(_), Transport::Loopback) => {
-            let server = Loopback::start(ServiceConfig {
-                backend: config.backend,
-                log_requests: false,
-                ..ServiceConfig::default()
-            })
-            .map_err(|e| SimError::Backend(e.to_string()))?;
-            Stage::Http {
-                client: HttpClient::new(&server.url()),
-                _server: Some(server),
-            }
-        }
-        (Some(_), Transport::Service(url)) => Stage::Http {
-            client: HttpClient::new(url),
-            _server: None,
-        },
-    };
-    if let (Some(mode), Some(client)) = (config.mode.guidance(), stage.client()) {
-        client
-            .start(&CreateSessionRequest {
-                mode,
-                vehicle: VehicleSpec::Params(vehicle.params()),
-                params: Some(serde_json::to_value(gp).expect("params serialize")),
-                samples: samples_dto(&config.samples),
-                tracking: Some(config.tracking.clone()),
-                control_dt: Some(dt),
-                initial_state: state_dto(&x, Some(0.0)),
-                desired: DesiredDto {
-                    position: sc.goal_r.into(),
-                    heading: Some(sc.desired_heading(0.0)),
-                },
-            })
-            .map_err(guidance_error)?;
     }
-    let collision_distance: Vec<f64> = sc
-        .obstacles
-        .iter()
-        .map(|o| vehicle.radius() + o.radius)
-        .collect();
-
-    let goal_dir = (sc.goal_r - sc.start_r).normalize();
-    let mut acc = Accumulator::default();
-    let mut series = Vec::new();
-    let mut tick_us = Vec::with_capacity((n_steps / steps_per_tick + 1) as usize);
-    let mut scratch = Vec::with_capacity(vehicle.rotor_count());
-    let mut inside = vec![false; sc.obstacles.len()];
-    let mut depth = vec![0.0_f64; sc.obstacles.len()];
-    let (mut gpu_ticks, mut adapter) = (0u64, None);
-    let mut v_star = reference.position[1];
-    let mut psi_star = reference.heading[0];
-
-    for k in 0..=n_steps {
-        let t = k as f64 / rate;
-        if k % steps_per_tick == 0 {
+    loop {
+        if cl.needs_tick() {
+            let client = stage.client().expect("a guided loop has a client");
             let t0 = Instant::now();
-            match &mut stage {
-                Stage::Direct => {
-                    v_star = preferred_velocity(
-                        &reference.position[0],
-                        &sc.goal_r,
-                        // v_pref in V ⊖ B(0, ε^v), as the tightening modes use.
-                        gp.speed_limit(Mode::Robust),
-                        gp.k_pref,
-                    );
-                    psi_star = unwrap_near(sc.desired_heading(t), reference.heading[0]);
-                }
-                Stage::InProcess(_) | Stage::Http { .. } => {
-                    let client = stage.client().expect("a guided stage has a client");
-                    let out = client
-                        .tick(&SessionTickRequest {
-                            t,
-                            state: state_dto(&x, None),
-                            desired: Some(DesiredUpdateDto {
-                                position: None,
-                                heading: Some(sc.desired_heading(t)),
-                            }),
-                            obstacles: sc
-                                .obstacles
-                                .iter()
-                                .enumerate()
-                                .map(|(i, o)| SessionObstacleDto {
-                                    id: format!("o{i}"),
-                                    position: o.position(t).into(),
-                                    velocity: o.velocity(t).into(),
-                                    radius: o.radius,
-                                })
-                                .collect(),
-                        })
-                        .map_err(guidance_error)?;
-                    // The session is the source of truth for the reference (it advanced it
-                    // exactly over the tick; the local copy agrees to roundoff).
-                    for (row, r) in reference.position.iter_mut().zip(&out.reference.position) {
-                        *row = Vector3::from(*r);
-                    }
-                    reference.heading.clone_from(&out.reference.heading);
-                    v_star = Vector3::from(out.target_velocity);
-                    psi_star = out.target_heading;
-                    if out.backend == Backend::Gpu {
-                        gpu_ticks += 1;
-                        adapter.clone_from(&out.adapter);
-                    }
-                    match out.outcome {
-                        Outcome::CollisionFree => acc.outcomes[0] += 1,
-                        Outcome::MaxTimeToCollision => acc.outcomes[1] += 1,
-                        Outcome::NoFeasibleSample => acc.outcomes[2] += 1,
-                    }
-                }
-            }
-            tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
-        }
-        let signals = ReferenceSignals::from_state(&filters, &reference, v_star, psi_star);
-        let out = controller
-            .command(t, &x, &signals)
-            .map_err(|e| SimError::Diverged {
-                t,
-                reason: e.to_string(),
-            })?;
-        let rotor = controller.rotor_commands();
-        if !x.is_finite() || !rotor.iter().all(|f| f.is_finite()) {
-            return Err(SimError::Diverged {
-                t,
-                reason: "the state or the rotor commands are not finite".into(),
-            });
-        }
-
-        // Metrics over every step.
-        let d_br = x.d_br();
-        let att_err = rotation_angle(&(d_br * out.command.d_br.transpose()));
-        let speed = x.v_r.norm();
-        acc.max_speed = acc.max_speed.max(speed);
-        if speed > gp.v_max {
-            acc.speed_violations += 1;
-        }
-        if !vehicle.thrusts_in_bounds(rotor) {
-            acc.thrust_violations += 1;
-        }
-        for &f in rotor {
-            let r = acc.rotor_range.get_or_insert([f, f]);
-            r[0] = r[0].min(f);
-            r[1] = r[1].max(f);
-        }
-        acc.max_position_error = acc.max_position_error.max(out.position.r_err.norm());
-        acc.max_velocity_error = acc.max_velocity_error.max(out.position.v_err.norm());
-        if k > 0 {
-            acc.max_attitude_error = acc.max_attitude_error.max(att_err);
-        }
-        acc.max_sliding_norm = acc.max_sliding_norm.max(out.attitude.s.norm());
-        let dw = delta_w(
-            &signals,
-            &out,
-            vehicle.inertia_b(),
-            vehicle.inertia_inv_b(),
-            gravity,
-        );
-        for (m, d) in acc.max_delta_w.iter_mut().zip(dw.iter()) {
-            *m = m.max(d.abs());
-        }
-        acc.max_goal_advance = acc.max_goal_advance.max((x.r_r - sc.goal_r).dot(&goal_dir));
-        let mut clearances = Vec::new();
-        for (i, ob) in sc.obstacles.iter().enumerate() {
-            let clearance = (x.r_r - ob.position(t)).norm() - collision_distance[i];
-            acc.min_clearance = Some(
-                acc.min_clearance
-                    .map_or(clearance, |c: f64| c.min(clearance)),
-            );
-            if clearance <= 0.0 {
-                if !inside[i] {
-                    inside[i] = true;
-                    acc.collisions += 1;
-                    depth[i] = 0.0;
-                }
-                depth[i] = depth[i].max(-clearance);
-            } else if inside[i] {
-                inside[i] = false;
-                acc.collision_depths.push(depth[i]);
-            }
-            if config.record_every > 0 {
-                clearances.push(clearance);
+            match client.tick(&cl.tick_request()) {
+                Ok(out) => cl.apply_tick(&out, t0.elapsed().as_secs_f64() * 1e6),
+                Err(e) => cl.fail(FailureKind::Guidance, e.to_string()),
             }
         }
-
-        if config.record_every > 0 && k % config.record_every as u64 == 0 {
-            let e = Euler123::from_dcm(&d_br);
-            let ec = out.command.euler;
-            // ψ̄ is the filter's (unwrapped) heading; show ψ on the same branch.
-            let psi = unwrap_near(e.psi, ec.psi);
-            series.push(Row {
-                t,
-                r: x.r_r,
-                r_cmd: reference.position[0],
-                v: x.v_r,
-                v_cmd: reference.position[1],
-                euler: Vector3::new(e.phi, e.theta, psi),
-                euler_cmd: Vector3::new(ec.phi, ec.theta, ec.psi),
-                omega_b: x.omega_b,
-                omega_cmd_b: out.command.omega_b,
-                rotor: rotor.to_vec(),
-                force_cmd: out.position.force.f_r,
-                torque_cmd_b: out.attitude.torque_b,
-                sliding_norm: out.attitude.s.norm(),
-                attitude_error: att_err,
-                fd_hat: out.position.fd_hat_r,
-                fd: plant.disturbance().force_r(t, &x),
-                clearance: clearances,
-                delta_w: dw,
-            });
-        }
-        if k == n_steps {
+        if !cl.step() {
             break;
         }
-        let (next, applied) = plant.step(t, &x, rotor, dt, &mut scratch);
-        controller.applied(applied.thrust);
-        filters.step(&mut reference, v_star, psi_star);
-        x = next;
     }
-    for (i, &ins) in inside.iter().enumerate() {
-        if ins {
-            acc.collision_depths.push(depth[i]);
-        }
+    if let Some(client) = stage.client()
+        && let Err(e) = client.finish()
+    {
+        tracing::warn!("could not end the guidance session: {e}");
     }
-
-    let summary = Summary {
-        scenario: sc.kind.name().to_owned(),
-        seed: config.seed,
-        mode: config.mode.name().to_owned(),
-        duration_s: sc.duration,
-        collisions: acc.collisions,
-        collisions_5cm: acc.collision_depths.iter().filter(|&&d| d > 0.05).count() as u32,
-        min_clearance_m: acc.min_clearance,
-        max_speed_mps: acc.max_speed,
-        velocity_constraint_ok: acc.speed_violations == 0,
-        thrust_constraint_ok: acc.thrust_violations == 0,
-        thrust_violation_steps: acc.thrust_violations,
-        rotor_thrust_range_n: acc.rotor_range.unwrap_or([0.0, 0.0]),
-        max_position_error_m: acc.max_position_error,
-        max_velocity_error_mps: acc.max_velocity_error,
-        max_attitude_error_rad: acc.max_attitude_error,
-        max_sliding_norm: acc.max_sliding_norm,
-        max_delta_w: acc.max_delta_w,
-        final_distance_m: (x.r_r - sc.goal_r).norm(),
-        goal_overshoot_m: acc.max_goal_advance.max(0.0),
-        guidance_ticks: tick_us.len() as u64,
-        outcomes: super::record::OutcomeCounts {
-            collision_free: acc.outcomes[0],
-            max_time_to_collision: acc.outcomes[1],
-            no_feasible_sample: acc.outcomes[2],
-        },
-        gpu_ticks,
-        adapter,
-        guidance_p50_us: percentile(&mut tick_us.clone(), 0.5),
-        guidance_p99_us: percentile(&mut tick_us, 0.99),
-        wall_s: started.elapsed().as_secs_f64(),
-    };
-    let ticks = match &mut stage {
-        Stage::InProcess(c) => c.take_recorded(),
-        Stage::Direct | Stage::Http { .. } => Vec::new(),
-    };
-    Ok(RunOutput {
-        ticks,
-        summary,
-        series,
-        rotor_bounds: (vehicle.rotor_min().to_vec(), vehicle.rotor_max().to_vec()),
-        v_max: gp.v_max,
-        collision_distance,
-    })
+    if let Stage::InProcess(c) = &mut stage {
+        cl.set_recorded_ticks(c.take_recorded());
+    }
+    Ok(cl.finish())
 }

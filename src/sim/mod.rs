@@ -6,4 +6,5 @@ pub mod closed_loop;
 pub mod output;
 pub mod plots;
 pub mod record;
+pub mod runner;
 pub mod scenario;

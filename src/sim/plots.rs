@@ -47,7 +47,7 @@ struct Panel {
     y_cap: Option<f64>,
 }
 
-fn ensure_font() {
+pub(super) fn ensure_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         let parsed = register_font("sans-serif", FontStyle::Normal, FONT).is_ok();
@@ -92,7 +92,7 @@ fn line(label: impl Into<String>, color: RGBColor, dashed: bool, points: Vec<(f6
     }
 }
 
-fn draw_err(path: &Path) -> impl Fn(String) -> SimError {
+pub(super) fn draw_err(path: &Path) -> impl Fn(String) -> SimError {
     let path = path.display().to_string();
     move |reason| SimError::Plot {
         path: path.clone(),

@@ -123,8 +123,13 @@ pub struct Summary {
     pub seed: u64,
     /// Guidance mode (`direct`: no guidance).
     pub mode: String,
+    /// Sample-set preset of the guidance.
+    pub samples: String,
     /// Simulated duration \[s\].
     pub duration_s: f64,
+    /// `false`, or why the run stopped before `duration_s` (the figures cover the steps flown).
+    #[serde(serialize_with = "false_or")]
+    pub failed: Option<super::closed_loop::RunFailure>,
     /// Number of collisions (entries into ‖r − r_i‖ ≤ ρ_b + ρ_i).
     pub collisions: u32,
     /// Collisions whose deepest penetration exceeded 5 cm.
@@ -152,8 +157,10 @@ pub struct Summary {
     /// Per-axis max |δω̄| [rad/s²]: the part of (70)'s angular-acceleration term that the
     /// nominal prediction (from the reference alone) misses; what ΔW̄ must cover.
     pub max_delta_w: [f64; 3],
-    /// ‖r(T) − ř‖ \[m\].
+    /// ‖r(T) − ř‖ \[m\] (at the last step flown).
     pub final_distance_m: f64,
+    /// First time within 0.5 m of the goal \[s\]; null if never.
+    pub time_to_goal_s: Option<f64>,
     /// Largest advance past the goal along the start→goal direction \[m\] (0 = no overshoot).
     pub goal_overshoot_m: f64,
     /// Guidance ticks.
@@ -170,6 +177,14 @@ pub struct Summary {
     pub guidance_p99_us: f64,
     /// Wall-clock time of the run \[s\].
     pub wall_s: f64,
+}
+
+/// `false` for None, the value otherwise.
+fn false_or<S: serde::Serializer, T: Serialize>(v: &Option<T>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(x) => x.serialize(s),
+        None => s.serialize_bool(false),
+    }
 }
 
 /// Guidance ticks per outcome.
