@@ -15,6 +15,7 @@ use ccoguide::service::dispatch::DispatchConfig;
 use ccoguide::service::validate::{parse_request, solve_response};
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run};
+use ccoguide::sim::montecarlo::{MonteCarloConfig, montecarlo, write as write_mc};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
 
@@ -89,6 +90,48 @@ enum Command {
         /// Write one CSV row (and plot point) every N control steps (1 = every 1 ms).
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         record_every: u32,
+        /// Guidance parameter overrides: a JSON object (the solve request's `params`, e.g.
+        /// '{"horizon": 3.5}') or a file holding one.
+        #[arg(long)]
+        params: Option<String>,
+    },
+    /// The paper's Table 2: N runs of paper-mc per guidance mode, in parallel (or in lockstep
+    /// GPU batches with --backend gpu); writes table.json, table.md, runs.csv and the plots.
+    ///
+    /// Run i of every mode flies scenario seed S + i: `ccoguide sim --seed S+i --mode M
+    /// --samples P --in-process` replays it alone. Rates are over the runs that did not fail.
+    #[command(verbatim_doc_comment)]
+    Montecarlo {
+        /// Runs per mode.
+        #[arg(long, default_value_t = 100)]
+        runs: usize,
+        /// Modes, comma-separated.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "robust,robust-no-thrust,original-cco"
+        )]
+        modes: Vec<ccoguide::guidance::Mode>,
+        /// Sample sets: paper, default, dense.
+        #[arg(long, value_enum, default_value = "default")]
+        samples: SamplePreset,
+        /// cpu: the runs in parallel over every core; gpu: every live run's tick in one GPU
+        /// submission per 64 runs (lockstep).
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendKind,
+        /// Master seed S.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Worker threads of the CPU runner (0: every core).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Guidance parameter overrides (a JSON object or a file), as for `sim`.
+        #[arg(long)]
+        params: Option<String>,
+        /// Output directory.
+        #[arg(long, default_value = "out/montecarlo")]
+        out: PathBuf,
     },
     /// Solve one guidance tick: reads a solve request (JSON) on stdin, writes the response.
     ///
@@ -181,6 +224,31 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
     serde_json::from_str(&text).map_err(|e| format!("--vehicle {spec}: {e}"))
 }
 
+/// `--params`: a JSON object of guidance parameter overrides, inline or in a file, over the
+/// defaults (validated, the field named on error). The closed loop flies the Table 1
+/// controller, so its h, gravity and gains are not overridable here.
+fn load_params(spec: Option<&str>) -> Result<ccoguide::guidance::GuidanceParams, String> {
+    let Some(spec) = spec else {
+        return Ok(ccoguide::guidance::GuidanceParams::default());
+    };
+    let text = if spec.trim_start().starts_with('{') {
+        spec.to_owned()
+    } else {
+        std::fs::read_to_string(spec)
+            .map_err(|e| format!("--params {spec}: not a JSON object and not readable: {e}"))?
+    };
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("--params: {e}"))?;
+    for k in ["h", "gravity", "k1", "k2", "k3"] {
+        if value.get(k).is_some() {
+            return Err(format!(
+                "--params: params.{k} belongs to the simulated controller (Table 1), not an override here"
+            ));
+        }
+    }
+    ccoguide::service::validate::guidance_params(Some(&value)).map_err(|e| format!("--params: {e}"))
+}
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -269,8 +337,10 @@ fn execute(command: Command) -> Result<(), String> {
             vehicle,
             duration,
             record_every,
+            params,
         } => {
             let mut config = SimConfig::new(scenario, seed, mode);
+            config.guidance = load_params(params.as_deref())?;
             config.backend = backend;
             config.samples = samples.spec();
             config.transport = match (in_process, service) {
@@ -294,9 +364,62 @@ fn execute(command: Command) -> Result<(), String> {
             for f in &files {
                 info!(file = %f.display(), "wrote");
             }
+            if let Some(f) = &result.summary.failed {
+                tracing::warn!("the run stopped early: {f}");
+            }
             println!(
                 "{}",
                 serde_json::to_string_pretty(&result.summary).expect("a summary serializes")
+            );
+            Ok(())
+        }
+        Command::Montecarlo {
+            runs,
+            modes,
+            samples,
+            backend,
+            seed,
+            threads,
+            params,
+            out,
+        } => {
+            let cfg = MonteCarloConfig {
+                runs,
+                modes,
+                samples,
+                backend,
+                seed,
+                threads,
+                params: load_params(params.as_deref())?,
+                ..MonteCarloConfig::default()
+            };
+            let total = (cfg.runs * cfg.modes.len()) as u64;
+            info!(runs, modes = cfg.modes.len(), samples = samples.name(), backend = ?backend, "Monte Carlo");
+            let bar = indicatif::ProgressBar::new(total);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:40}] {pos}/{len} runs, {msg}, ETA {eta}",
+                )
+                .expect("a valid template")
+                .progress_chars("=> "),
+            );
+            let progress = |done: usize, of: usize, collided: usize| {
+                bar.set_position(done as u64);
+                bar.set_message(format!("{collided} with a collision"));
+                // Without a terminal the bar is hidden: the log shows the progress instead.
+                if bar.is_hidden() && (done.is_multiple_of(25) || done == of) {
+                    info!(done, of, collided, "runs");
+                }
+            };
+            let mc = montecarlo(&cfg, &progress).map_err(|e| e.to_string())?;
+            bar.finish_and_clear();
+            let files = write_mc(&out, &mc).map_err(|e| e.to_string())?;
+            for f in &files {
+                info!(file = %f.display(), "wrote");
+            }
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&mc.table).expect("a table serializes")
             );
             Ok(())
         }

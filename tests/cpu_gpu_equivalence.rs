@@ -8,7 +8,7 @@
 //!   up to ~30 N (the yaw row scales torque by 1/(4c) ≈ 10), whose f32 roundings and the
 //!   divisions of the attitude derivatives stay below 1e-4 N.
 //!
-//! Without an adapter the tests fail under CI (`CI=true`), with the install hint, and say
+//! Without an adapter the tests fail under CI (`CI` set and not empty), with the install hint, and say
 //! loudly that they did not run otherwise.
 
 mod common;
@@ -32,7 +32,7 @@ fn gpu() -> Option<GpuSampler> {
             eprintln!("GPU adapter: {:?}", g.adapter());
             Some(g)
         }
-        Err(e) if std::env::var("CI").is_ok_and(|v| v == "true") => {
+        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
             panic!("CI requires a GPU adapter for the equivalence tests: {e}")
         }
         Err(e) => {

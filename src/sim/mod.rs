@@ -3,6 +3,8 @@
 
 pub mod calibrate;
 pub mod closed_loop;
+pub mod mc_plots;
+pub mod montecarlo;
 pub mod output;
 pub mod plots;
 pub mod record;

@@ -1,0 +1,591 @@
+//! `ccoguide montecarlo`: the paper's Table 2 (SPEC §4–§5). N runs of a scenario per guidance
+//! mode, run i of every mode on the scenario seed S + i (so `ccoguide sim --seed S+i --mode M
+//! --samples P` replays it alone), aggregated per mode with the collision rate's 95 % Wilson
+//! interval.
+//!
+//! Two ways to run them, with the same results:
+//! - `--backend cpu`: the runs in parallel over every core, each with its own in-process
+//!   session and CPU evaluator ([`super::runner::run_parallel`]);
+//! - `--backend gpu`: the runs advance in **lockstep**: every live run steps to its next
+//!   guidance tick, then the ticks of all of them are evaluated together, [`LOCKSTEP_BATCH`]
+//!   problems per GPU submission (the service's fleet case inside one process), through the
+//!   same session code (`Session::begin_tick`, the evaluator, `Session::commit`).
+//!
+//! Rates are over the runs that did not fail; a failed run (a command the controller refused,
+//! a non-finite state) is counted in `failed_runs` and kept in `runs.csv` with its reason.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::closed_loop::{ClosedLoop, FailureKind, SimConfig, Transport, run};
+use super::record::{Summary, percentile};
+use super::runner::run_parallel;
+use super::scenario::ScenarioKind;
+use crate::error::{ParamError, SimError};
+use crate::guidance::backend::{BackendKind, EvalJob, Evaluator};
+use crate::guidance::samples::{SamplePreset, SampleSpec};
+use crate::guidance::session::{PendingTick, Session};
+use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode, OwnedProblem};
+use crate::service::client::open_session;
+use crate::service::validate::{samples_dto, tick_response};
+use crate::service::wire::CreateSessionRequest;
+
+/// Most ticks in one GPU submission of the lockstep runner (the batch tables of 64 `dense`
+/// ticks stay well inside a 128 MiB storage binding).
+pub const LOCKSTEP_BATCH: usize = 64;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct MonteCarloConfig {
+    /// Runs per mode.
+    pub runs: usize,
+    /// Modes, in the table's order.
+    pub modes: Vec<Mode>,
+    /// Sample sets.
+    pub samples: SamplePreset,
+    /// `cpu` (parallel runs) or `gpu` (lockstep batches).
+    pub backend: BackendKind,
+    /// Master seed S: run i uses scenario seed S + i.
+    pub seed: u64,
+    /// Worker threads of the CPU runner (0: every core).
+    pub threads: usize,
+    /// Guidance parameters (`--params` overrides applied).
+    pub params: GuidanceParams,
+    /// Scenario.
+    pub scenario: ScenarioKind,
+}
+
+impl Default for MonteCarloConfig {
+    fn default() -> Self {
+        Self {
+            runs: 100,
+            modes: Mode::ALL.to_vec(),
+            samples: SamplePreset::Default,
+            backend: BackendKind::Cpu,
+            seed: 0,
+            threads: 0,
+            params: GuidanceParams::default(),
+            scenario: ScenarioKind::PaperMc,
+        }
+    }
+}
+
+impl MonteCarloConfig {
+    /// The `sim` configuration of run `i` of `mode` (in process, nothing recorded).
+    #[must_use]
+    pub fn sim_config(&self, mode: Mode, i: usize) -> SimConfig {
+        let mut c = SimConfig::new(self.scenario, self.seed + i as u64, mode.into());
+        c.record_every = 0;
+        c.samples = self.samples.spec();
+        c.guidance = GuidanceParams {
+            h: c.guidance.h,
+            gravity: c.guidance.gravity,
+            k1: c.guidance.k1,
+            k2: c.guidance.k2,
+            k3: c.guidance.k3,
+            ..self.params.clone()
+        };
+        c.backend = BackendKind::Cpu;
+        c.transport = Transport::InProcess;
+        c
+    }
+}
+
+/// One run, as `runs.csv` holds it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunRecord {
+    /// Scenario seed.
+    pub seed: u64,
+    /// Mode.
+    pub mode: String,
+    /// Sample preset.
+    pub preset: String,
+    /// Collisions.
+    pub collisions: u32,
+    /// Collisions deeper than 5 cm.
+    pub collisions_5cm: u32,
+    /// Smallest clearance \[m\].
+    pub min_clearance_m: Option<f64>,
+    /// Largest speed [m/s].
+    pub max_speed_mps: f64,
+    /// Speed stayed in V.
+    pub velocity_ok: bool,
+    /// Rotor commands stayed in F.
+    pub thrust_ok: bool,
+    /// Why the run stopped early (empty: it did not).
+    pub failed: String,
+    /// Distance to the goal at the end \[m\].
+    pub final_distance_m: f64,
+    /// First time within 0.5 m of the goal \[s\].
+    pub time_to_goal_s: Option<f64>,
+    /// Guidance tick p50 \[µs\].
+    pub guidance_p50_us: f64,
+    /// Guidance tick p99 \[µs\].
+    pub guidance_p99_us: f64,
+}
+
+impl RunRecord {
+    fn of(s: &Summary, preset: SamplePreset) -> Self {
+        Self {
+            seed: s.seed,
+            mode: s.mode.clone(),
+            preset: preset.name().to_owned(),
+            collisions: s.collisions,
+            collisions_5cm: s.collisions_5cm,
+            min_clearance_m: s.min_clearance_m,
+            max_speed_mps: s.max_speed_mps,
+            velocity_ok: s.velocity_constraint_ok,
+            thrust_ok: s.thrust_constraint_ok,
+            failed: s
+                .failed
+                .as_ref()
+                .map(ToString::to_string)
+                .unwrap_or_default(),
+            final_distance_m: s.final_distance_m,
+            time_to_goal_s: s.time_to_goal_s,
+            guidance_p50_us: s.guidance_p50_us,
+            guidance_p99_us: s.guidance_p99_us,
+        }
+    }
+}
+
+/// The 95 % Wilson score interval of `k` successes in `n` trials ([0, 1] for n = 0).
+#[must_use]
+pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let (n, p) = (n as f64, k as f64 / n as f64);
+    let denom = 1.0 + z * z / n;
+    let center = (p + z * z / (2.0 * n)) / denom;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denom;
+    [(center - half).max(0.0), (center + half).min(1.0)]
+}
+
+/// One mode's row of the table (rates over the runs that did not fail).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ModeStats {
+    /// Runs that did not fail (the rates' denominator).
+    pub completed_runs: usize,
+    /// Runs with at least one collision ÷ completed runs (CR).
+    pub collision_rate: f64,
+    /// 95 % Wilson interval of CR.
+    pub collision_rate_ci95: [f64; 2],
+    /// CR counting only collisions deeper than 5 cm.
+    pub collision_rate_5cm: f64,
+    /// Collisions ÷ runs with collisions (the paper's ACI); null without collisions.
+    pub aci: Option<f64>,
+    /// Runs whose speed stayed ≤ v_max.
+    pub velocity_ok_rate: f64,
+    /// Runs whose rotor commands stayed in F.
+    pub thrust_ok_rate: f64,
+    /// Runs that stopped early.
+    pub failed_runs: usize,
+    /// Smallest clearance over the completed runs \[m\].
+    pub min_clearance_m: Option<f64>,
+    /// Runs ending within 0.5 m of the goal.
+    pub goal_reached_rate: f64,
+    /// 95 % Wilson interval of the goal-reach rate.
+    pub goal_reached_rate_ci95: [f64; 2],
+    /// Median first time within 0.5 m of the goal, over the runs that got there \[s\].
+    pub time_to_goal_p50_s: Option<f64>,
+    /// Median of the runs' guidance tick p50 \[µs\].
+    pub guidance_p50_us: f64,
+}
+
+impl ModeStats {
+    /// The row of `runs` (one mode's).
+    #[must_use]
+    pub fn of(runs: &[RunRecord]) -> Self {
+        let done: Vec<&RunRecord> = runs.iter().filter(|r| r.failed.is_empty()).collect();
+        let n = done.len();
+        let rate = |k: usize| if n == 0 { 0.0 } else { k as f64 / n as f64 };
+        let collided = done.iter().filter(|r| r.collisions > 0).count();
+        let total: u32 = done.iter().map(|r| r.collisions).sum();
+        let reached = done.iter().filter(|r| r.final_distance_m < 0.5).count();
+        let mut ttg: Vec<f64> = done.iter().filter_map(|r| r.time_to_goal_s).collect();
+        let mut p50: Vec<f64> = runs.iter().map(|r| r.guidance_p50_us).collect();
+        Self {
+            completed_runs: n,
+            collision_rate: rate(collided),
+            collision_rate_ci95: wilson95(collided, n),
+            collision_rate_5cm: rate(done.iter().filter(|r| r.collisions_5cm > 0).count()),
+            aci: (collided > 0).then(|| f64::from(total) / collided as f64),
+            velocity_ok_rate: rate(done.iter().filter(|r| r.velocity_ok).count()),
+            thrust_ok_rate: rate(done.iter().filter(|r| r.thrust_ok).count()),
+            failed_runs: runs.len() - n,
+            min_clearance_m: done
+                .iter()
+                .filter_map(|r| r.min_clearance_m)
+                .min_by(f64::total_cmp),
+            goal_reached_rate: rate(reached),
+            goal_reached_rate_ci95: wilson95(reached, n),
+            time_to_goal_p50_s: (!ttg.is_empty()).then(|| percentile(&mut ttg, 0.5)),
+            guidance_p50_us: percentile(&mut p50, 0.5),
+        }
+    }
+}
+
+/// The sample sets of the table.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SamplesInfo {
+    /// Preset.
+    pub preset: String,
+    /// Uniform velocity samples.
+    pub velocity: usize,
+    /// Local velocity samples.
+    pub local: usize,
+    /// Local radius [m/s].
+    pub local_radius: f64,
+    /// Heading samples.
+    pub heading: usize,
+    /// Bridge steps.
+    pub bridge: usize,
+}
+
+impl From<&SampleSpec> for SamplesInfo {
+    fn from(s: &SampleSpec) -> Self {
+        Self {
+            preset: s.preset.name().to_owned(),
+            velocity: s.velocity.len(),
+            local: s.local,
+            local_radius: s.local_radius,
+            heading: s.heading.len(),
+            bridge: s.bridge,
+        }
+    }
+}
+
+/// `table.json` (SPEC §5).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Table {
+    /// Runs per mode.
+    pub runs: usize,
+    /// Scenario.
+    pub scenario: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Sample sets.
+    pub samples: SamplesInfo,
+    /// Guidance horizon τ \[s\] (the parameter the Monte Carlo sweeps most).
+    pub horizon_s: f64,
+    /// Guidance parameters flown.
+    pub params: GuidanceParams,
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// Wall-clock time of the whole Monte Carlo \[s\].
+    pub wall_s: f64,
+    /// Per mode.
+    pub modes: BTreeMap<String, ModeStats>,
+}
+
+/// What a Monte Carlo returns.
+#[derive(Clone, Debug)]
+pub struct MonteCarlo {
+    /// The table.
+    pub table: Table,
+    /// Every run, modes in the config's order, seeds ascending.
+    pub runs: Vec<RunRecord>,
+}
+
+/// Progress after each finished run: (runs done, of, runs with a collision so far).
+pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
+
+/// Runs the Monte Carlo.
+pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCarlo, SimError> {
+    ParamError::check_range("runs", cfg.runs as f64, 1.0, 1e6)?;
+    if cfg.modes.is_empty() {
+        return Err(ParamError::invalid("modes", "needs at least one mode").into());
+    }
+    cfg.params.validate()?;
+    let started = Instant::now();
+    let total = cfg.runs * cfg.modes.len();
+    let collided = std::sync::atomic::AtomicUsize::new(0);
+    let note = |s: &Summary, n: usize| {
+        let c = collided.fetch_add(
+            usize::from(s.collisions > 0 && s.failed.is_none()),
+            std::sync::atomic::Ordering::Relaxed,
+        ) + usize::from(s.collisions > 0 && s.failed.is_none());
+        progress(n, total, c);
+    };
+    let summaries: Vec<Summary> = match cfg.backend {
+        BackendKind::Cpu => {
+            let results = run_parallel(
+                total,
+                cfg.threads,
+                |j| run(&cfg.sim_config(cfg.modes[j / cfg.runs], j % cfg.runs)),
+                |r, n| {
+                    if let Ok(out) = r {
+                        note(&out.summary, n);
+                    }
+                },
+            );
+            results
+                .into_iter()
+                .map(|r| r.map(|out| out.summary))
+                .collect::<Result<_, _>>()?
+        }
+        BackendKind::Gpu | BackendKind::Auto => lockstep(cfg, cfg.backend, &note)?,
+    };
+    let runs: Vec<RunRecord> = summaries
+        .iter()
+        .map(|s| RunRecord::of(s, cfg.samples))
+        .collect();
+    let mut modes = BTreeMap::new();
+    for (m, chunk) in cfg.modes.iter().zip(runs.chunks(cfg.runs)) {
+        modes.insert(m.name().to_owned(), ModeStats::of(chunk));
+    }
+    let spec = cfg.samples.spec();
+    Ok(MonteCarlo {
+        table: Table {
+            runs: cfg.runs,
+            scenario: cfg.scenario.name().to_owned(),
+            seed: cfg.seed,
+            samples: SamplesInfo::from(&spec),
+            horizon_s: cfg.params.horizon,
+            params: cfg.params.clone(),
+            backend: match cfg.backend {
+                BackendKind::Cpu => "cpu".into(),
+                _ => "gpu".into(),
+            },
+            wall_s: started.elapsed().as_secs_f64(),
+            modes,
+        },
+        runs,
+    })
+}
+
+/// One run of the lockstep runner: its loop, its session and its guidance scratch.
+struct Lane {
+    cl: ClosedLoop,
+    session: Session,
+    /// The run's guidance scratch between ticks.
+    guidance: Option<Guidance>,
+}
+
+/// Every run advanced together; each round's ticks evaluated in batches of [`LOCKSTEP_BATCH`]
+/// by one evaluator (the GPU for `gpu`).
+fn lockstep(
+    cfg: &MonteCarloConfig,
+    backend: BackendKind,
+    note: &(dyn Fn(&Summary, usize) + Sync),
+) -> Result<Vec<Summary>, SimError> {
+    use rayon::prelude::*;
+    let mut evaluator = Evaluator::new(backend).map_err(|e| SimError::Backend(e.to_string()))?;
+    let mut tables: BTreeMap<&'static str, Arc<GuidanceTables>> = BTreeMap::new();
+    let mut lanes = Vec::with_capacity(cfg.runs * cfg.modes.len());
+    for &mode in &cfg.modes {
+        for i in 0..cfg.runs {
+            let sc = cfg.sim_config(mode, i);
+            let cl = ClosedLoop::new(&sc)?;
+            let req = cl
+                .session_request()
+                .expect("the Monte Carlo flies guided modes");
+            let req = CreateSessionRequest {
+                samples: samples_dto(&sc.samples),
+                tracking: Some(sc.tracking.clone()),
+                ..req
+            };
+            let prepared = req
+                .prepare()
+                .map_err(|e| SimError::Guidance(e.to_string()))?;
+            let t = match tables.get(mode.name()) {
+                Some(t) => Arc::clone(t),
+                None => {
+                    let t = GuidanceTables::new(
+                        mode,
+                        prepared.params.clone(),
+                        &prepared.vehicle,
+                        prepared.samples.time_step,
+                    )?;
+                    tables.insert(mode.name(), Arc::clone(&t));
+                    t
+                }
+            };
+            let (session, _) =
+                open_session(&prepared, t).map_err(|e| SimError::Guidance(e.to_string()))?;
+            let guidance = Some(session.job_guidance());
+            lanes.push(Lane {
+                cl,
+                session,
+                guidance,
+            });
+        }
+    }
+    let mut finished = 0;
+    let mut done = vec![false; lanes.len()];
+    loop {
+        // Every live run to its next tick (or its end), in parallel.
+        lanes.par_iter_mut().for_each(|l| {
+            while !l.cl.done() && !l.cl.needs_tick() {
+                l.cl.step();
+            }
+        });
+        for (i, l) in lanes.iter().enumerate() {
+            if l.cl.done() && !done[i] {
+                done[i] = true;
+                finished += 1;
+            }
+        }
+        let due: Vec<usize> = (0..lanes.len())
+            .filter(|&i| lanes[i].cl.needs_tick())
+            .collect();
+        if due.is_empty() {
+            break;
+        }
+        for group in due.chunks(LOCKSTEP_BATCH) {
+            // Validate and begin every tick of the group (a refused tick fails its run).
+            let mut begun: Vec<(usize, f64, OwnedProblem, PendingTick)> = Vec::new();
+            for &i in group {
+                let l = &mut lanes[i];
+                let req = l.cl.tick_request();
+                let started = req.prepare().map_err(|e| e.to_string()).and_then(|tick| {
+                    l.session
+                        .begin_tick(&tick.input())
+                        .map_err(|e| e.to_string())
+                });
+                match started {
+                    Ok((problem, pending)) => begun.push((i, req.t, problem, pending)),
+                    Err(e) => l.cl.fail(FailureKind::Guidance, e),
+                }
+            }
+            // One backend call for the group.
+            let (solutions, used) = {
+                let mut scratch: Vec<(usize, Guidance)> = begun
+                    .iter()
+                    .map(|(i, ..)| {
+                        let l = &mut lanes[*i];
+                        let g = l
+                            .guidance
+                            .take()
+                            .unwrap_or_else(|| l.session.job_guidance());
+                        (*i, g)
+                    })
+                    .collect();
+                let mut jobs: Vec<EvalJob> = scratch
+                    .iter_mut()
+                    .zip(&begun)
+                    .map(|((_, g), (_, _, problem, _))| EvalJob {
+                        guidance: g,
+                        problem: problem.problem(),
+                        exhaustive: false,
+                    })
+                    .collect();
+                let answer = evaluator.solve_batch(&mut jobs);
+                drop(jobs);
+                for (i, g) in scratch {
+                    lanes[i].guidance = Some(g);
+                }
+                answer
+            };
+            for ((i, t, _, pending), solution) in begun.into_iter().zip(solutions) {
+                let l = &mut lanes[i];
+                let us = solution.elapsed_us;
+                let out = l.session.commit(pending, solution, used.clone(), None);
+                l.cl.apply_tick(&tick_response(&out, t), us);
+            }
+        }
+    }
+    let _ = finished;
+    let out: Vec<Summary> = lanes
+        .into_iter()
+        .enumerate()
+        .map(|(n, l)| {
+            let s = l.cl.finish().summary;
+            note(&s, n + 1);
+            s
+        })
+        .collect();
+    Ok(out)
+}
+
+/// Writes `table.json`, `table.md`, `runs.csv` and the plots into `dir`; the files written.
+pub fn write(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
+    let io = |path: &Path| {
+        let p = path.display().to_string();
+        move |source: std::io::Error| SimError::Io {
+            path: p.clone(),
+            source,
+        }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let mut files = Vec::new();
+    let path = dir.join("table.json");
+    let json = serde_json::to_string_pretty(&mc.table).expect("a table serializes");
+    std::fs::write(&path, json + "\n").map_err(io(&path))?;
+    files.push(path);
+    let path = dir.join("table.md");
+    std::fs::write(&path, markdown(&mc.table)).map_err(io(&path))?;
+    files.push(path);
+    let path = dir.join("runs.csv");
+    let to_err = |e: csv::Error| SimError::Io {
+        path: dir.join("runs.csv").display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    };
+    let mut w = csv::Writer::from_path(&path).map_err(to_err)?;
+    for r in &mc.runs {
+        w.serialize(r).map_err(to_err)?;
+    }
+    w.flush().map_err(io(&path))?;
+    files.push(path);
+    files.extend(super::mc_plots::draw_all(dir, mc)?);
+    Ok(files)
+}
+
+/// The paper's Table 2 (its own scenario): CR, ACI, constraint rates.
+pub const PAPER_TABLE_2: [(&str, f64, Option<f64>); 3] = [
+    ("robust", 0.25, Some(2.16)),
+    ("robust-no-thrust", 0.0, None),
+    ("original-cco", 0.50, Some(1.74)),
+];
+
+/// `table.md`: the table beside the paper's Table 2.
+#[must_use]
+pub fn markdown(t: &Table) -> String {
+    let pct = |x: f64| format!("{:.0} %", 100.0 * x);
+    let mut s = format!(
+        "# Monte Carlo: {} runs per mode of `{}`, seeds {}–{}, samples `{}` ({} uniform + {} local, {} headings, bridge {}), τ = {} s, backend {}\n\n",
+        t.runs,
+        t.scenario,
+        t.seed,
+        t.seed + t.runs as u64 - 1,
+        t.samples.preset,
+        t.samples.velocity,
+        t.samples.local,
+        t.samples.heading,
+        t.samples.bridge,
+        t.horizon_s,
+        t.backend,
+    );
+    s.push_str("| mode | CR [95 % CI] | CR > 5 cm | ACI | speed in V | rotors in F | failed | min clearance [m] | goal reached | time to goal p50 [s] | paper CR | paper ACI |\n");
+    s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+    for (name, m) in &t.modes {
+        let paper = PAPER_TABLE_2.iter().find(|p| p.0 == name);
+        s.push_str(&format!(
+            "| `{name}` | {} [{}, {}] | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            pct(m.collision_rate),
+            pct(m.collision_rate_ci95[0]),
+            pct(m.collision_rate_ci95[1]),
+            pct(m.collision_rate_5cm),
+            m.aci.map_or("—".into(), |a| format!("{a:.2}")),
+            pct(m.velocity_ok_rate),
+            pct(m.thrust_ok_rate),
+            m.failed_runs,
+            m.min_clearance_m.map_or("—".into(), |c| format!("{c:.2}")),
+            pct(m.goal_reached_rate),
+            m.time_to_goal_p50_s
+                .map_or("—".into(), |x| format!("{x:.1}")),
+            paper.map_or("—".into(), |p| pct(p.1)),
+            paper
+                .and_then(|p| p.2)
+                .map_or("—".into(), |a| format!("{a:.2}")),
+        ));
+    }
+    s.push_str("\nRates are over the runs that did not fail. The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
+    s
+}

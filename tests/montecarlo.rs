@@ -1,0 +1,184 @@
+//! `montecarlo`: deterministic whatever the thread count, the same on the CPU and in GPU
+//! lockstep, runs replayable alone with `sim`, failures recorded, the SPEC §5 outputs.
+
+use ccoguide::guidance::Mode;
+use ccoguide::guidance::backend::BackendKind;
+use ccoguide::guidance::samples::SamplePreset;
+use ccoguide::sim::closed_loop::run;
+use ccoguide::sim::montecarlo::{MonteCarlo, MonteCarloConfig, montecarlo, wilson95, write};
+
+fn config(threads: usize, backend: BackendKind) -> MonteCarloConfig {
+    MonteCarloConfig {
+        runs: 6,
+        samples: SamplePreset::Paper,
+        seed: 0,
+        threads,
+        backend,
+        ..MonteCarloConfig::default()
+    }
+}
+
+/// The table without its timing fields.
+fn untimed(mc: &MonteCarlo) -> serde_json::Value {
+    let mut v = serde_json::to_value(&mc.table).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.remove("wall_s");
+    o.remove("backend");
+    for m in o["modes"].as_object_mut().unwrap().values_mut() {
+        m.as_object_mut().unwrap().remove("guidance_p50_us");
+    }
+    v
+}
+
+fn untimed_runs(mc: &MonteCarlo) -> Vec<serde_json::Value> {
+    mc.runs
+        .iter()
+        .map(|r| {
+            let mut v = serde_json::to_value(r).unwrap();
+            let o = v.as_object_mut().unwrap();
+            o.remove("guidance_p50_us");
+            o.remove("guidance_p99_us");
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn the_table_does_not_depend_on_the_thread_count() {
+    // Given the same master seed, 1 and 2 worker threads give the same table and runs (every
+    // field but the timings), byte for byte once serialized.
+    let one = montecarlo(&config(1, BackendKind::Cpu), &|_, _, _| {}).unwrap();
+    let two = montecarlo(&config(2, BackendKind::Cpu), &|_, _, _| {}).unwrap();
+    assert_eq!(
+        serde_json::to_string(&untimed(&one)).unwrap(),
+        serde_json::to_string(&untimed(&two)).unwrap()
+    );
+    assert_eq!(untimed_runs(&one), untimed_runs(&two));
+    // Run i of a mode is `sim --seed S+i --mode M --samples P` alone.
+    let c = config(1, BackendKind::Cpu);
+    for (k, r) in one.runs.iter().enumerate().step_by(5) {
+        let mode = c.modes[k / c.runs];
+        let s = run(&c.sim_config(mode, k % c.runs)).unwrap().summary;
+        assert_eq!((s.seed, s.mode.as_str()), (r.seed, r.mode.as_str()));
+        assert_eq!(s.collisions, r.collisions);
+        assert_eq!(s.min_clearance_m, r.min_clearance_m);
+        assert_eq!(s.final_distance_m, r.final_distance_m);
+    }
+    // A run that cannot go on is recorded with its reason and the rest go on: seed 1 of
+    // robust-no-thrust with the paper's samples commands a pitch at the Euler singularity.
+    let failed: Vec<_> = one.runs.iter().filter(|r| !r.failed.is_empty()).collect();
+    assert!(
+        failed.iter().any(|r| r.mode == "robust-no-thrust"
+            && r.seed == 1
+            && r.failed.contains("singularity")),
+        "{failed:?}"
+    );
+    assert_eq!(
+        one.table.modes["robust-no-thrust"].failed_runs,
+        failed.len()
+    );
+    assert_eq!(
+        one.table.modes["robust-no-thrust"].completed_runs,
+        6 - failed.len()
+    );
+    // The robust mode keeps both constraints in every run.
+    let robust = &one.table.modes["robust"];
+    assert_eq!((robust.velocity_ok_rate, robust.thrust_ok_rate), (1.0, 1.0));
+}
+
+#[test]
+fn gpu_lockstep_gives_the_cpu_table() {
+    // Given the same runs advanced in lockstep with every round's ticks in GPU batches, the
+    // table and every run equal the CPU runner's (the sampler decides as the CPU does; an f32
+    // boundary case would show here as a differing run).
+    let gpu = match montecarlo(&config(0, BackendKind::Gpu), &|_, _, _| {}) {
+        Ok(mc) => mc,
+        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
+            panic!("CI requires a GPU adapter for the lockstep test: {e}")
+        }
+        Err(e) => {
+            eprintln!("\n*** GPU LOCKSTEP TEST NOT RUN: {e} ***\n");
+            return;
+        }
+    };
+    let cpu = montecarlo(&config(0, BackendKind::Cpu), &|_, _, _| {}).unwrap();
+    assert_eq!(untimed_runs(&gpu), untimed_runs(&cpu));
+    assert_eq!(untimed(&gpu), untimed(&cpu));
+    assert_eq!(gpu.table.backend, "gpu");
+}
+
+#[test]
+fn the_outputs_hold_the_spec_fields() {
+    let cfg = MonteCarloConfig {
+        runs: 2,
+        modes: vec![Mode::Robust, Mode::OriginalCco],
+        samples: SamplePreset::Paper,
+        ..MonteCarloConfig::default()
+    };
+    let mc = montecarlo(&cfg, &|_, _, _| {}).unwrap();
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mc_outputs");
+    let _ = std::fs::remove_dir_all(&dir);
+    let files = write(&dir, &mc).unwrap();
+    for f in [
+        "table.json",
+        "table.md",
+        "runs.csv",
+        "collision_rate.png",
+        "min_clearance.png",
+        "goal_reached.png",
+    ] {
+        assert!(files.contains(&dir.join(f)), "{f} not written");
+    }
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
+    for k in [
+        "runs", "scenario", "seed", "samples", "backend", "wall_s", "modes",
+    ] {
+        assert!(t.get(k).is_some(), "table.json lacks {k}");
+    }
+    for k in [
+        "collision_rate",
+        "collision_rate_ci95",
+        "collision_rate_5cm",
+        "aci",
+        "velocity_ok_rate",
+        "thrust_ok_rate",
+        "failed_runs",
+        "min_clearance_m",
+        "goal_reached_rate",
+        "time_to_goal_p50_s",
+        "guidance_p50_us",
+    ] {
+        assert!(
+            t["modes"]["robust"].get(k).is_some(),
+            "modes.robust lacks {k}"
+        );
+    }
+    let csv = std::fs::read_to_string(dir.join("runs.csv")).unwrap();
+    assert!(csv.starts_with("seed,mode,preset,collisions,collisions_5cm,min_clearance_m,max_speed_mps,velocity_ok,thrust_ok,failed,final_distance_m,time_to_goal_s,guidance_p50_us,guidance_p99_us"));
+    assert_eq!(csv.lines().count(), 1 + 4);
+    let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert!(md.contains("paper CR") && md.contains("`robust`"));
+}
+
+#[test]
+fn wilson_intervals_match_their_closed_form() {
+    // Reference values of the 95 % Wilson score interval (z = 1.96), to 1e-4.
+    let close = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 1e-4 && (a[1] - b[1]).abs() < 1e-4;
+    assert!(
+        close(wilson95(0, 100), [0.0, 0.0370]),
+        "{:?}",
+        wilson95(0, 100)
+    );
+    assert!(
+        close(wilson95(25, 100), [0.1755, 0.3430]),
+        "{:?}",
+        wilson95(25, 100)
+    );
+    assert!(
+        close(wilson95(100, 100), [0.9630, 1.0]),
+        "{:?}",
+        wilson95(100, 100)
+    );
+    assert_eq!(wilson95(0, 0), [0.0, 1.0]);
+}
