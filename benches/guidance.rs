@@ -44,7 +44,7 @@ fn problem_at(t: f64) -> (ReferenceState, Vec<Obstacle>, Vector3<f64>) {
 
 fn tick(c: &mut Criterion) {
     let vehicle = Vehicle::quad_x();
-    let params = GuidanceParams::default();
+    let params = GuidanceParams::paper();
     let mut group = c.benchmark_group("tick");
     for t in [1.0, 2.5] {
         let (reference, obstacles, goal) = problem_at(t);
@@ -89,8 +89,11 @@ fn tick(c: &mut Criterion) {
 }
 
 fn paper_mc_run(c: &mut Criterion) {
+    // The paper's set-up (its samples, τ = 5 s), as the README's figures were measured.
     let mut config = SimConfig::new(ScenarioKind::PaperMc, 1, SimMode::Robust);
     config.record_every = 0;
+    config.guidance = GuidanceParams::paper();
+    config.samples = ccoguide::guidance::samples::SamplePreset::Paper.spec();
     let s = run(&config).unwrap().summary;
     eprintln!(
         "paper-mc seed 1 robust: {} ticks, per-tick p50 {:.0} µs, p99 {:.0} µs",

@@ -207,14 +207,15 @@ fn errors_shrink_with_the_control_step() {
 #[test]
 fn an_unflyable_command_stops_the_run_with_the_reason() {
     // Given a fast filter (τ_p = 0.1 s) and a dive to a goal 20 m below, the force command
-    // points down within the first 0.2 s: the run stops with a Diverged error that says why,
-    // instead of flying NaNs.
+    // points down within the first 0.2 s: the run stops there and `failed` says why, instead
+    // of flying NaNs.
     let mut c = track();
     c.guidance.tau_p = 0.1;
     c.scenario.goal_r = Vector3::new(0.0, 0.0, -20.0);
-    let err = run(&c).unwrap_err().to_string();
-    assert!(
-        err.contains("upright thrust axis") && err.contains("t = 0.1"),
-        "{err}"
-    );
+    let s = run(&c).unwrap().summary;
+    let f = s.failed.expect("the run stops");
+    assert_eq!(f.kind, ccoguide::sim::closed_loop::FailureKind::Command);
+    assert!(f.message.contains("upright thrust axis"), "{f}");
+    assert!(f.t > 0.0 && f.t < 0.2, "{f}");
+    assert!(s.guidance_ticks < 20);
 }

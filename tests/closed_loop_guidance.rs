@@ -1,7 +1,7 @@
 //! Closed loops through the guidance: `track` in robust mode and `paper-mc` in every mode.
 
 use ccoguide::guidance::Mode;
-use ccoguide::sim::closed_loop::{FailureKind, SimConfig, SimMode, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
 use ccoguide::sim::scenario::ScenarioKind;
 
 #[test]
@@ -39,24 +39,25 @@ fn track_in_robust_mode_keeps_every_constraint_and_tracks() {
 }
 
 #[test]
-fn paper_mc_runs_in_every_mode() {
-    // Given paper-mc seeds 0–2 in the three modes, the robust runs complete with the rotor
-    // commands in F and, with the robust-no-thrust runs, the speed in V (the sample ball is
-    // V ⊖ B(0, ε^v)). The modes without the thrust test may ask for a manoeuvre no attitude
-    // command can fly (a pitch command at the 1-2-3 singularity): such a run stops with the
-    // reason, which is recorded, not hidden. The collision figures are printed for the record.
+fn paper_mc_seeds_fly_as_the_monte_carlo_says() {
+    // Given paper-mc seeds 0–2 in the three modes with the product defaults (the `default`
+    // samples, τ = 2.5 s), the figures the Monte Carlo established for these seeds
+    // (`ccoguide montecarlo --runs 100`, README): the robust runs are collision-free with the
+    // speed in V and every rotor command in F, and reach the goal on seeds 0 and 2; the
+    // original CCO collides on seed 1; the modes without the thrust test leave F. (A run the
+    // controller cannot fly would stop with its reason in `failed`: none of these seeds.)
+    let mut collisions = std::collections::BTreeMap::new();
     for mode in Mode::ALL {
-        let mut total_collisions = 0;
         for seed in 0..3 {
             let mut c = SimConfig::new(ScenarioKind::PaperMc, seed, mode.into());
             c.record_every = 0;
             let s = run(&c).unwrap().summary;
-            if let Some(f) = &s.failed {
-                assert!(!mode.checks_thrust(), "{} seed {seed}: {f}", mode.name());
-                assert_eq!(f.kind, FailureKind::Command, "{f}");
-                eprintln!("{:>16} seed {seed}: stopped: {f}", mode.name());
-                continue;
-            }
+            assert!(
+                s.failed.is_none(),
+                "{} seed {seed}: {:?}",
+                mode.name(),
+                s.failed
+            );
             eprintln!(
                 "{:>16} seed {seed}: collisions {} (>5 cm: {}), min clearance {:.2} m, final {:.2} m, thrust ok {}, speed ok {}, ticks {:?}, p50 {:.0} µs",
                 mode.name(),
@@ -69,26 +70,41 @@ fn paper_mc_runs_in_every_mode() {
                 s.outcomes,
                 s.guidance_p50_us
             );
-            total_collisions += s.collisions;
             assert_eq!(s.guidance_ticks, 1001);
-            if mode == Mode::Robust {
-                assert!(
-                    s.thrust_constraint_ok,
-                    "seed {seed}: {} steps outside F",
-                    s.thrust_violation_steps
-                );
-            }
-            if mode != Mode::OriginalCco {
-                assert!(
-                    s.velocity_constraint_ok,
-                    "seed {seed}: speed {}",
-                    s.max_speed_mps
-                );
+            collisions.insert((mode.name(), seed), s.collisions);
+            match mode {
+                Mode::Robust => {
+                    assert_eq!(s.collisions, 0, "robust seed {seed}");
+                    assert!(
+                        s.thrust_constraint_ok,
+                        "seed {seed}: {} steps outside F",
+                        s.thrust_violation_steps
+                    );
+                    assert!(
+                        s.velocity_constraint_ok,
+                        "seed {seed}: speed {}",
+                        s.max_speed_mps
+                    );
+                    if seed != 1 {
+                        assert!(
+                            s.final_distance_m < 0.5,
+                            "robust seed {seed}: {}",
+                            s.final_distance_m
+                        );
+                        assert!(s.time_to_goal_s.is_some());
+                    }
+                }
+                Mode::RobustNoThrust => {
+                    assert!(
+                        s.velocity_constraint_ok,
+                        "seed {seed}: speed {}",
+                        s.max_speed_mps
+                    );
+                    assert!(!s.thrust_constraint_ok);
+                }
+                Mode::OriginalCco => assert!(!s.thrust_constraint_ok),
             }
         }
-        eprintln!(
-            "{}: {total_collisions} collisions over 3 seeds",
-            mode.name()
-        );
     }
+    assert!(collisions[&("original-cco", 1)] > 0, "{collisions:?}");
 }

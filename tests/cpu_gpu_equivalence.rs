@@ -497,3 +497,48 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
     let p = random_problem_with(&mut rng, Mode::Robust, 200, 16, 2);
     assert!(g.solve_gpu(&problem(&p), &mut gpu).is_ok());
 }
+
+#[test]
+fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
+    // Given the robust `dense` runs of paper-mc seeds 4 and 8 with τ = 5 s, whose CPU and GPU
+    // Monte Carlo runs ended differently (README, *Monte Carlo*): replaying the CPU run's ticks
+    // on the GPU, the first tick whose selections differ has every per-sample disagreement
+    // within the f32 tolerances above (`compare` asserts it): a boundary case, not a bug.
+    let Some(mut gpu) = gpu() else { return };
+    use ccoguide::guidance::samples::SamplePreset;
+    use ccoguide::sim::montecarlo::MonteCarloConfig;
+    let cfg = MonteCarloConfig {
+        samples: SamplePreset::Dense,
+        params: GuidanceParams::paper(),
+        ..MonteCarloConfig::default()
+    };
+    for seed in [4, 8] {
+        let mut c = cfg.sim_config(Mode::Robust, seed);
+        c.record_ticks = true;
+        let out = ccoguide::sim::closed_loop::run(&c).unwrap();
+        let mut g = Guidance::new(Mode::Robust, c.guidance.clone(), &c.vehicle, 0.05).unwrap();
+        let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
+            let p = rec.problem();
+            let cpu = g.solve(&p, true);
+            let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
+            (cpu.chosen != gpu_sol.chosen).then(|| {
+                let t = compare(
+                    &mut g,
+                    &rec.heading_samples,
+                    rec.desired_heading,
+                    &cpu,
+                    &gpu_sol,
+                    &format!("dense seed {seed} tick {i}"),
+                );
+                (i, t, cpu.chosen, gpu_sol.chosen)
+            })
+        });
+        match first {
+            Some((i, t, c, g)) => eprintln!(
+                "dense seed {seed}: first differing tick {i} (t = {:.2} s): CPU chose {c:?}, GPU {g:?}; near-boundary disagreements: {t:?}",
+                i as f64 * 0.02
+            ),
+            None => eprintln!("dense seed {seed}: every tick chose alike"),
+        }
+    }
+}

@@ -164,15 +164,16 @@ fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
 
 #[test]
 fn sound_grid_never_misses_a_membership_that_a_50x_finer_grid_finds() {
-    // Given random problems, the default grid (Δ = 0.05 s) with the soundness bound declares
+    // Given random problems (the paper's horizon τ = 5 s), the default grid (Δ = 0.05 s) with
+    // the soundness bound declares
     // membership wherever a grid 50× finer (Δ = 1 ms, plain point test) finds it; the sound
     // test's extra memberships (flagged only by the bound) are counted and reported.
     let vehicle = Vehicle::quad_x();
     let mut rng = common::rng(7);
     let (mut total, mut extra, mut fine_members) = (0usize, 0usize, 0usize);
     for mode in Mode::ALL {
-        let mut coarse = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
-        let mut fine = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.001).unwrap();
+        let mut coarse = Guidance::new(mode, GuidanceParams::paper(), &vehicle, 0.05).unwrap();
+        let mut fine = Guidance::new(mode, GuidanceParams::paper(), &vehicle, 0.001).unwrap();
         for _ in 0..60 {
             let p = random_problem(&mut rng, mode);
             coarse.solve(&problem(&p), false);

@@ -7,10 +7,12 @@ use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::sim::closed_loop::run;
 use ccoguide::sim::montecarlo::{MonteCarlo, MonteCarloConfig, montecarlo, wilson95, write};
 
+/// Six runs per mode of the paper's set-up (its samples, τ = 5 s).
 fn config(threads: usize, backend: BackendKind) -> MonteCarloConfig {
     MonteCarloConfig {
         runs: 6,
         samples: SamplePreset::Paper,
+        params: ccoguide::guidance::GuidanceParams::paper(),
         seed: 0,
         threads,
         backend,

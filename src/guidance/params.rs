@@ -99,16 +99,29 @@ pub struct GuidanceParams {
 /// "Calibration": [2.9993, 3.0417, 0.6392]), rounded up.
 pub const DEFAULT_DELTA_W: [f64; 3] = [3.00, 3.05, 0.64];
 
+/// The paper's horizon τ \[s\] (`--params '{"horizon": 5}'` with `--samples paper` is the
+/// paper's Algorithm 1 set-up).
+pub const PAPER_HORIZON: f64 = 5.0;
+
+/// The product's horizon τ \[s\], set from the Monte Carlo (`ccoguide montecarlo --runs 100
+/// --params '{"horizon": T}'`, `paper-mc` seeds 0–99, the `default` samples): τ = 2.5 s, 3.5 s
+/// and 5 s gave robust collision rates of 1 %, 2 % and 2 % (original CCO 27–29 %) with every
+/// run's speed in V and rotor commands in F, and reached the goal in 92 %, 72 % and 39 % of
+/// the runs: with a long horizon and obstacles accelerating at up to 4 m/s² per axis every
+/// sample lies inside the CCO most of the time, and (77) flees rather than approaches.
+pub const DEFAULT_HORIZON: f64 = 2.5;
+
 impl Default for GuidanceParams {
-    /// Paper Table 1 and SPEC §4: h = 2, τ_p = 0.15 s, τ_ψ = 0.2 s, τ = 5 s, ε^r = 0.06 m,
-    /// ε^v = 0.1 m/s, v_max = 5 m/s, the controller gains of Table 1, f^max = 0.25·1 N.
+    /// Paper Table 1 and SPEC §4: h = 2, τ_p = 0.15 s, τ_ψ = 0.2 s, ε^r = 0.06 m,
+    /// ε^v = 0.1 m/s, v_max = 5 m/s, the controller gains of Table 1, f^max = 0.25·1 N; the
+    /// horizon τ = [`DEFAULT_HORIZON`] (the paper's is [`PAPER_HORIZON`]).
     fn default() -> Self {
         let c = ControlParams::default();
         Self {
             h: c.h,
             tau_p: 0.15,
             tau_psi: 0.2,
-            horizon: 5.0,
+            horizon: DEFAULT_HORIZON,
             epsilon_r: 0.06,
             epsilon_v: 0.1,
             v_max: 5.0,
@@ -154,6 +167,16 @@ impl GuidanceParams {
         }
         ParamError::check_positive("k_pref", self.k_pref)?;
         Ok(())
+    }
+
+    /// The paper's parameters: the defaults with the paper's horizon τ = [`PAPER_HORIZON`]
+    /// (K = 100 grid steps of 0.05 s: the "paper size" of the benches).
+    #[must_use]
+    pub fn paper() -> Self {
+        Self {
+            horizon: PAPER_HORIZON,
+            ..Self::default()
+        }
     }
 
     /// The guidance parameters that match controller `c` (h, gains, gravity) with the other

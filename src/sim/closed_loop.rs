@@ -126,7 +126,8 @@ pub struct SimConfig {
     pub guidance_rate_hz: u32,
     /// Whether the plant clips rotor thrusts to F.
     pub saturate_rotors: bool,
-    /// Record one time-series row every this many control steps (0: none).
+    /// Write one CSV row every this many control steps (0: record nothing, no figures; any
+    /// other value keeps every step for the figures).
     pub record_every: usize,
     /// Sampler backend of the guidance ticks (in-process and loopback; a running service
     /// answers with its own).
@@ -170,8 +171,12 @@ impl SimConfig {
 pub struct RunOutput {
     /// SPEC §5 summary.
     pub summary: Summary,
-    /// Recorded rows (every `record_every` steps).
+    /// Recorded rows: every control step when recording (`record_every` > 0), none otherwise.
     pub series: Vec<Row>,
+    /// One CSV row every this many control steps (0: no time series).
+    pub record_every: usize,
+    /// The scenario's obstacles (for the trajectory figure).
+    pub obstacles: Vec<super::scenario::MovingObstacle>,
     /// Rotor thrust bounds \[N\] (for plots).
     pub rotor_bounds: (Vec<f64>, Vec<f64>),
     /// Speed limit [m/s] (for plots).
@@ -636,7 +641,9 @@ impl ClosedLoop {
             }
         }
 
-        if self.record_every > 0 && k.is_multiple_of(self.record_every as u64) {
+        // Every step is kept for the figures (their decimation keeps each stretch's extremes);
+        // `record_every` thins the CSV only.
+        if self.record_every > 0 {
             let e = Euler123::from_dcm(&d_br);
             let ec = out.command.euler;
             // ψ̄ is the filter's (unwrapped) heading; show ψ on the same branch.
@@ -731,6 +738,8 @@ impl ClosedLoop {
             ticks: self.ticks,
             summary,
             series: self.series,
+            record_every: self.record_every,
+            obstacles: self.sc.obstacles.clone(),
             rotor_bounds: (
                 self.vehicle.rotor_min().to_vec(),
                 self.vehicle.rotor_max().to_vec(),

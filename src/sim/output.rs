@@ -27,7 +27,9 @@ pub fn write_run(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> 
     written.push(summary_path);
 
     let csv_path = dir.join("timeseries.csv");
-    write_csv(&csv_path, &run.series)?;
+    let every = run.record_every.max(1);
+    let thinned: Vec<Row> = run.series.iter().step_by(every).cloned().collect();
+    write_csv(&csv_path, &thinned)?;
     written.push(csv_path);
 
     written.extend(plots::draw_all(dir, run)?);

@@ -247,9 +247,12 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
     if rows.is_empty() {
         return Ok(Vec::new());
     }
+    ensure_font();
+    let trajectory_path = dir.join("trajectory.png");
+    trajectory(&trajectory_path, run)?;
     let s = &run.summary;
     let tag = format!("{} (seed {}, mode {})", s.scenario, s.seed, s.mode);
-    let mut out = Vec::new();
+    let mut out = vec![trajectory_path];
 
     if !run.collision_distance.is_empty() {
         let mut lines: Vec<Line> = run
@@ -447,4 +450,150 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
         ),
     )?);
     Ok(out)
+}
+
+/// A circle of radius `r` around `c` in data coordinates (the views have equal axes).
+fn ring(c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
+    (0..=48)
+        .map(|k| {
+            let a = std::f64::consts::TAU * f64::from(k) / 48.0;
+            (c.0 + r * a.cos(), c.1 + r * a.sin())
+        })
+        .collect()
+}
+
+/// `trajectory.png`: the flight seen from above (x–y) and from the side (x–z), with each
+/// obstacle's path and, at its closest approach, the obstacle's and the vehicle's radii (so
+/// that a collision shows as overlapping circles).
+fn trajectory(path: &Path, run: &RunOutput) -> Result<(), SimError> {
+    let err = draw_err(path);
+    let rows = &run.series;
+    let s = &run.summary;
+    let root = BitMapBackend::new(path, (1400, 720)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let root = root
+        .titled(
+            &format!(
+                "Trajectory, {} (seed {}, mode {}): {} collision(s), min clearance {}",
+                s.scenario,
+                s.seed,
+                s.mode,
+                s.collisions,
+                s.min_clearance_m
+                    .map_or("—".into(), |c| format!("{c:.2} m"))
+            ),
+            ("sans-serif", 22),
+        )
+        .map_err(|e| err(e.to_string()))?;
+    let views = root.split_evenly((1, 2));
+    // The closest approach of each obstacle: its row.
+    let closest: Vec<usize> = (0..run.obstacles.len())
+        .map(|i| {
+            (0..rows.len())
+                .min_by(|&a, &b| rows[a].clearance[i].total_cmp(&rows[b].clearance[i]))
+                .unwrap_or(0)
+        })
+        .collect();
+    let rho_b = run
+        .collision_distance
+        .first()
+        .zip(run.obstacles.first())
+        .map_or(0.5, |(d, o)| d - o.radius);
+    for (view, (name, ax)) in views
+        .iter()
+        .zip([("top view", 1usize), ("side view", 2usize)])
+    {
+        let pick = |v: &nalgebra::Vector3<f64>| (v.x, v[ax]);
+        let own: Vec<(f64, f64)> = decimate_path(rows.iter().map(|r| pick(&r.r)).collect());
+        let obstacle_paths: Vec<Vec<(f64, f64)>> = run
+            .obstacles
+            .iter()
+            .map(|o| {
+                decimate_path(
+                    rows.iter()
+                        .step_by(20)
+                        .map(|r| pick(&o.position(r.t)))
+                        .collect(),
+                )
+            })
+            .collect();
+        // Equal axes around the vehicle's path (obstacles are clipped to it, with a margin).
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for &(x, y) in &own {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+        let span = (x1 - x0).max(y1 - y0).max(1.0) * 0.6 + 3.0;
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let y_name = if ax == 1 { "y [m]" } else { "z [m]" };
+        let mut chart = ChartBuilder::on(view)
+            .caption(name, ("sans-serif", 18))
+            .margin(14)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d((cx - span)..(cx + span), (cy - span)..(cy + span))
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc("x [m]")
+            .y_desc(y_name)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for (i, p) in obstacle_paths.iter().enumerate() {
+            let color = ROTOR_COLORS[(i + 1) % ROTOR_COLORS.len()];
+            chart
+                .draw_series(LineSeries::new(p.iter().copied(), color.mix(0.6)))
+                .map_err(|e| err(e.to_string()))?
+                .label(format!("obstacle {}", i + 1))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color));
+            let row = &rows[closest[i]];
+            let o = &run.obstacles[i];
+            for (c, r) in [(pick(&o.position(row.t)), o.radius), (pick(&row.r), rho_b)] {
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        ring(c, r),
+                        ShapeStyle::from(&color).stroke_width(2),
+                    )))
+                    .map_err(|e| err(e.to_string()))?;
+            }
+        }
+        chart
+            .draw_series(LineSeries::new(
+                own.iter().copied(),
+                ShapeStyle::from(&BLACK).stroke_width(2),
+            ))
+            .map_err(|e| err(e.to_string()))?
+            .label("vehicle (circles: radii at each closest approach)")
+            .legend(|(x, y)| {
+                PathElement::new(
+                    vec![(x, y), (x + 22, y)],
+                    ShapeStyle::from(&BLACK).stroke_width(2),
+                )
+            });
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font(("sans-serif", 13))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+    }
+    root.present().map_err(|e| err(e.to_string()))
+}
+
+/// A path thinned to at most `MAX_POINTS` points (every k-th, the last kept).
+fn decimate_path(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    if points.len() <= MAX_POINTS {
+        return points;
+    }
+    let k = points.len().div_ceil(MAX_POINTS);
+    let last = *points.last().expect("non-empty");
+    let mut out: Vec<(f64, f64)> = points.into_iter().step_by(k).collect();
+    out.push(last);
+    out
 }
