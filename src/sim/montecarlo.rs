@@ -27,12 +27,12 @@ use super::runner::run_parallel;
 use super::scenario::ScenarioKind;
 use crate::error::{ParamError, SimError};
 use crate::guidance::backend::{BackendKind, EvalJob, Evaluator};
-use crate::guidance::samples::{SamplePreset, SampleSpec};
+use crate::guidance::samples::SamplePreset;
 use crate::guidance::session::{PendingTick, Session};
 use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode, OwnedProblem};
 use crate::service::client::open_session;
-use crate::service::validate::{samples_dto, tick_response};
-use crate::service::wire::CreateSessionRequest;
+use crate::service::validate::{resolved_samples, samples_dto, tick_response};
+use crate::service::wire::{CreateSessionRequest, ResolvedSamplesDto};
 
 /// Most ticks in one GPU submission of the lockstep runner (the batch tables of 64 `dense`
 /// ticks stay well inside a 128 MiB storage binding).
@@ -242,36 +242,6 @@ impl ModeStats {
     }
 }
 
-/// The sample sets of the table.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct SamplesInfo {
-    /// Preset.
-    pub preset: String,
-    /// Uniform velocity samples.
-    pub velocity: usize,
-    /// Local velocity samples.
-    pub local: usize,
-    /// Local radius [m/s].
-    pub local_radius: f64,
-    /// Heading samples.
-    pub heading: usize,
-    /// Bridge steps.
-    pub bridge: usize,
-}
-
-impl From<&SampleSpec> for SamplesInfo {
-    fn from(s: &SampleSpec) -> Self {
-        Self {
-            preset: s.preset.name().to_owned(),
-            velocity: s.velocity.len(),
-            local: s.local,
-            local_radius: s.local_radius,
-            heading: s.heading.len(),
-            bridge: s.bridge,
-        }
-    }
-}
-
 /// `table.json` (SPEC §5).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Table {
@@ -281,8 +251,8 @@ pub struct Table {
     pub scenario: String,
     /// Master seed.
     pub seed: u64,
-    /// Sample sets.
-    pub samples: SamplesInfo,
+    /// Sample sets (as a session reports them).
+    pub samples: ResolvedSamplesDto,
     /// Guidance horizon τ \[s\] (the parameter the Monte Carlo sweeps most).
     pub horizon_s: f64,
     /// Guidance parameters flown.
@@ -357,7 +327,7 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
             runs: cfg.runs,
             scenario: cfg.scenario.name().to_owned(),
             seed: cfg.seed,
-            samples: SamplesInfo::from(&spec),
+            samples: resolved_samples(&spec),
             horizon_s: cfg.params.horizon,
             params: cfg.params.clone(),
             backend: match cfg.backend {
