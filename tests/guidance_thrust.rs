@@ -7,13 +7,14 @@ mod common;
 
 use std::sync::Arc;
 
-use ccoguide::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
+use ccoguide::control::{ControlParams, initial_reference};
 use ccoguide::guidance::preferred::unwrap_near;
-use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem};
-use ccoguide::math::filter::ReferenceFilters;
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Target};
 use ccoguide::model::disturbance::SumOfSines;
-use ccoguide::model::plant::{Plant, PlantState};
+use ccoguide::model::plant::PlantState;
 use ccoguide::model::vehicle::Vehicle;
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, run};
+use ccoguide::sim::scenario::ScenarioKind;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Flies target (v*, ψ*) held for `horizon` seconds from `x0` (filters started by
@@ -26,37 +27,22 @@ fn fly(
     horizon: f64,
     disturbance: SumOfSines,
 ) -> bool {
-    let p = ControlParams::default();
-    let dt = 1e-3;
-    let mut reference = initial_reference(
-        p.h,
-        x0,
-        vehicle.mass(),
-        p.gravity,
-        vehicle.mass() * p.gravity,
-    );
-    let mut filters = ReferenceFilters::new(p.h, 0.15, 0.2, dt).unwrap();
-    let mut controller =
-        Controller::new(p.clone(), vehicle.clone(), dt, 0.0, x0, &reference).unwrap();
-    let plant = Plant::new(vehicle.clone(), p.gravity, Arc::new(disturbance), false);
-    let mut x = *x0;
-    let mut scratch = Vec::new();
-    let steps = (horizon / dt).round() as usize;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let signals = ReferenceSignals::from_state(&filters, &reference, v_star, psi_star);
-        if controller.command(t, &x, &signals).is_err() {
-            return false;
-        }
-        if !vehicle.thrusts_in_bounds(controller.rotor_commands()) {
-            return false;
-        }
-        let (next, applied) = plant.step(t, &x, controller.rotor_commands(), dt, &mut scratch);
-        controller.applied(applied.thrust);
-        filters.step(&mut reference, v_star, psi_star);
-        x = next;
-    }
-    true
+    // The closed loop (filters, controller, plant; rotors not saturated) holding (v*, ψ*)
+    // from x0 for the horizon: whether every rotor command stayed in F and the controller
+    // could fly every command.
+    let mut c = SimConfig::new(ScenarioKind::Track, 0, SimMode::Direct);
+    c.vehicle = vehicle.clone();
+    c.initial_state = Some(*x0);
+    c.direct_target = Some(Target {
+        velocity_r: v_star,
+        heading: psi_star,
+    });
+    c.disturbance = Arc::new(disturbance);
+    c.saturate_rotors = false;
+    c.scenario.duration = horizon;
+    c.record_every = 0;
+    let s = run(&c).unwrap().summary;
+    s.failed.is_none() && s.thrust_constraint_ok
 }
 
 #[test]
@@ -68,7 +54,8 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
     // horizon τ = 5 s under a random disturbance inside |f_d| ≤ 0.25 N, |f_d''| ≤ 1 N/s²,
     // |τ_d| ≤ 0.005 N·m, then no declared-feasible pair leaves F.
     let vehicle = Vehicle::quad_x();
-    let params = GuidanceParams::default();
+    // The paper's horizon (5 s): the longest flight the promise covers.
+    let params = GuidanceParams::paper();
     let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
     let mut rng = common::rng(2024);
     let (mut feasible, mut infeasible, mut infeasible_but_flew_in_f) = (0, 0, 0);

@@ -545,6 +545,12 @@ async fn tick_session(
     };
     let mut out = s.dispatcher.evaluate(vec![item]).await?;
     let r = out.pop().ok_or_else(ApiError::internal)?;
+    if slot.removed() {
+        // Deleted (or expired) while this tick was evaluated: it answers for no session.
+        return Err(ApiError::not_found(format!(
+            "session {id:?} was deleted while this tick was evaluated"
+        )));
+    }
     entry.scratch = Some(r.guidance);
     let output = entry.session.commit(pending, r.solution, r.used, None);
     entry.state = tick.state;

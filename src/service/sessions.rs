@@ -36,6 +36,7 @@ pub struct Slot {
     /// The entry.
     pub entry: tokio::sync::Mutex<Entry>,
     last_used: Mutex<Instant>,
+    removed: std::sync::atomic::AtomicBool,
 }
 
 impl Slot {
@@ -48,6 +49,18 @@ impl Slot {
     #[must_use]
     pub fn idle(&self) -> Duration {
         self.last_used.lock().expect("slot lock").elapsed()
+    }
+
+    /// Whether the session was deleted or expired since this slot was looked up (a tick
+    /// evaluated meanwhile must not answer for it).
+    #[must_use]
+    pub fn removed(&self) -> bool {
+        self.removed.load(std::sync::atomic::Ordering::Acquire)
+    }
+
+    fn mark_removed(&self) {
+        self.removed
+            .store(true, std::sync::atomic::Ordering::Release);
     }
 }
 
@@ -118,6 +131,7 @@ impl SessionStore {
             Arc::new(Slot {
                 entry: tokio::sync::Mutex::new(entry),
                 last_used: Mutex::new(Instant::now()),
+                removed: std::sync::atomic::AtomicBool::new(false),
             }),
         );
         self.metrics.sessions_live.set(slots.len() as i64);
@@ -135,7 +149,9 @@ impl SessionStore {
         let slot = match slots.get(id) {
             Some(s) if s.idle() <= self.ttl => Arc::clone(s),
             Some(_) => {
-                slots.remove(id);
+                if let Some(s) = slots.remove(id) {
+                    s.mark_removed();
+                }
                 self.metrics.sessions_expired.inc();
                 self.metrics.sessions_live.set(slots.len() as i64);
                 return Err(unknown(id));
@@ -151,6 +167,9 @@ impl SessionStore {
     pub fn remove(&self, id: &str) -> Result<(), ApiError> {
         let mut slots = self.slots.lock().expect("session table lock");
         let found = slots.remove(id);
+        if let Some(s) = &found {
+            s.mark_removed();
+        }
         self.metrics.sessions_live.set(slots.len() as i64);
         match found {
             Some(s) if s.idle() <= self.ttl => Ok(()),
@@ -170,7 +189,13 @@ impl SessionStore {
 
     fn expire(&self, slots: &mut HashMap<String, Arc<Slot>>) -> usize {
         let before = slots.len();
-        slots.retain(|_, s| s.idle() <= self.ttl);
+        slots.retain(|_, s| {
+            let keep = s.idle() <= self.ttl;
+            if !keep {
+                s.mark_removed();
+            }
+            keep
+        });
         let gone = before - slots.len();
         self.metrics.sessions_expired.inc_by(gone as u64);
         self.metrics.sessions_live.set(slots.len() as i64);

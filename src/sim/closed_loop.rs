@@ -136,6 +136,12 @@ pub struct SimConfig {
     pub transport: Transport,
     /// Keep every tick's problem in [`RunOutput::ticks`] (to replay them on another backend).
     pub record_ticks: bool,
+    /// The state at t = 0 (None: at rest at the scenario's start, heading `start_psi`); the
+    /// loop starts hovering from it (initial thrust m g).
+    pub initial_state: Option<PlantState>,
+    /// In [`SimMode::Direct`], this target held from t = 0 instead of v_pref and ψ̌(t) (a step
+    /// response: how the thrust test's promise is checked in flight).
+    pub direct_target: Option<crate::guidance::Target>,
 }
 
 impl SimConfig {
@@ -162,6 +168,8 @@ impl SimConfig {
             backend: BackendKind::Cpu,
             transport: Transport::InProcess,
             record_ticks: false,
+            initial_state: None,
+            direct_target: None,
         }
     }
 }
@@ -286,6 +294,7 @@ pub struct ClosedLoop {
     seed: u64,
     mode: SimMode,
     samples_preset: String,
+    direct_target: Option<crate::guidance::Target>,
     gp: GuidanceParams,
     vehicle: Vehicle,
     gravity: f64,
@@ -358,7 +367,12 @@ impl ClosedLoop {
         let gp = config.guidance.clone();
         let h = config.control.h;
         let filters = ReferenceFilters::new(h, gp.tau_p, gp.tau_psi, dt)?;
-        let x = PlantState::at_rest(sc.start_r, sc.start_psi);
+        let x = config
+            .initial_state
+            .unwrap_or_else(|| PlantState::at_rest(sc.start_r, sc.start_psi));
+        if !x.is_finite() {
+            return Err(ParamError::invalid("initial_state", "must be finite").into());
+        }
         // Hovering: the initial total thrust is m g.
         let reference = initial_reference(h, &x, mass, gravity, mass * gravity);
         let controller = Controller::new(
@@ -388,6 +402,7 @@ impl ClosedLoop {
             seed: config.seed,
             mode: config.mode,
             samples_preset: config.samples.preset.name().to_owned(),
+            direct_target: config.direct_target,
             gravity,
             rate,
             dt,
@@ -544,15 +559,21 @@ impl ClosedLoop {
             match self.mode.guidance() {
                 None => {
                     let t0 = Instant::now();
-                    self.v_star = preferred_velocity(
-                        &self.reference.position[0],
-                        &self.sc.goal_r,
-                        // v_pref in V ⊖ B(0, ε^v), as the tightening modes use.
-                        self.gp.speed_limit(Mode::Robust),
-                        self.gp.k_pref,
-                    );
-                    self.psi_star =
-                        unwrap_near(self.sc.desired_heading(t), self.reference.heading[0]);
+                    let (v, psi) = match self.direct_target {
+                        Some(target) => (target.velocity_r, target.heading),
+                        None => (
+                            preferred_velocity(
+                                &self.reference.position[0],
+                                &self.sc.goal_r,
+                                // v_pref in V ⊖ B(0, ε^v), as the tightening modes use.
+                                self.gp.speed_limit(Mode::Robust),
+                                self.gp.k_pref,
+                            ),
+                            self.sc.desired_heading(t),
+                        ),
+                    };
+                    self.v_star = v;
+                    self.psi_star = unwrap_near(psi, self.reference.heading[0]);
                     self.tick_us.push(t0.elapsed().as_secs_f64() * 1e6);
                 }
                 Some(_) => assert!(self.ticked, "a guidance tick is due at t = {t}"),
