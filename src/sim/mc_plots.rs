@@ -13,6 +13,16 @@ use crate::error::SimError;
 const OURS: RGBColor = RGBColor(0, 90, 200);
 const PAPER: RGBColor = RGBColor(220, 60, 30);
 
+/// The mode name at axis position `x` (modes sit at 0, 1, …; nothing between them).
+fn mode_label<S: AsRef<str>>(names: &[S], x: f64) -> String {
+    let i = x.round();
+    if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < names.len() {
+        names[i as usize].as_ref().to_owned()
+    } else {
+        String::new()
+    }
+}
+
 /// One bar: mode, value, interval, the paper's value.
 struct Bar {
     name: String,
@@ -38,14 +48,7 @@ fn bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<(), SimE
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(bars.len())
-        .x_label_formatter(&|x: &f64| {
-            let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < names.len() {
-                names[i as usize].clone()
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x: &f64| mode_label(&names, *x))
         .y_desc(y_desc)
         .y_label_formatter(&|y: &f64| format!("{:.0} %", 100.0 * y))
         .label_style(("sans-serif", 15))
@@ -144,14 +147,7 @@ fn clearances(path: &Path, mc: &MonteCarlo) -> Result<(), SimError> {
         .configure_mesh()
         .disable_x_mesh()
         .x_labels(modes.len())
-        .x_label_formatter(&|x: &f64| {
-            let i = x.round();
-            if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < modes.len() {
-                modes[i as usize].clone()
-            } else {
-                String::new()
-            }
-        })
+        .x_label_formatter(&|x: &f64| mode_label(&modes, *x))
         .y_desc("min clearance ‖r − r_i‖ − ρ_b − ρ_i [m]")
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 17))
