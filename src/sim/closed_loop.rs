@@ -537,6 +537,12 @@ impl ClosedLoop {
         self.done = true;
     }
 
+    /// Whether the run has collided so far and not failed (for progress reports).
+    #[must_use]
+    pub fn collided(&self) -> bool {
+        self.acc.collisions > 0 && self.failed.is_none()
+    }
+
     /// Whether the run is over (the scenario's end, or a failure).
     #[must_use]
     pub fn done(&self) -> bool {

@@ -286,12 +286,12 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
     cfg.params.validate()?;
     let started = Instant::now();
     let total = cfg.runs * cfg.modes.len();
-    let collided = std::sync::atomic::AtomicUsize::new(0);
-    let note = |s: &Summary, n: usize| {
-        let c = collided.fetch_add(
-            usize::from(s.collisions > 0 && s.failed.is_none()),
-            std::sync::atomic::Ordering::Relaxed,
-        ) + usize::from(s.collisions > 0 && s.failed.is_none());
+    let collided_runs = std::sync::atomic::AtomicUsize::new(0);
+    // Progress: a run finished, with or without a collision (failed runs count as done).
+    let note = |collided: bool, n: usize| {
+        let c = collided_runs
+            .fetch_add(usize::from(collided), std::sync::atomic::Ordering::Relaxed)
+            + usize::from(collided);
         progress(n, total, c);
     };
     let summaries: Vec<Summary> = match cfg.backend {
@@ -301,9 +301,10 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
                 cfg.threads,
                 |j| run(&cfg.sim_config(cfg.modes[j / cfg.runs], j % cfg.runs)),
                 |r, n| {
-                    if let Ok(out) = r {
-                        note(&out.summary, n);
-                    }
+                    let collided = r.as_ref().is_ok_and(|out| {
+                        out.summary.collisions > 0 && out.summary.failed.is_none()
+                    });
+                    note(collided, n);
                 },
             );
             results
@@ -354,7 +355,7 @@ struct Lane {
 fn lockstep(
     cfg: &MonteCarloConfig,
     backend: BackendKind,
-    note: &(dyn Fn(&Summary, usize) + Sync),
+    note: &(dyn Fn(bool, usize) + Sync),
 ) -> Result<Vec<Summary>, SimError> {
     use rayon::prelude::*;
     let mut evaluator = Evaluator::new(backend).map_err(|e| SimError::Backend(e.to_string()))?;
@@ -399,7 +400,7 @@ fn lockstep(
         }
     }
     let mut finished = 0;
-    let mut done = vec![false; lanes.len()];
+    let mut reported = vec![false; lanes.len()];
     loop {
         // Every live run to its next tick (or its end), in parallel.
         lanes.par_iter_mut().for_each(|l| {
@@ -408,9 +409,10 @@ fn lockstep(
             }
         });
         for (i, l) in lanes.iter().enumerate() {
-            if l.cl.done() && !done[i] {
-                done[i] = true;
+            if l.cl.done() && !reported[i] {
+                reported[i] = true;
                 finished += 1;
+                note(l.cl.collided(), finished);
             }
         }
         let due: Vec<usize> = (0..lanes.len())
@@ -472,17 +474,7 @@ fn lockstep(
             }
         }
     }
-    let _ = finished;
-    let out: Vec<Summary> = lanes
-        .into_iter()
-        .enumerate()
-        .map(|(n, l)| {
-            let s = l.cl.finish().summary;
-            note(&s, n + 1);
-            s
-        })
-        .collect();
-    Ok(out)
+    Ok(lanes.into_iter().map(|l| l.cl.finish().summary).collect())
 }
 
 /// Writes `table.json`, `table.md`, `runs.csv` and the plots into `dir`; the files written.
