@@ -108,15 +108,6 @@ pub enum SimError {
     /// A parameter of the scenario, vehicle or controller is invalid.
     #[error(transparent)]
     Param(#[from] ParamError),
-    /// The state left the domain the controller is defined on (e.g. a Gibbs singularity or a
-    /// non-finite value); the run stops with the time it happened.
-    #[error("simulation diverged at t = {t:.3} s: {reason}")]
-    Diverged {
-        /// Simulated time \[s\].
-        t: f64,
-        /// What was found.
-        reason: String,
-    },
     /// The requested sampler backend is unavailable.
     #[error("backend: {0}")]
     Backend(String),

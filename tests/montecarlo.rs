@@ -49,7 +49,23 @@ fn untimed_runs(mc: &MonteCarlo) -> Vec<serde_json::Value> {
 fn the_table_does_not_depend_on_the_thread_count() {
     // Given the same master seed, 1 and 2 worker threads give the same table and runs (every
     // field but the timings), byte for byte once serialized.
-    let one = montecarlo(&config(1, BackendKind::Cpu), &|_, _, _| {}).unwrap();
+    let calls = std::sync::Mutex::new(Vec::new());
+    let one = montecarlo(&config(1, BackendKind::Cpu), &|n, of, c| {
+        calls.lock().unwrap().push((n, of, c));
+    })
+    .unwrap();
+    // Progress: one call per run, the count reaching the total, collisions never decreasing.
+    let calls = calls.into_inner().unwrap();
+    assert_eq!(calls.len(), 18);
+    assert!(calls.iter().all(|&(_, of, _)| of == 18));
+    assert_eq!(calls.iter().map(|c| c.0).max(), Some(18));
+    let collided = one
+        .runs
+        .iter()
+        .filter(|r| r.collisions > 0 && r.failed.is_empty())
+        .count();
+    assert_eq!(calls.iter().map(|c| c.2).max(), Some(collided));
+    assert_eq!(one.table.backend, "cpu");
     let two = montecarlo(&config(2, BackendKind::Cpu), &|_, _, _| {}).unwrap();
     assert_eq!(
         serde_json::to_string(&untimed(&one)).unwrap(),
@@ -104,9 +120,24 @@ fn gpu_lockstep_gives_the_cpu_table() {
         }
     };
     let cpu = montecarlo(&config(0, BackendKind::Cpu), &|_, _, _| {}).unwrap();
-    assert_eq!(untimed_runs(&gpu), untimed_runs(&cpu));
-    assert_eq!(untimed(&gpu), untimed(&cpu));
+    // Every tick was answered on the GPU.
+    assert!(
+        gpu.runs
+            .iter()
+            .all(|r| r.gpu_ticks == r.guidance_ticks && r.gpu_ticks > 0)
+    );
     assert_eq!(gpu.table.backend, "gpu");
+    let strip = |mc: &MonteCarlo| {
+        untimed_runs(mc)
+            .into_iter()
+            .map(|mut v| {
+                v.as_object_mut().unwrap().remove("gpu_ticks");
+                v
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(strip(&gpu), strip(&cpu));
+    assert_eq!(untimed(&gpu), untimed(&cpu));
 }
 
 #[test]

@@ -500,7 +500,16 @@ impl ClosedLoop {
     }
 
     /// Applies the guidance's answer to [`Self::tick_request`], which took `elapsed_us`.
+    ///
+    /// # Panics
+    /// When no tick is due ([`Self::needs_tick`]): a second answer would replace the held
+    /// target mid-interval.
     pub fn apply_tick(&mut self, out: &TickResponse, elapsed_us: f64) {
+        assert!(
+            self.needs_tick(),
+            "no guidance tick is due at t = {}",
+            self.time()
+        );
         // The session is the source of truth for the reference (it advanced it exactly over
         // the tick; the local copy agrees to roundoff).
         for (row, r) in self

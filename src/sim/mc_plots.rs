@@ -214,7 +214,10 @@ pub fn draw_all(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
     let p = dir.join("goal_reached.png");
     bars(
         &p,
-        &format!("Goal reached (< 0.5 m at the end) — {sub}"),
+        &format!(
+            "Goal reached (< {} m at the end) — {sub}",
+            super::closed_loop::GOAL_RADIUS
+        ),
         "runs that reached the goal",
         &goal,
     )?;

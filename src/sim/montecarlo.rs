@@ -3,7 +3,8 @@
 //! --samples P` replays it alone), aggregated per mode with the collision rate's 95 % Wilson
 //! interval.
 //!
-//! Two ways to run them, with the same results:
+//! Two ways to run them, with the same results but where an f32 decision of the GPU lies at a
+//! boundary (README, *Monte Carlo*):
 //! - `--backend cpu`: the runs in parallel over every core, each with its own in-process
 //!   session and CPU evaluator ([`super::runner::run_parallel`]);
 //! - `--backend gpu`: the runs advance in **lockstep**: every live run steps to its next
@@ -12,7 +13,9 @@
 //!   same session code (`Session::begin_tick`, the evaluator, `Session::commit`).
 //!
 //! Rates are over the runs that did not fail; a failed run (a command the controller refused,
-//! a non-finite state) is counted in `failed_runs` and kept in `runs.csv` with its reason.
+//! a non-finite state, a session or tick the guidance refused) is counted in `failed_runs` and
+//! kept in `runs.csv` with its reason. `table.json`'s modes are listed alphabetically (a JSON
+//! object keyed by mode).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -30,7 +33,8 @@ use crate::guidance::backend::{BackendKind, EvalJob, Evaluator};
 use crate::guidance::samples::SamplePreset;
 use crate::guidance::session::{PendingTick, Session};
 use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode, OwnedProblem};
-use crate::service::client::open_session;
+use crate::service::client::{ClientError, open_session};
+use crate::service::validate::RequestError;
 use crate::service::validate::{resolved_samples, samples_dto, tick_response};
 use crate::service::wire::{CreateSessionRequest, ResolvedSamplesDto};
 
@@ -43,7 +47,7 @@ pub const LOCKSTEP_BATCH: usize = 64;
 pub struct MonteCarloConfig {
     /// Runs per mode.
     pub runs: usize,
-    /// Modes, in the table's order.
+    /// Modes (each once; the runs of `runs.csv` come in this order).
     pub modes: Vec<Mode>,
     /// Sample sets.
     pub samples: SamplePreset,
@@ -126,6 +130,10 @@ pub struct RunRecord {
     pub guidance_p50_us: f64,
     /// Guidance tick p99 \[µs\].
     pub guidance_p99_us: f64,
+    /// Guidance ticks.
+    pub guidance_ticks: u64,
+    /// Ticks the GPU answered.
+    pub gpu_ticks: u64,
 }
 
 impl RunRecord {
@@ -149,6 +157,8 @@ impl RunRecord {
             time_to_goal_s: s.time_to_goal_s,
             guidance_p50_us: s.guidance_p50_us,
             guidance_p99_us: s.guidance_p99_us,
+            guidance_ticks: s.guidance_ticks,
+            gpu_ticks: s.gpu_ticks,
         }
     }
 }
@@ -218,9 +228,16 @@ impl ModeStats {
         let rate = |k: usize| if n == 0 { 0.0 } else { k as f64 / n as f64 };
         let collided = done.iter().filter(|r| r.collisions > 0).count();
         let total: u32 = done.iter().map(|r| r.collisions).sum();
-        let reached = done.iter().filter(|r| r.final_distance_m < 0.5).count();
+        let reached = done
+            .iter()
+            .filter(|r| r.final_distance_m < super::closed_loop::GOAL_RADIUS)
+            .count();
         let mut ttg: Vec<f64> = done.iter().filter_map(|r| r.time_to_goal_s).collect();
-        let mut p50: Vec<f64> = runs.iter().map(|r| r.guidance_p50_us).collect();
+        let mut p50: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.guidance_ticks > 0)
+            .map(|r| r.guidance_p50_us)
+            .collect();
         Self {
             completed_runs: n,
             collision_rate: rate(collided),
@@ -257,7 +274,7 @@ pub struct Table {
     pub horizon_s: f64,
     /// Guidance parameters flown.
     pub params: GuidanceParams,
-    /// `cpu` or `gpu`.
+    /// Who answered the ticks: `cpu`, `gpu`, or `mixed` (a GPU that fell back to the CPU).
     pub backend: String,
     /// Wall-clock time of the whole Monte Carlo \[s\].
     pub wall_s: f64,
@@ -282,6 +299,9 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
     ParamError::check_range("runs", cfg.runs as f64, 1.0, 1e6)?;
     if cfg.modes.is_empty() {
         return Err(ParamError::invalid("modes", "needs at least one mode").into());
+    }
+    if (1..cfg.modes.len()).any(|i| cfg.modes[..i].contains(&cfg.modes[i])) {
+        return Err(ParamError::invalid("modes", "lists a mode twice").into());
     }
     cfg.params.validate()?;
     let started = Instant::now();
@@ -312,7 +332,7 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
                 .map(|r| r.map(|out| out.summary))
                 .collect::<Result<_, _>>()?
         }
-        BackendKind::Gpu | BackendKind::Auto => lockstep(cfg, cfg.backend, &note)?,
+        BackendKind::Gpu | BackendKind::Auto => lockstep(cfg, &note)?,
     };
     let runs: Vec<RunRecord> = summaries
         .iter()
@@ -331,10 +351,7 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
             samples: resolved_samples(&spec),
             horizon_s: cfg.params.horizon,
             params: cfg.params.clone(),
-            backend: match cfg.backend {
-                BackendKind::Cpu => "cpu".into(),
-                _ => "gpu".into(),
-            },
+            backend: answered_by(&runs),
             wall_s: started.elapsed().as_secs_f64(),
             modes,
         },
@@ -342,10 +359,23 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
     })
 }
 
+/// Which evaluator answered the ticks: `gpu`, `cpu`, or `mixed` (a GPU that fell back).
+fn answered_by(runs: &[RunRecord]) -> String {
+    let ticks: u64 = runs.iter().map(|r| r.guidance_ticks).sum();
+    let gpu: u64 = runs.iter().map(|r| r.gpu_ticks).sum();
+    match gpu {
+        0 => "cpu",
+        g if g == ticks => "gpu",
+        _ => "mixed",
+    }
+    .to_owned()
+}
+
 /// One run of the lockstep runner: its loop, its session and its guidance scratch.
 struct Lane {
     cl: ClosedLoop,
-    session: Session,
+    /// None when the session could not open (the run failed at once).
+    session: Option<Session>,
     /// The run's guidance scratch between ticks.
     guidance: Option<Guidance>,
 }
@@ -354,11 +384,11 @@ struct Lane {
 /// by one evaluator (the GPU for `gpu`).
 fn lockstep(
     cfg: &MonteCarloConfig,
-    backend: BackendKind,
     note: &(dyn Fn(bool, usize) + Sync),
 ) -> Result<Vec<Summary>, SimError> {
     use rayon::prelude::*;
-    let mut evaluator = Evaluator::new(backend).map_err(|e| SimError::Backend(e.to_string()))?;
+    let mut evaluator =
+        Evaluator::new(cfg.backend).map_err(|e| SimError::Backend(e.to_string()))?;
     let mut tables: BTreeMap<&'static str, Arc<GuidanceTables>> = BTreeMap::new();
     let mut lanes = Vec::with_capacity(cfg.runs * cfg.modes.len());
     for &mode in &cfg.modes {
@@ -373,25 +403,36 @@ fn lockstep(
                 tracking: Some(sc.tracking.clone()),
                 ..req
             };
-            let prepared = req
+            let opened = req
                 .prepare()
-                .map_err(|e| SimError::Guidance(e.to_string()))?;
-            let t = match tables.get(mode.name()) {
-                Some(t) => Arc::clone(t),
-                None => {
-                    let t = GuidanceTables::new(
-                        mode,
-                        prepared.params.clone(),
-                        &prepared.vehicle,
-                        prepared.samples.time_step,
-                    )?;
-                    tables.insert(mode.name(), Arc::clone(&t));
-                    t
+                .map_err(ClientError::from)
+                .and_then(|prepared| {
+                    let t = match tables.get(mode.name()) {
+                        Some(t) => Arc::clone(t),
+                        None => {
+                            let t = GuidanceTables::new(
+                                mode,
+                                prepared.params.clone(),
+                                &prepared.vehicle,
+                                prepared.samples.time_step,
+                            )
+                            .map_err(|e| ClientError::from(RequestError::from(e)))?;
+                            tables.insert(mode.name(), Arc::clone(&t));
+                            t
+                        }
+                    };
+                    Ok(open_session(&prepared, t)?.0)
+                });
+            let mut cl = cl;
+            let session = match opened {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    // As `run` records a session that cannot open: the run fails, the rest go on.
+                    cl.fail(FailureKind::Guidance, e.to_string());
+                    None
                 }
             };
-            let (session, _) =
-                open_session(&prepared, t).map_err(|e| SimError::Guidance(e.to_string()))?;
-            let guidance = Some(session.job_guidance());
+            let guidance = session.as_ref().map(Session::job_guidance);
             lanes.push(Lane {
                 cl,
                 session,
@@ -422,31 +463,36 @@ fn lockstep(
             break;
         }
         for group in due.chunks(LOCKSTEP_BATCH) {
-            // Validate and begin every tick of the group (a refused tick fails its run).
+            // Validate and begin every tick of the group (a refused tick fails its run, with
+            // the message the in-process transport gives).
+            let started = Instant::now();
             let mut begun: Vec<(usize, f64, OwnedProblem, PendingTick)> = Vec::new();
             for &i in group {
                 let l = &mut lanes[i];
+                let session = l.session.as_ref().expect("a ticking run has a session");
                 let req = l.cl.tick_request();
-                let started = req.prepare().map_err(|e| e.to_string()).and_then(|tick| {
-                    l.session
+                let tick = req.prepare().map_err(ClientError::from).and_then(|tick| {
+                    session
                         .begin_tick(&tick.input())
-                        .map_err(|e| e.to_string())
+                        .map_err(|e| ClientError::from(RequestError::from(e)))
                 });
-                match started {
+                match tick {
                     Ok((problem, pending)) => begun.push((i, req.t, problem, pending)),
-                    Err(e) => l.cl.fail(FailureKind::Guidance, e),
+                    Err(e) => l.cl.fail(FailureKind::Guidance, e.to_string()),
                 }
+            }
+            if begun.is_empty() {
+                continue;
             }
             // One backend call for the group.
             let (solutions, used) = {
                 let mut scratch: Vec<(usize, Guidance)> = begun
                     .iter()
                     .map(|(i, ..)| {
-                        let l = &mut lanes[*i];
-                        let g = l
+                        let g = lanes[*i]
                             .guidance
                             .take()
-                            .unwrap_or_else(|| l.session.job_guidance());
+                            .expect("a ticking run has scratch");
                         (*i, g)
                     })
                     .collect();
@@ -466,11 +512,19 @@ fn lockstep(
                 }
                 answer
             };
+            assert_eq!(solutions.len(), begun.len(), "one solution per tick");
+            // Each run's tick time is its batch's latency (validation, the one backend call,
+            // the commits): what a run waits for in lockstep.
+            let mut answered = Vec::with_capacity(begun.len());
             for ((i, t, _, pending), solution) in begun.into_iter().zip(solutions) {
                 let l = &mut lanes[i];
-                let us = solution.elapsed_us;
-                let out = l.session.commit(pending, solution, used.clone(), None);
-                l.cl.apply_tick(&tick_response(&out, t), us);
+                let session = l.session.as_mut().expect("a ticking run has a session");
+                let out = session.commit(pending, solution, used.clone(), None);
+                answered.push((i, tick_response(&out, t)));
+            }
+            let us = started.elapsed().as_secs_f64() * 1e6;
+            for (i, resp) in answered {
+                lanes[i].cl.apply_tick(&resp, us);
             }
         }
     }
