@@ -388,3 +388,72 @@ fn sim_answers_alike_over_http_in_process_and_a_running_service() {
     assert_eq!(http, remote);
     assert_eq!(http["guidance_ticks"], 1001);
 }
+
+#[test]
+fn a_montecarlo_run_replays_alone_with_sim() {
+    // Given `montecarlo --runs 2 --modes robust --samples paper` with the paper's horizon, run
+    // 1 (seed S + 1) is `sim --seed S+1 --mode robust --samples paper --params …` alone: the
+    // same collisions, clearance and final distance.
+    let dir = tmp("cli_mc");
+    let params = r#"{"horizon": 5}"#;
+    run_ok(
+        bin()
+            .args([
+                "montecarlo",
+                "--runs",
+                "2",
+                "--modes",
+                "robust",
+                "--samples",
+                "paper",
+                "--seed",
+                "3",
+                "--params",
+                params,
+                "--out",
+            ])
+            .arg(&dir),
+    );
+    let csv = std::fs::read_to_string(dir.join("runs.csv")).unwrap();
+    let row: Vec<String> = csv
+        .lines()
+        .nth(2)
+        .unwrap()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    assert_eq!((row[0].as_str(), row[1].as_str()), ("4", "robust"));
+    let out = run_ok(
+        bin()
+            .args([
+                "sim",
+                "--seed",
+                "4",
+                "--mode",
+                "robust",
+                "--samples",
+                "paper",
+                "--params",
+                params,
+                "--in-process",
+                "--record-every",
+                "1000",
+                "--out",
+            ])
+            .arg(tmp("cli_mc_sim")),
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["collisions"].as_u64().unwrap().to_string(), row[3]);
+    assert_eq!(
+        s["min_clearance_m"].as_f64().unwrap(),
+        row[5].parse::<f64>().unwrap()
+    );
+    assert_eq!(
+        s["final_distance_m"].as_f64().unwrap(),
+        row[10].parse::<f64>().unwrap()
+    );
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
+    assert_eq!(table["horizon_s"], 5.0);
+    assert_eq!(table["modes"]["robust"]["completed_runs"], 2);
+}
