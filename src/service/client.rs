@@ -212,14 +212,7 @@ pub fn open_session(
 impl GuidanceClient for InProcess {
     fn start(&mut self, req: &CreateSessionRequest) -> Result<SessionCreated, ClientError> {
         let prepared = req.prepare()?;
-        let tables = GuidanceTables::new(
-            prepared.mode,
-            prepared.params.clone(),
-            &prepared.vehicle,
-            prepared.samples.time_step,
-        )
-        .map_err(RequestError::from)?;
-        let (mut session, created) = open_session(&prepared, tables)?;
+        let (mut session, created) = open_session(&prepared, prepared.tables()?)?;
         if self.record {
             session.record_problems();
         }

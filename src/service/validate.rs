@@ -551,6 +551,19 @@ pub struct PreparedSession {
     pub desired_heading: f64,
 }
 
+impl PreparedSession {
+    /// The guidance tables of this session (built; the service shares them from a cache).
+    pub fn tables(&self) -> Result<std::sync::Arc<GuidanceTables>, RequestError> {
+        GuidanceTables::new(
+            self.mode,
+            self.params.clone(),
+            &self.vehicle,
+            self.samples.time_step,
+        )
+        .map_err(RequestError::from)
+    }
+}
+
 impl CreateSessionRequest {
     /// Validates every field.
     pub fn prepare(&self) -> Result<PreparedSession, RequestError> {

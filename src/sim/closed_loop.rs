@@ -40,8 +40,8 @@ use crate::service::client::{GuidanceClient, HttpClient, InProcess};
 use crate::service::server::Loopback;
 use crate::service::validate::{samples_dto, state_dto};
 use crate::service::wire::{
-    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SamplesDto, SessionObstacleDto,
-    SessionTickRequest, TickResponse, VehicleSpec,
+    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SessionObstacleDto, SessionTickRequest,
+    TickResponse, VehicleSpec,
 };
 
 /// What chooses the filter inputs.
@@ -293,7 +293,8 @@ pub struct ClosedLoop {
     sc: Scenario,
     seed: u64,
     mode: SimMode,
-    samples_preset: String,
+    samples: SampleSpec,
+    tracking: ObstacleTracking,
     direct_target: Option<crate::guidance::Target>,
     gp: GuidanceParams,
     vehicle: Vehicle,
@@ -401,7 +402,8 @@ impl ClosedLoop {
             goal_dir: (sc.goal_r - sc.start_r).normalize(),
             seed: config.seed,
             mode: config.mode,
-            samples_preset: config.samples.preset.name().to_owned(),
+            samples: config.samples.clone(),
+            tracking: config.tracking.clone(),
             direct_target: config.direct_target,
             gravity,
             rate,
@@ -438,7 +440,8 @@ impl ClosedLoop {
         })
     }
 
-    /// The session this run's guidance needs (`POST /v1/sessions`), None in `direct`.
+    /// The session this run's guidance needs (`POST /v1/sessions`: its mode, vehicle,
+    /// parameters, samples, trackers, start state and goal), None in `direct`.
     #[must_use]
     pub fn session_request(&self) -> Option<CreateSessionRequest> {
         let mode = self.mode.guidance()?;
@@ -446,8 +449,8 @@ impl ClosedLoop {
             mode,
             vehicle: VehicleSpec::Params(self.vehicle.params()),
             params: Some(serde_json::to_value(&self.gp).expect("params serialize")),
-            samples: SamplesDto::default(),
-            tracking: None,
+            samples: samples_dto(&self.samples),
+            tracking: Some(self.tracking.clone()),
             control_dt: Some(self.dt),
             initial_state: state_dto(&self.x, Some(0.0)),
             desired: DesiredDto {
@@ -739,7 +742,7 @@ impl ClosedLoop {
             scenario: self.sc.kind.name().to_owned(),
             seed: self.seed,
             mode: self.mode.name().to_owned(),
-            samples: self.samples_preset.clone(),
+            samples: self.samples.preset.name().to_owned(),
             duration_s: self.sc.duration,
             failed: self.failed.clone(),
             collisions: acc.collisions,
@@ -813,15 +816,10 @@ fn delta_w(
 pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
     let mut cl = ClosedLoop::new(config)?;
     let mut stage = Stage::new(config)?;
-    if let (Some(req), Some(client)) = (cl.session_request(), stage.client()) {
-        let req = CreateSessionRequest {
-            samples: samples_dto(&config.samples),
-            tracking: Some(config.tracking.clone()),
-            ..req
-        };
-        if let Err(e) = client.start(&req) {
-            cl.fail(FailureKind::Guidance, e.to_string());
-        }
+    if let (Some(req), Some(client)) = (cl.session_request(), stage.client())
+        && let Err(e) = client.start(&req)
+    {
+        cl.fail(FailureKind::Guidance, e.to_string());
     }
     loop {
         if cl.needs_tick() {

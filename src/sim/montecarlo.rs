@@ -35,8 +35,8 @@ use crate::guidance::session::{PendingTick, Session};
 use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode, OwnedProblem};
 use crate::service::client::{ClientError, open_session};
 use crate::service::validate::RequestError;
-use crate::service::validate::{resolved_samples, samples_dto, tick_response};
-use crate::service::wire::{CreateSessionRequest, ResolvedSamplesDto};
+use crate::service::validate::{resolved_samples, tick_response};
+use crate::service::wire::ResolvedSamplesDto;
 
 /// Most ticks in one GPU submission of the lockstep runner (the batch tables of 64 `dense`
 /// ticks stay well inside a 128 MiB storage binding).
@@ -398,11 +398,6 @@ fn lockstep(
             let req = cl
                 .session_request()
                 .expect("the Monte Carlo flies guided modes");
-            let req = CreateSessionRequest {
-                samples: samples_dto(&sc.samples),
-                tracking: Some(sc.tracking.clone()),
-                ..req
-            };
             let opened = req
                 .prepare()
                 .map_err(ClientError::from)
@@ -410,13 +405,7 @@ fn lockstep(
                     let t = match tables.get(mode.name()) {
                         Some(t) => Arc::clone(t),
                         None => {
-                            let t = GuidanceTables::new(
-                                mode,
-                                prepared.params.clone(),
-                                &prepared.vehicle,
-                                prepared.samples.time_step,
-                            )
-                            .map_err(|e| ClientError::from(RequestError::from(e)))?;
+                            let t = prepared.tables()?;
                             tables.insert(mode.name(), Arc::clone(&t));
                             t
                         }
