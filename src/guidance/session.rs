@@ -184,7 +184,7 @@ impl Session {
             f64::NEG_INFINITY,
             f64::INFINITY,
         )?;
-        if (samples.time_step - tables.time_step()).abs() > 0.0 {
+        if samples.time_step != tables.time_step() {
             return Err(ParamError::invalid(
                 "samples.time_step",
                 "differs from the guidance tables' grid step",

@@ -43,8 +43,6 @@ pub trait GuidanceClient {
     /// Ends the session (`DELETE /v1/sessions/{id}`); a session never ended expires after
     /// the service's TTL.
     fn finish(&mut self) -> Result<(), ClientError>;
-    /// Where the answers come from (`in-process`, or the service's URL).
-    fn describe(&self) -> String;
 }
 
 /// The session API over HTTP.
@@ -140,10 +138,6 @@ impl GuidanceClient for HttpClient {
             .map_err(|e| ClientError::Transport(format!("HTTP {status} ({e})")))?;
         Err(ClientError::Refused { status, body })
     }
-
-    fn describe(&self) -> String {
-        self.base.clone()
-    }
 }
 
 /// The session API called in this process: the handlers' validation, session and response
@@ -237,9 +231,5 @@ impl GuidanceClient for InProcess {
 
     fn finish(&mut self) -> Result<(), ClientError> {
         Ok(())
-    }
-
-    fn describe(&self) -> String {
-        "in-process".into()
     }
 }
