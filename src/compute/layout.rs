@@ -3,7 +3,7 @@
 //! Every struct is `#[repr(C)]`, `Pod`, made of `f32`/`u32` and `[f32; 4]` (no bare `vec3` in
 //! storage: it would hide padding), so its size and field offsets equal the WGSL struct's; the
 //! sizes are pinned below and checked against naga's layout of the shaders in
-//! `tests/shaders.rs`. The per-tick tables are computed on the CPU in f64 (the guidance's own
+//! `tests/it/shaders.rs`. The per-tick tables are computed on the CPU in f64 (the guidance's own
 //! tables) and converted to f32 here.
 
 use bytemuck::{Pod, Zeroable};

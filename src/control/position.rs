@@ -25,7 +25,7 @@
 //! (its second difference is of order Λ₂γ and more, far above the true |f_d''| ≤ 0.0625 N/s²
 //! of the paper's disturbance), so the ω̄̇ fed forward misses a zero-mean term that alternates
 //! every step; using ż₂ = −Λ₂γ sign(η₂) for it instead measured worse on `track --mode direct`
-//! (attitude error 1.60e-4 against 1.22e-4 rad). `tests/control.rs` checks f̄'' against 1 ms windows of
+//! (attitude error 1.60e-4 against 1.22e-4 rad). `tests/it/control.rs` checks f̄'' against 1 ms windows of
 //! f̄' for this reason.
 //!
 //! # Observer (33)–(36)

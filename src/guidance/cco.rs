@@ -15,7 +15,7 @@
 //! `dm/dδ = p̂·p'/‖p‖ − â_i δ` with `p' = v̂(δ; v) − v_i`, so `|dm/dδ| ≤ ‖v̂(δ) − v_i‖ + â_i δ`.
 //! On the grid interval I_k = [δ_{k−1}, δ_k] (length Δ), with the predicted velocity
 //! `v̂ = v̂_free + g1 v`, `0 ≤ g1 ≤ g1(δ_k)` (the filter's step response rises monotonically,
-//! tested in `tests/math_filter.rs`) and `‖v̂_free'‖ ≤ A` (the bound
+//! tested in `tests/it/math_filter.rs`) and `‖v̂_free'‖ ≤ A` (the bound
 //! [`super::prediction::Prediction::free_accel_sup`]):
 //!
 //! ```text

@@ -14,7 +14,7 @@
 //! (2014, "Proper discretization of homogeneous differentiators"):
 //! `z_k ← z_k + δ w_k + Σ_{j=2}^{n−k} δ^j/j! z_{k+j}`. Plain Euler makes `z₁` estimate the forward
 //! difference, i.e. `f'(t + δ/2)`, a bias of `f''δ/2` (1.1e-3 for f'' = 2.2 at 1 kHz); with the
-//! Taylor terms the bias is gone (measured 1.9e-5, see `tests/math_differentiator.rs`).
+//! Taylor terms the bias is gone (measured 1.9e-5, see `tests/it/math_differentiator.rs`).
 
 use nalgebra::Vector3;
 

@@ -1,7 +1,7 @@
 //! The guidance's closed-form prediction (eqs 53, 73, 74, 75) against independent numerical
 //! integration of the filters and finite differences of the predicted attitude.
 
-mod common;
+use crate::common;
 
 use approx::assert_relative_eq;
 use ccoguide::guidance::GuidanceParams;

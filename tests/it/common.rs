@@ -1,5 +1,4 @@
 //! Shared seeded generators for the tests (one strategy module, as nalgebra's tests do).
-#![allow(dead_code, reason = "each test binary uses a different subset")]
 
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};

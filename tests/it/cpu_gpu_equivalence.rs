@@ -11,7 +11,7 @@
 //! Without an adapter the tests fail under CI (`CI` set and not empty), with the install hint, and say
 //! loudly that they did not run otherwise.
 
-mod common;
+use crate::common;
 
 use ccoguide::compute::GpuSampler;
 use ccoguide::guidance::cco::Obstacle;

@@ -1,6 +1,6 @@
 //! Vehicle model and allocation, eqs (8) and (44).
 
-mod common;
+use crate::common;
 
 use approx::assert_relative_eq;
 use ccoguide::model::vehicle::{Inertia, PerRotor, Vehicle, VehicleParams};

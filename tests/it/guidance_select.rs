@@ -1,7 +1,7 @@
 //! Selection (Algorithm 1, SPEC §2) and CCO soundness on seeded random problems, and the
 //! hand-made cases of the guidance issue.
 
-mod common;
+use crate::common;
 
 use common::{RandomProblem, problem, random_problem};
 

@@ -4,7 +4,7 @@
 //! forgetting, expiry, the cap, GPU fallback, metrics, the OpenAPI document, and 5 000
 //! malformed bodies that never produce a 5xx.
 
-mod common;
+use crate::common;
 
 use std::time::Duration;
 

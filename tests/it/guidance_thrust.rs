@@ -3,7 +3,7 @@
 //! Assumptions 3–4, keep every rotor thrust command inside F; and pairs that leave F in flight
 //! were declared infeasible (the same statement, read the other way).
 
-mod common;
+use crate::common;
 
 use std::sync::Arc;
 

@@ -1,6 +1,6 @@
 //! Exact fixtures for the attitude representations (paper §3.2, eqs (25)–(27), (39), (75)).
 
-mod common;
+use crate::common;
 
 use approx::assert_relative_eq;
 use ccoguide::math::so3::{

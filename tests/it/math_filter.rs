@@ -1,7 +1,7 @@
 //! Reference filters (45)–(48): exact propagation against Appendix A's augmented matrix
 //! exponential and a fine RK4 integration; step response without overshoot; G1 = g0·I3.
 
-mod common;
+use crate::common;
 
 use approx::assert_relative_eq;
 use ccoguide::math::filter::{ChainFilter, ChainKind, ReferenceFilters, ReferenceState};
