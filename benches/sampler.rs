@@ -1,14 +1,28 @@
-//! Sampler speed across sizes: one tick end to end (prediction, tables, evaluation, selection;
-//! for the GPU also the upload, the dispatch and the readback), for the CPU on one core with the
-//! early-exit Algorithm 1 (`cpu_early_exit`), the CPU evaluating every pair on all cores
-//! (`cpu_exhaustive`, rayon), and the GPU evaluating every pair (`gpu`, the adapter `auto`
-//! picks; lavapipe on CI machines), at 801×50 (paper), 4 096×64, 16 384×64 and 65 536×64
-//! (velocity × heading samples), with 5 and 16 obstacles. The problems are seeded: a reference cruising at 2 m/s with small acceleration,
-//! obstacles within 12 m, acceleration bounds up to 2 m/s², robust mode.
+//! Sampler speed and work across sizes: one tick end to end (prediction, tables, evaluation,
+//! selection; for the GPU also the upload, the dispatches and the readback), for
+//!
+//! - `cpu_early_exit`: the CPU's Algorithm 1 (sequential below 200 000 pairs, on every core
+//!   from there: `Guidance::scan_parallel`);
+//! - `cpu_exhaustive`: the CPU evaluating every pair (on every core from 50 000 pairs);
+//! - `gpu`: the GPU's early exit (`shaders/early.wgsl`: cost-ordered phase 1, phase 2 by an
+//!   indirect dispatch, selection on the device), on the adapter `gpu` opens (lavapipe on CI
+//!   machines);
+//! - `gpu_exhaustive`: the GPU evaluating every pair (the diagnostics path; before issue 12 the
+//!   only GPU path),
+//!
+//! at 801×50 (paper), 4 096×64, 16 384×64 and 65 536×64 (velocity × heading samples), with 5
+//! and 16 obstacles, on the seeded `guidance::backend::SyntheticTick` problems (a reference
+//! cruising at 2 m/s with small acceleration, obstacles within 12 m, acceleration bounds up to
+//! 2 m/s², robust mode, the paper's parameters).
 //!
 //! Also: a batch of 8 paper-size problems (801×50, 5 obstacles; e.g. 8 vehicles or 8 Monte
-//! Carlo runs) in one GPU submission against the CPU batch on all cores, and the selection
-//! alone over 65 536 per-sample results (what a GPU reduction could save).
+//! Carlo runs) in one GPU submission against one by one and against the CPU batch on all cores,
+//! and the selection alone over 65 536 per-sample results (the exhaustive path's host step).
+//!
+//! Before the timings the bench prints, per size, the outcome and the **work** of each path
+//! (`counts.pairs_evaluated`, `counts.pair_steps`: `guidance::solver::Work`), and, for the
+//! paper-size tick on the GPU, where its time goes (the kernels from timestamp queries, when
+//! the adapter has them; the host stages of `compute::Timing`).
 //!
 //! Work counted in `shaders/thrust.wgsl` and `shaders/cco.wgsl` (quad-x, 4 rotors): per
 //! pair-step the heading-dependent part is 88 flops and 8 compares (body rates 18, J ω and J ω̇
@@ -20,81 +34,90 @@
 //! Results: see the README's "Performance" (`cargo bench --bench sampler`).
 
 use std::hint::black_box;
+use std::time::Instant;
 
 use ccoguide::compute::GpuSampler;
-use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{headings, velocity_ball};
+use ccoguide::guidance::backend::SyntheticTick;
 use ccoguide::guidance::solver::select;
 use ccoguide::guidance::{
-    EvalJob, Guidance, GuidanceParams, Mode, Problem, solve_batch, solve_gpu_batch,
+    EvalJob, Guidance, GuidanceParams, Mode, Solution, solve_batch, solve_gpu_batch,
 };
-use ccoguide::math::filter::ReferenceState;
 use ccoguide::model::vehicle::Vehicle;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use nalgebra::Vector3;
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
-struct Case {
-    reference: ReferenceState,
-    obstacles: Vec<Obstacle>,
-    velocities: Vec<Vector3<f64>>,
-    headings: Vec<f64>,
-}
-
-fn case(nv: usize, nh: usize, n_obs: usize) -> Case {
-    let mut rng = ChaCha8Rng::seed_from_u64(42);
-    let mut v3 = |a: f64| Vector3::from_fn(|_, _| rng.random_range(-a..a));
-    let mut reference =
-        ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.5, 1.0, 0.5), 0.0, 0.0);
-    reference.position[2] = v3(0.3);
-    reference.position[3] = v3(0.5);
-    let obstacles = (0..n_obs)
-        .map(|i| Obstacle {
-            position_r: v3(12.0),
-            velocity_r: v3(3.0),
-            radius: 0.7,
-            accel_bound: 2.0 * (i as f64 + 1.0) / n_obs as f64,
-        })
-        .collect();
-    Case {
-        reference,
-        obstacles,
-        velocities: velocity_ball(nv - 1, 4.9, 7),
-        headings: headings(nh),
-    }
-}
-
-fn problem(c: &Case) -> Problem<'_> {
-    Problem {
-        reference: &c.reference,
-        goal_r: Vector3::new(20.0, 20.0, 10.0),
-        desired_heading: 0.3,
-        obstacles: &c.obstacles,
-        velocity_samples: &c.velocities,
-        heading_samples: &c.headings,
-        previous_target: None,
-    }
-}
-
-/// One batch job per (guidance, case).
-fn jobs<'a>(guidance: &'a mut [Guidance], cases: &'a [Case]) -> Vec<EvalJob<'a>> {
+/// One batch job per (guidance, tick), early exit.
+fn jobs<'a>(guidance: &'a mut [Guidance], ticks: &'a [SyntheticTick]) -> Vec<EvalJob<'a>> {
     guidance
         .iter_mut()
-        .zip(cases)
-        .map(|(g, c)| EvalJob {
+        .zip(ticks)
+        .map(|(g, t)| EvalJob {
             guidance: g,
-            problem: problem(c),
-            exhaustive: true,
+            problem: t.problem(),
+            exhaustive: false,
         })
         .collect()
+}
+
+fn work(s: &Solution) -> String {
+    format!(
+        "{} pairs, {} pair-steps",
+        s.work.pairs_evaluated, s.work.pair_steps
+    )
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Where the GPU's paper-size tick spends its time (medians of 200 ticks).
+fn overhead(g: &mut Guidance, tick: &SyntheticTick, gpu: &mut GpuSampler) {
+    gpu.set_timing(true);
+    let p = tick.problem();
+    let mut rows: Vec<[f64; 6]> = Vec::new();
+    for i in 0..220 {
+        let t0 = Instant::now();
+        let s = g.solve_gpu(&p, gpu, false).unwrap();
+        let total = t0.elapsed().as_secs_f64() * 1e6;
+        black_box(s.target);
+        let t = gpu.timing();
+        if i >= 20 {
+            rows.push([
+                total,
+                t.kernels_us.unwrap_or(f64::NAN),
+                t.upload_us,
+                t.submit_us,
+                t.wait_us,
+                t.read_us,
+            ]);
+        }
+    }
+    gpu.set_timing(false);
+    let col = |c: usize| median(&mut rows.iter().map(|r| r[c]).collect::<Vec<_>>());
+    let outside: Vec<f64> = rows.iter().map(|r| r[0] - r[1]).collect();
+    let gpu_host: Vec<f64> = rows
+        .iter()
+        .map(|r| r[2] + r[3] + (r[4] - r[1]) + r[5])
+        .collect();
+    eprintln!(
+        "paper-size GPU tick (801x50/5obs, medians of 200): total {:.0} us, kernels {:.0} us (timestamps), outside the kernels {:.0} us = tables and selection {:.0} us + upload {:.0} + submit {:.0} + wait beyond the kernels {:.0} + readback {:.0}; the GPU path's own host work {:.0} us",
+        col(0),
+        col(1),
+        median(&mut outside.clone()),
+        col(0) - col(2) - col(3) - col(4) - col(5),
+        col(2),
+        col(3),
+        col(4) - col(1),
+        col(5),
+        median(&mut gpu_host.clone()),
+    );
 }
 
 fn sampler(c: &mut Criterion) {
     let vehicle = Vehicle::quad_x();
     let mut gpu = match GpuSampler::new() {
         Ok(g) => {
-            eprintln!("GPU adapter: {:?}", g.adapter());
+            eprintln!("GPU adapter: {:?}, shape {:?}", g.adapter(), g.shape());
             Some(g)
         }
         Err(e) => {
@@ -106,16 +129,32 @@ fn sampler(c: &mut Criterion) {
     group.sample_size(10);
     for &(nv, nh) in &[(801, 50), (4_096, 64), (16_384, 64), (65_536, 64)] {
         for &n_obs in &[5, 16] {
-            let cs = case(nv, nh, n_obs);
-            let p = problem(&cs);
+            let tick = SyntheticTick::new(nv, nh, n_obs);
+            let p = tick.problem();
             let id = format!("{nv}x{nh}/{n_obs}obs");
             let mut g =
                 Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05).unwrap();
-            let s = g.solve(&p, true);
+            let all = g.solve(&p, true);
+            let early = g.solve(&p, false);
             eprintln!(
-                "{id}: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}",
-                s.outcome, s.counts.outside_cco, s.counts.feasible_pairs
+                "{id}: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}; work: CPU early exit {}, CPU exhaustive {}",
+                all.outcome,
+                all.counts.outside_cco,
+                all.counts.feasible_pairs,
+                work(&early),
+                work(&all)
             );
+            if let Some(gpu) = gpu.as_mut() {
+                let ge = g.solve_gpu(&p, gpu, false).unwrap();
+                let ga = g.solve_gpu(&p, gpu, true).unwrap();
+                eprintln!(
+                    "{id}: work: GPU early exit {} ({:?}, same choice as the CPU: {}), GPU exhaustive {}",
+                    work(&ge),
+                    ge.outcome,
+                    ge.chosen == early.chosen,
+                    work(&ga)
+                );
+            }
             group.bench_function(BenchmarkId::new("cpu_early_exit", &id), |b| {
                 b.iter(|| black_box(g.solve(black_box(&p), false).target))
             });
@@ -124,30 +163,36 @@ fn sampler(c: &mut Criterion) {
             });
             if let Some(gpu) = gpu.as_mut() {
                 group.bench_function(BenchmarkId::new("gpu", &id), |b| {
-                    b.iter(|| black_box(g.solve_gpu(black_box(&p), gpu).unwrap().target))
+                    b.iter(|| black_box(g.solve_gpu(black_box(&p), gpu, false).unwrap().target))
                 });
+                group.bench_function(BenchmarkId::new("gpu_exhaustive", &id), |b| {
+                    b.iter(|| black_box(g.solve_gpu(black_box(&p), gpu, true).unwrap().target))
+                });
+            }
+            if let (Some(gpu), (801, 5)) = (gpu.as_mut(), (nv, n_obs)) {
+                overhead(&mut g, &tick, gpu);
             }
         }
     }
     // Eight paper-size ticks in one call.
-    let cases: Vec<Case> = (0..8).map(|_| case(801, 50, 5)).collect();
+    let ticks: Vec<SyntheticTick> = (0..8).map(|_| SyntheticTick::new(801, 50, 5)).collect();
     let mut guidance: Vec<Guidance> = (0..8)
         .map(|_| Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05).unwrap())
         .collect();
     group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
-        b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &cases)).len()))
+        b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &ticks)).len()))
     });
     if let Some(gpu) = gpu.as_mut() {
         group.bench_function("batch_8x801x50/5obs/gpu_one_submission", |b| {
             b.iter(|| {
-                let mut jobs = jobs(&mut guidance, &cases);
+                let mut jobs = jobs(&mut guidance, &ticks);
                 black_box(solve_gpu_batch(&mut jobs, gpu).unwrap().len())
             })
         });
         group.bench_function("batch_8x801x50/5obs/gpu_one_by_one", |b| {
             b.iter(|| {
-                for (g, c) in guidance.iter_mut().zip(&cases) {
-                    black_box(g.solve_gpu(&problem(c), gpu).unwrap().target);
+                for (g, t) in guidance.iter_mut().zip(&ticks) {
+                    black_box(g.solve_gpu(&t.problem(), gpu, false).unwrap().target);
                 }
             })
         });

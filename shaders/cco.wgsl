@@ -1,7 +1,8 @@
 // CCO membership and first flagged interval per velocity sample (paper eqs 59-63 with the
 // soundness bound of src/guidance/cco.rs). CPU twin: CcoTables::time_to_collision.
-// Each invocation tests INVOCATION_SAMPLES samples of one problem, as groups of four held in vec4
-// components, against every table row it loads. Part of the `evaluate` kernel (sampler.wgsl).
+// An invocation tests up to 16 samples of one problem, as groups of four held in vec4
+// components, against every table row it loads: INVOCATION_SAMPLES in the exhaustive `evaluate`
+// kernel (sampler.wgsl), SAMPLES in the early exit's phase 1 (early.wgsl).
 
 @group(0) @binding(4) var<storage, read> grid: array<vec4<f32>>;          // (g0, g1, 0, 0) per k
 @group(0) @binding(5) var<storage, read> obstacles: array<ObstacleRow>;   // obstacle-major
@@ -17,11 +18,13 @@ struct Four {
     first: vec4<u32>,     // first flagged interval so far (n_steps: none)
 };
 
-fn load_four(s: u32, n_steps: u32) -> Four {
-    let a = velocity[s];
-    let b = velocity[s + 1u];
-    let c = velocity[s + 2u];
-    let d = velocity[s + 3u];
+// Samples s, s + stride, s + 2 stride, s + 3 stride.
+fn load_four(s: u32, stride: u32, n_steps: u32) -> Four {
+    return four(velocity[s], velocity[s + stride], velocity[s + 2u * stride], velocity[s + 3u * stride], n_steps);
+}
+
+// Four samples (v, |v|) before their test.
+fn four(a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: vec4<f32>, n_steps: u32) -> Four {
     return Four(
         vec4<f32>(a.x, b.x, c.x, d.x),
         vec4<f32>(a.y, b.y, c.y, d.y),
@@ -44,59 +47,77 @@ fn margin(f: Four, g0: f32, row: ObstacleRow) -> vec4<f32> {
 // grid point's margin is computed once and carried to the next interval. (The CPU twin first
 // rules out intervals with both margins above L_k Delta without a square root; such an
 // interval cannot pass the test below, so the decision is the same.)
-fn test_interval(f: ptr<function, Four>, g: vec4<f32>, row: ObstacleRow, step: f32, k: u32) {
-    let m = margin(*f, g.x, row);
-    let reach = (row.slope.x + g.y * (*f).speed) * step;
-    let flagged = 0.5 * ((*f).m_prev + m) - 0.5 * reach <= vec4<f32>(0.0);
+fn test_interval(f: Four, g: vec4<f32>, row: ObstacleRow, step: f32, k: u32) -> Four {
+    var out = f;
+    let m = margin(f, g.x, row);
+    let reach = (row.slope.x + g.y * f.speed) * step;
+    let flagged = 0.5 * (f.m_prev + m) - 0.5 * reach <= vec4<f32>(0.0);
     let kk = vec4<u32>(k);
-    (*f).first = select((*f).first, kk, flagged & (kk < (*f).first));
-    (*f).m_prev = m;
+    out.first = select(f.first, kk, flagged & (kk < f.first));
+    out.m_prev = m;
+    return out;
 }
 
-fn latest(a: vec4<u32>, b: vec4<u32>) -> u32 {
-    let m = max(a, b);
-    return max(max(m.x, m.y), max(m.z, m.w));
+// The largest first flagged interval of four samples.
+fn latest(a: vec4<u32>) -> u32 {
+    return max(max(a.x, a.y), max(a.z, a.w));
 }
 
-// The CCO test of samples s0 ... s0 + 15 of problem `pr`.
-fn cco(s0: u32, pr: ProblemRow) {
+// The largest first flagged interval of the first `n` groups.
+fn latest_of(g: ptr<function, array<Four, 4>>, n: u32) -> u32 {
+    var l = 0u;
+    for (var q = 0u; q < n; q = q + 1u) {
+        l = max(l, latest((*g)[q].first));
+    }
+    return l;
+}
+
+// The CCO test of the first `n` (1 to 4) groups of four samples of problem `pr`, every table row
+// loaded once for all of them; each group's `first` ends as its first flagged intervals
+// (n_steps: outside the CCO).
+fn cco_groups(g: ptr<function, array<Four, 4>>, n: u32, pr: ProblemRow) {
     let n_obstacles = pr.counts.y;
     let n_steps = pr.counts.z;
     let step = pr.consts.x;
-    var lo = load_four(s0, n_steps);
-    var hi = load_four(s0 + 4u, n_steps);
-    var lo2 = load_four(s0 + 8u, n_steps);
-    var hi2 = load_four(s0 + 12u, n_steps);
     for (var i = 0u; i < n_obstacles; i = i + 1u) {
         let start = obstacle_start[pr.samples.w + i];
         // Past the last sample's first flagged interval nothing can change.
-        var limit = max(latest(lo.first, hi.first), latest(lo2.first, hi2.first));
+        var limit = latest_of(g, n);
         if (start >= limit) {
             continue;
         }
         let rows = pr.bases.y + i * n_steps;
         let g_prev = grid[pr.bases.x + start - 1u];
         let row_prev = obstacles[rows + start - 1u];
-        lo.m_prev = margin(lo, g_prev.x, row_prev);
-        hi.m_prev = margin(hi, g_prev.x, row_prev);
-        lo2.m_prev = margin(lo2, g_prev.x, row_prev);
-        hi2.m_prev = margin(hi2, g_prev.x, row_prev);
+        for (var q = 0u; q < n; q = q + 1u) {
+            (*g)[q].m_prev = margin((*g)[q], g_prev.x, row_prev);
+        }
         for (var k = start; k < limit; k = k + 1u) {
-            let g = grid[pr.bases.x + k];
+            let gk = grid[pr.bases.x + k];
             let row = obstacles[rows + k];
-            test_interval(&lo, g, row, step, k);
-            test_interval(&hi, g, row, step, k);
-            test_interval(&lo2, g, row, step, k);
-            test_interval(&hi2, g, row, step, k);
-            limit = max(latest(lo.first, hi.first), latest(lo2.first, hi2.first));
+            for (var q = 0u; q < n; q = q + 1u) {
+                (*g)[q] = test_interval((*g)[q], gk, row, step, k);
+            }
+            limit = latest_of(g, n);
         }
     }
+}
+
+// The CCO test of samples s0 ... s0 + 15 of problem `pr` (the exhaustive `evaluate` kernel).
+fn cco(s0: u32, pr: ProblemRow) {
+    let n_steps = pr.counts.z;
+    var g = array<Four, 4>(
+        load_four(s0, 1u, n_steps),
+        load_four(s0 + 4u, 1u, n_steps),
+        load_four(s0 + 8u, 1u, n_steps),
+        load_four(s0 + 12u, 1u, n_steps),
+    );
+    cco_groups(&g, 4u, pr);
     let n = vec4<u32>(n_steps);
     let none = vec4<u32>(NONE);
-    store_four(s0, select(none, lo.first, lo.first < n));
-    store_four(s0 + 4u, select(none, hi.first, hi.first < n));
-    store_four(s0 + 8u, select(none, lo2.first, lo2.first < n));
-    store_four(s0 + 12u, select(none, hi2.first, hi2.first < n));
+    for (var q = 0u; q < 4u; q = q + 1u) {
+        store_four(s0 + 4u * q, select(none, g[q].first, g[q].first < n));
+    }
 }
 
 fn store_four(s: u32, first: vec4<u32>) {

@@ -11,7 +11,7 @@ fn evaluate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let p = sample_problem[s0];
     let pr = problems[p];
     cco(s0, pr);
-    if (pr.samples.z != 0u) {
+    if (pr.samples.z != THRUST_NONE) {
         thrust_first(s0, p, pr);
     }
 }

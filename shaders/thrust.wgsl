@@ -235,7 +235,9 @@ fn rest(entry: vec4<u32>) {
     load_vehicle(pr);
     let v = velocity[s].xyz;
     let n_steps = pr.counts.z;
+    var steps = 0u;
     for (var k = 1u; k < n_steps && alive != 0u; k = k + 1u) {
+        steps = steps + countOneBits(alive);
         let step = step_splat(velocity_step(pr, v, pr.bases.x + k));
         let rows = pr.bases.z + base * n_steps + k;
         // Four of the pairs left per test; a missing fourth repeats the first (same answer).
@@ -265,5 +267,8 @@ fn rest(entry: vec4<u32>) {
     }
     if (alive != 0u) {
         record(s, p, base, alive);
+    }
+    if (carries(atomicAdd(&results[steps_slot(p)], steps), steps)) {
+        atomicAdd(&results[steps_slot(p) + 1u], 1u);
     }
 }

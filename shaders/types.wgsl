@@ -8,17 +8,29 @@ struct Params {
     n_samples: u32,      // velocity samples of every problem (each padded to INVOCATION_SAMPLES)
     n_problems: u32,
     capacity: u32,       // entries the survivor list holds
-    unused: u32,
+    groups: u32,         // workgroups of the early exit's phase 1 (early.wgsl)
+    cache_steps: u32,    // velocity steps cached per invocation of the early exit
+    unused_0: u32,
+    unused_1: u32,
+    unused_2: u32,
 };
 
 // One problem of the batch.
 struct ProblemRow {
     counts: vec4<u32>,   // n_heading, n_obstacles, n_steps (grid points K + 1), rotor rows
     bases: vec4<u32>,    // first grid/prediction row, first obstacle row, first heading row, first rotor
-    samples: vec4<u32>,  // first sample, samples, check thrust (0/1), first obstacle
+    samples: vec4<u32>,  // first sample, samples, thrust test (THRUST_*), first obstacle
     consts: vec4<f32>,   // grid step [s], gravity [m/s^2], mass [kg], unused
     inertia: array<vec4<f32>, 3>,  // rows of J_b (w unused) [kg m^2]
+    early: vec4<u32>,    // early exit: first phase-1 workgroup, its workgroups, rank bits, unused
 };
+
+// ProblemRow.samples.z: no thrust test (every pair feasible), the thrust test, or the thrust
+// test with tightened bounds no pair can meet (the exhaustive kernels run it; the early exit
+// knows the answer).
+const THRUST_NONE: u32 = 0u;
+const THRUST_TEST: u32 = 1u;
+const THRUST_IMPOSSIBLE: u32 = 2u;
 
 // One obstacle at one grid point: (d, rho+) with p = g0 v + d, and slope.x = L_k - g1 |v|.
 struct ObstacleRow {
@@ -50,8 +62,9 @@ const MAX_ROTORS: u32 = 8u;
 // sin(85 degrees): the largest pitch command the controller accepts (control::command::MAX_PITCH).
 const SIN_MAX_PITCH: f32 = 0.9961947;
 
-// Invocations per workgroup, set when the pipeline is created: 64 on GPUs; on a CPU driver
-// (lavapipe) one SIMD group, so that small problems still spread over every core.
+// Invocations per workgroup, set when the pipeline is created (src/compute/shape.rs says why
+// each value): 64 on GPUs; on a CPU driver (lavapipe) one SIMD group, so that small problems
+// still spread over every core.
 override WORKGROUP: u32 = 64u;
 
 // The invocation index of a 1-D job spread over a 2-D grid of workgroups.
@@ -67,7 +80,8 @@ fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
 // Every result, read back in one copy: [0] survivor entries, [RESULTS_HEAD + s] the first
 // flagged interval of sample s (NONE: outside), [RESULTS_HEAD + n + s] NONE minus the first
 // feasible heading rank (0: none; a maximum, so that the buffer starts cleared to zero),
-// [RESULTS_HEAD + 2n + p] the feasible pairs of problem p.
+// [RESULTS_HEAD + 2n + p] the feasible pairs of problem p, then two words per problem: the
+// pair-steps of its survivors past grid step 0 (low, high; step 0 is every pair's).
 @group(0) @binding(11) var<storage, read_write> results: array<atomic<u32>>;
 
 const RESULTS_HEAD: u32 = 4u;
@@ -82,4 +96,14 @@ fn first_heading_slot(s: u32) -> u32 {
 
 fn feasible_slot(p: u32) -> u32 {
     return RESULTS_HEAD + 2u * params.n_samples + p;
+}
+
+// The pair-steps of problem p (low word, high word).
+fn steps_slot(p: u32) -> u32 {
+    return RESULTS_HEAD + 2u * params.n_samples + params.n_problems + 2u * p;
+}
+
+// Whether adding x to a low word that held `old` carries into the high word.
+fn carries(old: u32, x: u32) -> bool {
+    return old > 0xffffffffu - x;
 }

@@ -1,11 +1,43 @@
-//! The batch layout of the sampler: one problem's per-tick tables in f32 ([`GpuInput`]), what an
-//! evaluation returns for it ([`GpuOutput`]: two u32 per velocity sample, the first flagged
-//! interval and the first feasible heading rank, and a pair count), and a batch of problems
-//! concatenated into the shared arrays the kernels bind (each problem's velocity samples in a
-//! spatial order, with its row in the shared arrays).
+//! The batch layout of the sampler: one problem's per-tick tables in f32 ([`GpuInput`]), what the
+//! exhaustive kernels return for it ([`GpuOutput`]: two u32 per velocity sample, the first
+//! flagged interval and the first feasible heading rank, a pair count and the pair-steps), what
+//! the early exit returns ([`EarlyAnswer`]: a few words), and a batch of problems laid out in the
+//! shared arrays the kernels bind ([`Packed`]: each problem's row, sizes and offsets, computed
+//! into buffers kept between ticks).
 
 use super::context::GpuError;
-use super::layout::{INVOCATION_SAMPLES, MAX_ROTORS, ObstacleRow, PredRow, ProblemRow, RotorRow};
+use super::layout::{
+    EarlyState, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow, RotorRow,
+    THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
+};
+use super::shape::Shape;
+
+/// Whether and how a problem runs the thrust test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ThrustTest {
+    /// No thrust test: every pair is feasible (`robust-no-thrust`, `original-cco`).
+    Skip,
+    /// The thrust test of eq. (72).
+    Run,
+    /// The thrust test with tightened bounds no pair can meet: nothing is feasible.
+    Impossible,
+}
+
+impl ThrustTest {
+    fn word(self) -> u32 {
+        match self {
+            Self::Skip => THRUST_NONE,
+            Self::Run => THRUST_TEST,
+            Self::Impossible => THRUST_IMPOSSIBLE,
+        }
+    }
+
+    /// Whether the problem has heading, prediction and rotor rows.
+    #[must_use]
+    pub fn has_tables(self) -> bool {
+        self != Self::Skip
+    }
+}
 
 /// One problem of an evaluation: the per-tick tables in f32.
 #[derive(Clone, Copy, Debug)]
@@ -20,7 +52,10 @@ pub struct GpuInput<'a> {
     pub mass: f32,
     /// Inertia J_b rows (w unused) [kg·m²].
     pub inertia: [[f32; 4]; 3],
-    /// Velocity samples (v, ‖v‖).
+    /// Velocity samples (v, ‖v‖); for the early exit ([`GpuSampler::select_batch`]) in the
+    /// cost order of SPEC §2, so that a sample's rank is its position.
+    ///
+    /// [`GpuSampler::select_batch`]: super::GpuSampler::select_batch
     pub velocity: &'a [[f32; 4]],
     /// (g0, g1, 0, 0) per grid point (K + 1 of them).
     pub grid: &'a [[f32; 4]],
@@ -32,13 +67,16 @@ pub struct GpuInput<'a> {
     pub pred: &'a [PredRow],
     /// Heading rows (cos, sin, rate, accel), rank-major (rank · (K + 1) + k).
     pub heading: &'a [[f32; 4]],
+    /// Identifies the heading rows' content (0: unknown): a problem at the same place in the
+    /// next batch with the same nonzero token has its rows uploaded once.
+    pub heading_token: u64,
     /// Rotor rows.
     pub rotors: &'a [RotorRow],
-    /// Whether to run the thrust test (else every pair counts as feasible).
-    pub check_thrust: bool,
+    /// The thrust test.
+    pub thrust: ThrustTest,
 }
 
-/// What an evaluation returns for one problem.
+/// What the exhaustive kernels return for one problem.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GpuOutput {
     /// Per velocity sample: the first flagged interval k, [`NONE`](super::layout::NONE) outside
@@ -49,40 +87,133 @@ pub struct GpuOutput {
     pub first_heading_rank: Vec<u32>,
     /// Feasible pairs.
     pub feasible_pairs: u32,
+    /// Pairs whose thrust test began (every pair with the thrust test).
+    pub pairs_evaluated: u64,
+    /// Pair-steps evaluated.
+    pub pair_steps: u64,
 }
 
-/// A batch's tables concatenated, with each problem's row in the shared arrays.
-#[derive(Default)]
-pub(super) struct Batch {
+/// The early exit's choice for one problem (ranks are positions in the uploaded cost order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EarlyChoice {
+    /// The cheapest sample outside the CCO with a feasible heading.
+    CollisionFree {
+        /// Its rank.
+        rank: u32,
+        /// Its first feasible heading rank.
+        heading_rank: u32,
+    },
+    /// Every sample with a feasible heading is inside: the one with the largest first flagged
+    /// interval, ties to the lower rank.
+    MaxTimeToCollision {
+        /// Its rank.
+        rank: u32,
+        /// Its first feasible heading rank.
+        heading_rank: u32,
+        /// Its first flagged interval k (t_col = (k − 1) Δ).
+        interval: u32,
+    },
+    /// No pair is feasible.
+    NoFeasibleSample,
+}
+
+/// What the early exit returns for one problem.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EarlyAnswer {
+    /// The choice.
+    pub choice: EarlyChoice,
+    /// Pairs whose thrust test began.
+    pub pairs_evaluated: u64,
+    /// Pair-steps evaluated.
+    pub pair_steps: u64,
+}
+
+impl EarlyAnswer {
+    /// The answer in a problem's read-back state, whose fallback key has `rank_bits` rank bits.
+    pub(super) fn decode(st: &EarlyState, rank_bits: u32) -> Self {
+        let wide = |w: [u32; 2]| u64::from(w[0]) | (u64::from(w[1]) << 32);
+        let mask = if rank_bits >= 32 {
+            u32::MAX
+        } else {
+            (1 << rank_bits) - 1
+        };
+        let choice = if st.best1 != NONE {
+            EarlyChoice::CollisionFree {
+                rank: st.best1,
+                heading_rank: st.head1,
+            }
+        } else if st.best2 != 0 {
+            EarlyChoice::MaxTimeToCollision {
+                rank: mask - (st.best2 & mask),
+                heading_rank: st.head2,
+                interval: if rank_bits >= 32 {
+                    0
+                } else {
+                    st.best2 >> rank_bits
+                },
+            }
+        } else {
+            EarlyChoice::NoFeasibleSample
+        };
+        Self {
+            choice,
+            pairs_evaluated: wide(st.pairs),
+            pair_steps: wide(st.steps),
+        }
+    }
+}
+
+/// Which kernels a batch is laid out for.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Path {
+    /// Every pair (diagnostics): samples in a spatial order, padded to [`INVOCATION_SAMPLES`].
+    Exhaustive,
+    /// The early exit: samples in the given (cost) order, in workgroups of this shape.
+    Early(Shape),
+}
+
+/// A batch laid out: each problem's row and where its rows start in the shared arrays (row
+/// counts of each array), kept between batches (no allocation once warm).
+#[derive(Debug, Default)]
+pub(super) struct Packed {
     pub(super) problems: Vec<ProblemRow>,
-    pub(super) sample_problem: Vec<u32>,
-    pub(super) velocity: Vec<[f32; 4]>,
-    pub(super) grid: Vec<[f32; 4]>,
-    pub(super) obstacles: Vec<ObstacleRow>,
-    pub(super) obstacle_start: Vec<u32>,
-    pub(super) pred: Vec<PredRow>,
-    pub(super) heading: Vec<[f32; 4]>,
-    pub(super) rotors: Vec<RotorRow>,
-    /// Survivor entries the thrust kernels may append: (sample, chunk of 32 headings); 0 when
-    /// no problem has pairs to test for thrust.
+    /// Rows of each shared array: velocity (padded), grid and prediction, obstacles, obstacle
+    /// starts, headings, rotors.
+    pub(super) rows: Rows,
+    /// Exhaustive path: survivor entries the thrust kernels may append, (sample, chunk of 32
+    /// headings); 0 when no problem has pairs to test for thrust.
     pub(super) chunks: u64,
-    /// Per problem: the input sample at each of its uploaded positions.
+    /// Exhaustive path: per problem, the input sample at each uploaded position.
     pub(super) order: Vec<Vec<u32>>,
     /// Rotor rows per problem (the thrust pipelines' `ROTORS`).
     pub(super) rotor_rows: usize,
+    /// Early exit: phase-1 workgroups of the batch.
+    pub(super) groups: u32,
+}
+
+/// Row counts of the shared arrays.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(super) struct Rows {
+    pub(super) velocity: usize,
+    pub(super) grid: usize,
+    pub(super) obstacles: usize,
+    pub(super) obstacle_start: usize,
+    pub(super) heading: usize,
+    pub(super) rotors: usize,
 }
 
 /// Cells per axis of the spatial order.
 const CELLS: usize = 16;
 
 /// An order of the velocity samples in which neighbours in the list are neighbours in velocity
-/// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box.
+/// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box (into
+/// `order`, reusing its allocation).
 ///
-/// The kernels process samples in SIMD groups that run until their slowest member is done (the
-/// CCO scan until the latest first flagged interval, the thrust scan until the longest
+/// The exhaustive kernels process samples in SIMD groups that run until their slowest member is
+/// done (the CCO scan until the latest first flagged interval, the thrust scan until the longest
 /// survivor); samples drawn uniformly at random put far-apart velocities in one group, sorted
 /// ones put similar velocities there, which decide after similar numbers of steps.
-fn spatial_order(velocity: &[[f32; 4]]) -> Vec<u32> {
+fn spatial_order(velocity: &[[f32; 4]], order: &mut Vec<u32>) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
     for v in velocity {
@@ -106,52 +237,80 @@ fn spatial_order(velocity: &[[f32; 4]]) -> Vec<u32> {
             m | (0..3).fold(0, |acc, a| acc | (((c[a] >> bit) & 1) << (3 * bit + a)))
         })
     };
-    let keys: Vec<usize> = velocity.iter().map(cell).collect();
-    let mut start = vec![0u32; CELLS * CELLS * CELLS + 1];
-    for &k in &keys {
-        start[k + 1] += 1;
+    let mut start = [0u32; CELLS * CELLS * CELLS + 1];
+    for v in velocity {
+        start[cell(v) + 1] += 1;
     }
     for i in 1..start.len() {
         start[i] += start[i - 1];
     }
-    let mut order = vec![0u32; velocity.len()];
-    for (i, &k) in keys.iter().enumerate() {
+    order.clear();
+    order.resize(velocity.len(), 0);
+    for (i, v) in velocity.iter().enumerate() {
+        let k = cell(v);
         order[start[k] as usize] = i as u32;
         start[k] += 1;
     }
-    order
 }
 
 fn index(n: usize, what: &str) -> Result<u32, GpuError> {
     u32::try_from(n).map_err(|_| GpuError::Unsupported(format!("{what} past u32 indices")))
 }
 
-impl Batch {
-    pub(super) fn new(inputs: &[GpuInput]) -> Result<Self, GpuError> {
-        let mut b = Self {
-            // Rotor rows per problem: the most of any problem with the thrust test.
-            rotor_rows: inputs
-                .iter()
-                .filter(|i| i.check_thrust)
-                .map(|i| i.rotors.len())
-                .max()
-                .unwrap_or(0),
-            ..Self::default()
-        };
+/// Rank bits of the fallback key of a problem with `n_v` samples: enough for ranks 0 … n_v − 1.
+#[must_use]
+pub fn rank_bits(n_v: usize) -> u32 {
+    if n_v <= 1 {
+        0
+    } else {
+        usize::BITS - (n_v - 1).leading_zeros()
+    }
+}
+
+/// Whether the fallback key `k << rank_bits | (mask − rank)` of a problem with `n_v` samples and
+/// `n_steps` grid points fits in 32 bits (the largest k is K = n_steps − 1). The limits: ranks
+/// take ⌈log2 n_v⌉ bits and k the rest, so 1 010 samples (10 bits) leave 22 bits for K, 65 537
+/// (17 bits) leave 15 (K ≤ 32 767, past the grid's 10 000 steps), and the library's
+/// 2²⁰ + 1 samples (21 bits) leave 11 (K ≤ 2 047).
+#[must_use]
+pub fn key_fits(n_v: usize, n_steps: usize) -> bool {
+    let bits = rank_bits(n_v);
+    bits < 32 && ((n_steps.saturating_sub(1) as u64) >> (32 - bits)) == 0
+}
+
+impl Packed {
+    /// Lays out `inputs` for `path` (no table is copied here: the sampler writes them into its
+    /// upload buffer at the offsets these rows give).
+    pub(super) fn pack(&mut self, inputs: &[GpuInput], path: Path) -> Result<(), GpuError> {
+        self.problems.clear();
+        self.rows = Rows::default();
+        self.chunks = 0;
+        self.groups = 0;
+        // Rotor rows per problem: the most of any problem with the thrust test.
+        self.rotor_rows = inputs
+            .iter()
+            .filter(|i| i.thrust.has_tables())
+            .map(|i| i.rotors.len())
+            .max()
+            .unwrap_or(0);
+        let exhaustive = matches!(path, Path::Exhaustive);
+        if exhaustive {
+            self.order.resize_with(inputs.len(), Vec::new);
+        }
         for (p, inp) in inputs.iter().enumerate() {
             let n_steps = inp.grid.len();
             let n_h = inp.n_heading as usize;
             let n_obs = inp.obstacle_start.len();
+            let tables = inp.thrust.has_tables();
             let shape_ok = n_steps >= 1
                 && inp.obstacles.len() == n_obs * n_steps
-                && (!inp.check_thrust
-                    || (inp.pred.len() == n_steps && inp.heading.len() == n_h * n_steps));
+                && (!tables || (inp.pred.len() == n_steps && inp.heading.len() == n_h * n_steps));
             if !shape_ok {
                 return Err(GpuError::Unsupported(format!(
                     "problem {p}: table lengths do not match its grid of {n_steps} points"
                 )));
             }
-            if inp.check_thrust && inp.rotors.len() > MAX_ROTORS {
+            if tables && inp.rotors.len() > MAX_ROTORS {
                 return Err(GpuError::Unsupported(format!(
                     "problem {p}: {} rotors, the kernels take at most {MAX_ROTORS}",
                     inp.rotors.len()
@@ -163,73 +322,69 @@ impl Batch {
                     "problem {p}: {n_v} x {n_h} pairs, past the kernels' u32 pair counts"
                 )));
             }
-            let sample_base = b.velocity.len();
-            let order = spatial_order(inp.velocity);
-            b.velocity
-                .extend(order.iter().map(|&i| inp.velocity[i as usize]));
-            b.order.push(order);
-            // Padding repeats the last sample (it costs the CCO test no extra intervals).
-            let padded = n_v.next_multiple_of(INVOCATION_SAMPLES);
-            if let Some(last) = b.velocity.last().copied()
-                && n_v > 0
-            {
-                b.velocity.resize(sample_base + padded, last);
-            }
-            b.sample_problem
-                .resize(sample_base + padded, index(p, "problems")?);
-            let step_base = b.grid.len();
-            b.grid.extend_from_slice(inp.grid);
-            if inp.pred.len() == n_steps {
-                b.pred.extend_from_slice(inp.pred);
-            } else {
-                b.pred.resize(step_base + n_steps, PredRow::default());
-            }
-            let problem = ProblemRow {
+            let mut early = [0; 4];
+            let padded = match path {
+                Path::Exhaustive => {
+                    spatial_order(inp.velocity, &mut self.order[p]);
+                    n_v.next_multiple_of(INVOCATION_SAMPLES)
+                }
+                Path::Early(shape) => {
+                    if !key_fits(n_v, n_steps) {
+                        return Err(GpuError::Unsupported(format!(
+                            "problem {p}: the fallback key packs the first flagged interval (up to K = {}) with the rank of {n_v} samples ({} bits) in 32 bits, which does not fit; fewer samples or a coarser grid fit",
+                            n_steps - 1,
+                            rank_bits(n_v)
+                        )));
+                    }
+                    let groups = n_v.div_ceil(shape.ranks_per_group() as usize);
+                    early = [self.groups, index(groups, "workgroups")?, rank_bits(n_v), 0];
+                    self.groups = index(self.groups as usize + groups, "workgroups")?;
+                    n_v
+                }
+            };
+            let thrust_rows = if tables { self.rotor_rows } else { 0 };
+            let r = &mut self.rows;
+            self.problems.push(ProblemRow {
                 counts: [
                     inp.n_heading,
                     index(n_obs, "obstacles")?,
                     index(n_steps, "grid points")?,
-                    index(b.rotor_rows, "rotors")?,
+                    index(self.rotor_rows, "rotors")?,
                 ],
                 bases: [
-                    index(step_base, "grid rows")?,
-                    index(b.obstacles.len(), "obstacle rows")?,
-                    index(b.heading.len(), "heading rows")?,
-                    index(b.rotors.len(), "rotor rows")?,
+                    index(r.grid, "grid rows")?,
+                    index(r.obstacles, "obstacle rows")?,
+                    index(r.heading, "heading rows")?,
+                    index(r.rotors, "rotor rows")?,
                 ],
                 samples: [
-                    index(sample_base, "samples")?,
+                    index(r.velocity, "samples")?,
                     index(n_v, "samples")?,
-                    u32::from(inp.check_thrust),
-                    index(b.obstacle_start.len(), "obstacles")?,
+                    inp.thrust.word(),
+                    index(r.obstacle_start, "obstacles")?,
                 ],
                 consts: [inp.step, inp.gravity, inp.mass, 0.0],
                 inertia: inp.inertia,
-            };
-            b.obstacles.extend_from_slice(inp.obstacles);
-            b.obstacle_start.extend_from_slice(inp.obstacle_start);
-            b.heading.extend_from_slice(inp.heading);
-            if inp.check_thrust {
-                // Rows past the vehicle's rotors always pass (f = 0 within ±f32::MAX).
-                let always = RotorRow {
-                    alloc: [0.0; 4],
-                    bounds: [-f32::MAX, f32::MAX, 0.0, 0.0],
-                };
-                b.rotors.extend_from_slice(inp.rotors);
-                b.rotors
-                    .resize(b.rotors.len() + b.rotor_rows - inp.rotors.len(), always);
+                early,
+            });
+            r.velocity += padded;
+            r.grid += n_steps;
+            r.obstacles += inp.obstacles.len();
+            r.obstacle_start += n_obs;
+            if tables {
+                r.heading += inp.heading.len();
             }
-            b.problems.push(problem);
-            if inp.check_thrust {
-                b.chunks += (n_v * n_h.div_ceil(32)) as u64;
+            r.rotors += thrust_rows;
+            if exhaustive && tables {
+                self.chunks += (n_v * n_h.div_ceil(32)) as u64;
             }
         }
-        index(b.velocity.len(), "samples")?;
-        if b.chunks > 0 && b.rotor_rows == 0 {
+        index(self.rows.velocity, "samples")?;
+        if self.chunks > 0 && self.rotor_rows == 0 {
             return Err(GpuError::Unsupported(
                 "a thrust test without rotor rows".into(),
             ));
         }
-        Ok(b)
+        Ok(())
     }
 }

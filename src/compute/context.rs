@@ -6,7 +6,7 @@
 //! a CPU adapter (Mesa's lavapipe). The backends searched are Vulkan, Metal and DX12, or those
 //! `WGPU_BACKEND` names (e.g. `gl`).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Why the GPU path could not answer.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -92,6 +92,61 @@ pub struct Info {
     pub auto_backend: &'static str,
     /// Selected limits of the chosen adapter.
     pub limits: Option<LimitsReport>,
+    /// The kernels' shape on the chosen adapter (workgroup size, samples per invocation).
+    pub shape: Option<super::Shape>,
+    /// `auto`'s GPU/CPU crossover on a hardware GPU (measured at start-up, by
+    /// `guidance::backend::measure_crossover`; null where `auto` answers on the CPU).
+    pub auto_crossover: Option<Crossover>,
+}
+
+/// `auto`'s GPU/CPU crossover: the early exit timed on both paths over synthetic ticks of
+/// growing size when the evaluator opens a hardware GPU; each backend call of at least `pairs`
+/// velocity × heading pairs goes to the GPU, smaller ones to the CPU.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct Crossover {
+    /// Pairs per backend call from which the GPU answers; null when the GPU was slower at every
+    /// measured size (then every call goes to the CPU).
+    pub pairs: Option<u64>,
+    /// The synthetic ticks measured, smallest first.
+    pub measured: Vec<CrossoverPoint>,
+}
+
+/// One size of the crossover measurement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct CrossoverPoint {
+    /// Velocity samples (v_pref included).
+    pub velocity_samples: usize,
+    /// Heading samples.
+    pub heading_samples: usize,
+    /// velocity × heading samples.
+    pub pairs: u64,
+    /// The CPU's early exit, median tick \[µs\].
+    pub cpu_us: f64,
+    /// The GPU's early exit, median tick \[µs\].
+    pub gpu_us: f64,
+}
+
+impl Crossover {
+    /// The crossover of measured points (by growing size): the smallest size from which the GPU
+    /// was at least as fast at every larger size.
+    #[must_use]
+    pub fn from_points(measured: Vec<CrossoverPoint>) -> Self {
+        let mut pairs = None;
+        for p in measured.iter().rev() {
+            if p.gpu_us <= p.cpu_us {
+                pairs = Some(p.pairs);
+            } else {
+                break;
+            }
+        }
+        Self { pairs, measured }
+    }
+
+    /// Whether a backend call of `pairs` pairs goes to the GPU.
+    #[must_use]
+    pub fn takes_gpu(&self, pairs: u64) -> bool {
+        self.pairs.is_some_and(|c| pairs >= c)
+    }
 }
 
 /// The adapter limits that bound the sampler's problem sizes.
@@ -123,6 +178,8 @@ pub fn info() -> Info {
         }
     });
     Info {
+        shape: chosen.map(|i| super::Shape::for_adapter(list[i].get_info().device_type)),
+        auto_crossover: None,
         adapters: list
             .iter()
             .map(|a| AdapterReport::of(&a.get_info()))
@@ -139,8 +196,8 @@ pub fn info() -> Info {
 
 /// Whether `auto` takes this adapter: a hardware (or virtual) GPU, or any adapter named by
 /// `CCOGUIDE_ADAPTER`. A CPU driver (Mesa's lavapipe) runs the kernels on the cores the CPU path
-/// would use, and slower than the CPU path's early exit (README, *Service*): `auto` answers on
-/// the CPU then, and `gpu` still opens it.
+/// would use (README, *The GPU sampler*): `auto` answers on the CPU then, and `gpu` still
+/// opens it.
 fn auto_takes(info: &wgpu::AdapterInfo) -> bool {
     std::env::var_os("CCOGUIDE_ADAPTER").is_some() || info.device_type != wgpu::DeviceType::Cpu
 }

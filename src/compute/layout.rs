@@ -23,8 +23,16 @@ pub struct GpuParams {
     /// Entries the survivor list of the thrust kernels holds (one per velocity sample and chunk
     /// of 32 headings).
     pub capacity: u32,
-    /// Unused (padding to 16 bytes).
-    pub unused: u32,
+    /// Workgroups of the early exit's phase 1 (`shaders/early.wgsl`).
+    pub groups: u32,
+    /// Velocity steps the early exit caches per invocation (at most [`CACHE_STEPS`]).
+    pub cache_steps: u32,
+    /// Unused (padding to 32 bytes).
+    pub unused_0: u32,
+    /// Unused.
+    pub unused_1: u32,
+    /// Unused.
+    pub unused_2: u32,
 }
 
 /// One problem of a batch (`ProblemRow` in WGSL): its sizes, where its rows start in the
@@ -36,13 +44,69 @@ pub struct ProblemRow {
     pub counts: [u32; 4],
     /// First (grid and prediction row, obstacle row, heading row, rotor row).
     pub bases: [u32; 4],
-    /// (first sample, samples, thrust test 0/1, first obstacle).
+    /// (first sample, samples, thrust test ([`THRUST_NONE`], [`THRUST_TEST`],
+    /// [`THRUST_IMPOSSIBLE`]), first obstacle).
     pub samples: [u32; 4],
     /// (grid step Δ \[s\], gravity g [m/s²], mass m \[kg\], unused).
     pub consts: [f32; 4],
     /// Inertia J_b rows (w unused) [kg·m²].
     pub inertia: [[f32; 4]; 3],
+    /// The early exit's (first phase-1 workgroup, phase-1 workgroups, rank bits of the fallback
+    /// key, unused).
+    pub early: [u32; 4],
 }
+
+/// `ProblemRow.samples[2]`: no thrust test (every pair is feasible).
+pub const THRUST_NONE: u32 = 0;
+/// `ProblemRow.samples[2]`: the thrust test.
+pub const THRUST_TEST: u32 = 1;
+/// `ProblemRow.samples[2]`: the thrust test with tightened bounds no pair can meet.
+pub const THRUST_IMPOSSIBLE: u32 = 2;
+
+/// Words per problem of the early exit's state (`STATE_WORDS` in WGSL): uploaded with their
+/// initial values, updated by the kernels, read back as the answer ([`EarlyState`]).
+pub const STATE_WORDS: usize = 8;
+
+/// One problem's early-exit state (`ST_*` in `shaders/early.wgsl`), as uploaded and read back.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
+pub struct EarlyState {
+    /// The smallest rank outside the CCO with a feasible heading ([`NONE`]: none).
+    pub best1: u32,
+    /// The largest fallback key `k << rank_bits | (rank mask − rank)` (0: none).
+    pub best2: u32,
+    /// Pairs whose thrust test began (low, high word).
+    pub pairs: [u32; 2],
+    /// Pair-steps evaluated (low, high word).
+    pub steps: [u32; 2],
+    /// First feasible heading rank of `best1`'s sample.
+    pub head1: u32,
+    /// First feasible heading rank of `best2`'s sample.
+    pub head2: u32,
+}
+
+impl EarlyState {
+    /// The state before the kernels run.
+    pub const INITIAL: Self = Self {
+        best1: NONE,
+        best2: 0,
+        pairs: [0; 2],
+        steps: [0; 2],
+        head1: NONE,
+        head2: NONE,
+    };
+}
+
+/// Words at the head of the phase-2 plan buffer before its list (`PLAN_LIST` in WGSL): the
+/// indirect dispatch (x, y, z), the workgroups, the problems listed.
+pub const PLAN_LIST: usize = 5;
+
+/// The most velocity steps an invocation of the early exit caches (`CACHE_STEPS` in WGSL).
+pub const CACHE_STEPS: usize = 128;
+
+/// The budget of the early exit's velocity-step cache \[bytes\]: past it an invocation caches
+/// fewer steps (and recomputes the later ones in each window that reaches them).
+pub const CACHE_BUDGET: u64 = 64 << 20;
 
 /// Velocity samples per invocation of the `evaluate` kernel (`INVOCATION_SAMPLES` in WGSL, four
 /// groups of four); each problem's samples are padded to a multiple of it.
@@ -88,8 +152,9 @@ pub struct RotorRow {
     pub bounds: [f32; 4],
 }
 
-const _: () = assert!(size_of::<GpuParams>() == 16);
-const _: () = assert!(size_of::<ProblemRow>() == 112);
+const _: () = assert!(size_of::<GpuParams>() == 32);
+const _: () = assert!(size_of::<ProblemRow>() == 128);
+const _: () = assert!(size_of::<EarlyState>() == 4 * STATE_WORDS);
 const _: () = assert!(size_of::<ObstacleRow>() == 32);
 const _: () = assert!(size_of::<PredRow>() == 48);
 const _: () = assert!(size_of::<RotorRow>() == 32);

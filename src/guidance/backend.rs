@@ -1,28 +1,48 @@
 //! The guidance's GPU path and the backend choice.
 //!
 //! The GPU path packs a prepared tick's f64 tables into the f32 rows of [`crate::compute`]
-//! ([`GpuInput`]), evaluates every pair there, and selects from the per-sample results as the
-//! exhaustive CPU evaluation does ([`Guidance::solve_gpu`], [`solve_gpu_batch`]).
+//! ([`GpuInput`]), kept in the guidance between ticks ([`GpuScratch`]), and answers in one of
+//! two ways ([`Guidance::solve_gpu`], [`solve_gpu_batch`]):
+//!
+//! - **early exit** (the default, as the CPU's Algorithm 1): the velocity samples are sorted on
+//!   the host in the CPU's exact f64 (cost, index) order and uploaded in it, so that a sample's
+//!   rank is its position; the kernels (`shaders/early.wgsl`) stop as the CPU's scan stops and
+//!   select on the device; a few words per problem come back. Such an answer has no per-sample
+//!   results: `counts.outside_cco` and `counts.feasible_pairs` are None, as on the CPU.
+//! - **every pair** (`exhaustive`, diagnostics): the per-sample results come back, and the
+//!   selection runs on the CPU ([`super::solver::select`], the exhaustive CPU path's own).
 //!
 //! Backend choice for the sampler: `auto` (a hardware GPU when one exists, else the CPU: a CPU
-//! driver such as lavapipe runs on the CPU path's cores and loses to its early exit), `cpu`, or
-//! `gpu` (any adapter, lavapipe included). A failed GPU dispatch (device lost, validation) falls back to the CPU for that tick
-//! with a warning, and the GPU is tried again after [`RETRY_AFTER`] ticks; a problem outside the
-//! kernels (more rotors than they take, tables past the adapter's limits) is answered on the
-//! CPU with a warning the first time. The caller always gets an answer.
+//! driver such as lavapipe runs on the CPU path's cores; on a hardware GPU, each backend call
+//! goes to the faster of the two for its size, from the crossover measured when the evaluator
+//! opens, [`measure_crossover`]), `cpu`, or `gpu` (any adapter, lavapipe included, every call).
+//! A failed GPU dispatch (device lost, validation) falls back to the CPU for that tick with a
+//! warning, and the GPU is tried again after [`RETRY_AFTER`] ticks; a problem outside the
+//! kernels (more rotors than they take, tables past the adapter's limits, a fallback key that
+//! does not fit 32 bits) is answered on the CPU with a warning the first time. The caller always
+//! gets an answer.
 
 use std::time::Instant;
 
 use nalgebra::Vector3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tracing::warn;
 
+use super::cco::Obstacle;
+use super::params::{GuidanceParams, Mode};
 use super::prediction::Affine;
-use super::samples::heading_order;
+use super::samples::{heading_order, headings, velocity_ball};
 pub use super::solver::EvalJob;
-use super::solver::{Evaluation, Guidance, Problem, Solution, solve_batch};
+use super::solver::{Evaluation, Guidance, Problem, Solution, Work, solve_batch};
 use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
-use crate::compute::{GpuError, GpuInput, GpuOutput, GpuSampler};
+use crate::compute::{
+    Crossover, CrossoverPoint, EarlyAnswer, EarlyChoice, GpuError, GpuInput, GpuOutput, GpuSampler,
+    ThrustTest,
+};
+use crate::math::filter::ReferenceState;
+use crate::model::vehicle::Vehicle;
 
 /// Ticks on the CPU after a GPU failure before the GPU is tried again.
 pub const RETRY_AFTER: u32 = 50;
@@ -84,6 +104,8 @@ pub struct Evaluator {
     fallbacks: u64,
     /// Test hook: every GPU dispatch fails.
     fail_gpu: bool,
+    /// `auto` on a hardware GPU: the measured crossover (calls below it go to the CPU).
+    crossover: Option<Crossover>,
 }
 
 impl Evaluator {
@@ -101,7 +123,15 @@ impl Evaluator {
                     None
                 }
                 Some(_) => match GpuSampler::new() {
-                    Ok(g) => Some(g),
+                    Ok(mut g) => {
+                        let c = measure_crossover(&mut g);
+                        tracing::info!(crossover_pairs = ?c.pairs, "auto backend: GPU/CPU crossover measured");
+                        return Ok(Self {
+                            gpu: Some(g),
+                            crossover: Some(c),
+                            ..Self::cpu()
+                        });
+                    }
                     Err(e) => {
                         tracing::info!("auto backend: using the CPU ({e})");
                         None
@@ -110,6 +140,12 @@ impl Evaluator {
             },
         };
         Ok(Self { gpu, ..Self::cpu() })
+    }
+
+    /// `auto`'s measured GPU/CPU crossover, when `auto` opened a GPU.
+    #[must_use]
+    pub fn crossover(&self) -> Option<&Crossover> {
+        self.crossover.as_ref()
     }
 
     /// A CPU-only evaluator.
@@ -122,6 +158,7 @@ impl Evaluator {
             warned_unsupported: false,
             fallbacks: 0,
             fail_gpu: false,
+            crossover: None,
         }
     }
 
@@ -154,8 +191,9 @@ impl Evaluator {
         self.fallbacks
     }
 
-    /// Solves one tick: on the GPU (every pair) when one is in use and not cooling down after a
-    /// failure, else on the CPU (early exit, or every pair with `exhaustive`).
+    /// Solves one tick: on the GPU when one is in use (not cooling down after a failure, and,
+    /// for `auto`, at a size past the crossover), else on the CPU; early exit, or every pair
+    /// with `exhaustive`.
     pub fn solve(&mut self, g: &mut Guidance, p: &Problem, exhaustive: bool) -> (Solution, Used) {
         let mut jobs = [EvalJob {
             guidance: g,
@@ -169,8 +207,20 @@ impl Evaluator {
     /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs, the
     /// service's coalesced requests): on the GPU in one submission ([`solve_gpu_batch`]) when
     /// one is in use and not cooling down, else on the CPU ([`solve_batch`]); the solutions come
-    /// in `jobs` order.
+    /// in `jobs` order. With `auto`'s crossover, a call of fewer pairs than the crossover goes
+    /// to the CPU (not counted as a fallback).
     pub fn solve_batch(&mut self, jobs: &mut [EvalJob<'_>]) -> (Vec<Solution>, Used) {
+        if let Some(c) = &self.crossover
+            && !c.takes_gpu(call_pairs(jobs))
+        {
+            return (
+                solve_batch(jobs),
+                Used {
+                    backend: Backend::Cpu,
+                    adapter: None,
+                },
+            );
+        }
         if self.gpu.is_some() && self.cooldown == 0 && self.reopen {
             match GpuSampler::new() {
                 Ok(fresh) => {
@@ -230,60 +280,91 @@ impl Evaluator {
     }
 }
 
-/// The f32 tables of one tick for the GPU kernels.
-struct GpuTables {
-    n_heading: u32,
-    step: f32,
-    gravity: f32,
-    mass: f32,
-    inertia: [[f32; 4]; 3],
-    check_thrust: bool,
+/// The pairs of a backend call (velocity × heading samples over its ticks, v_pref included).
+fn call_pairs(jobs: &[EvalJob<'_>]) -> u64 {
+    jobs.iter()
+        .map(|j| {
+            (j.problem.velocity_samples.len() as u64 + 1)
+                * j.problem.heading_samples.len().max(1) as u64
+        })
+        .sum()
+}
+
+/// The f32 rows of a guidance's tick for the GPU kernels, kept in the guidance between ticks
+/// (cleared and refilled: no allocation once warm).
+#[derive(Clone, Debug, Default)]
+pub struct GpuScratch {
     velocity: Vec<[f32; 4]>,
     grid: Vec<[f32; 4]>,
     obstacles: Vec<ObstacleRow>,
     start: Vec<u32>,
     pred: Vec<PredRow>,
     heading: Vec<[f32; 4]>,
+    /// What `heading` was built from: the heading tables' generation and the heading order.
+    heading_of: (u64, Vec<usize>),
+    /// Identifies `heading`'s content for the sampler (a fresh value when it is rebuilt).
+    heading_token: u64,
     rotors: Vec<RotorRow>,
+    vehicle: Option<(f32, f32, [[f32; 4]; 3])>,
+    /// (cost bits, sample index) of the cost order; then rank → sample index.
+    keyed: Vec<(u64, u32)>,
+    order: Vec<u32>,
+    order_h: Vec<usize>,
+    v_pref: Vector3<f64>,
 }
 
-impl GpuTables {
-    fn input(&self) -> GpuInput<'_> {
+impl GpuScratch {
+    fn input(&self, g: &Guidance) -> GpuInput<'_> {
+        let (mass, gravity, inertia) = self.vehicle.unwrap_or_default();
+        let mode = g.tables.mode;
         GpuInput {
-            n_heading: self.n_heading,
-            step: self.step,
-            gravity: self.gravity,
-            mass: self.mass,
-            inertia: self.inertia,
+            n_heading: self.order_h.len() as u32,
+            step: g.tables.grid.step as f32,
+            gravity,
+            mass,
+            inertia,
             velocity: &self.velocity,
             grid: &self.grid,
             obstacles: &self.obstacles,
             obstacle_start: &self.start,
             pred: &self.pred,
             heading: &self.heading,
+            heading_token: self.heading_token,
             rotors: &self.rotors,
-            check_thrust: self.check_thrust,
+            thrust: if !mode.checks_thrust() {
+                ThrustTest::Skip
+            } else if g.tables.thrust.impossible() {
+                ThrustTest::Impossible
+            } else {
+                ThrustTest::Run
+            },
         }
     }
 }
 
-/// A tick prepared for the GPU: its tables and what the selection needs afterwards.
-struct GpuTick {
-    started: Instant,
-    v_pref: Vector3<f64>,
-    order_h: Vec<usize>,
-    tables: GpuTables,
+/// A fresh [`GpuScratch::heading_token`].
+fn next_token() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 impl Guidance {
-    /// Solves one tick with every pair evaluated on the GPU (f32 kernels over the f64 tables of
-    /// this tick), then the same selection as [`Self::solve`]. On an error the caller falls back
-    /// to the CPU.
-    pub fn solve_gpu(&mut self, p: &Problem, gpu: &mut GpuSampler) -> Result<Solution, GpuError> {
-        self.gpu_supported()?;
-        let tick = self.gpu_begin(p);
-        let out = gpu.evaluate(&tick.tables.input())?;
-        Ok(self.gpu_finish(p, tick, &out))
+    /// Solves one tick on the GPU (f32 kernels over the f64 tables of this tick): the early
+    /// exit, or with `exhaustive` every pair and the per-sample results, then the same selection
+    /// as [`Self::solve`]. On an error the caller falls back to the CPU.
+    pub fn solve_gpu(
+        &mut self,
+        p: &Problem,
+        gpu: &mut GpuSampler,
+        exhaustive: bool,
+    ) -> Result<Solution, GpuError> {
+        let mut jobs = [EvalJob {
+            guidance: self,
+            problem: *p,
+            exhaustive,
+        }];
+        Ok(solve_gpu_batch(&mut jobs, gpu)?.remove(0))
     }
 
     /// Whether the GPU kernels take this guidance's problems (checked before any preparation,
@@ -298,22 +379,91 @@ impl Guidance {
         Ok(())
     }
 
-    /// Prepares a tick for the GPU.
-    fn gpu_begin(&mut self, p: &Problem) -> GpuTick {
+    /// Prepares a tick for the GPU: the CPU's tables, then their f32 rows in the scratch, the
+    /// velocity samples in cost order for the early exit (as given for every pair: the
+    /// sampler orders them itself).
+    fn gpu_begin(&mut self, p: &Problem, early: bool) -> Instant {
         let started = Instant::now();
         let v_pref = self.prepare(p);
-        let order_h = heading_order(p.heading_samples, p.desired_heading);
-        let tables = self.gpu_tables(&order_h);
-        GpuTick {
-            started,
-            v_pref,
-            order_h,
-            tables,
+        let mut gs = std::mem::take(&mut self.gpu);
+        gs.v_pref = v_pref;
+        gs.order_h = heading_order(p.heading_samples, p.desired_heading);
+        self.gpu_rows(&mut gs, early);
+        self.gpu = gs;
+        started
+    }
+
+    /// Fills the scratch's f32 rows from the prepared tick (headings in cost order).
+    fn gpu_rows(&self, gs: &mut GpuScratch, early: bool) {
+        let f = |x: f64| x as f32;
+        let row = |v: &Vector3<f64>| [f(v.x), f(v.y), f(v.z), f(v.norm())];
+        gs.order.clear();
+        gs.velocity.clear();
+        if early {
+            // The cost order of SPEC §2: (cost, index), exactly as the CPU's scans sort it
+            // (costs are ≥ 0, so their bits order as the values).
+            gs.keyed.clear();
+            gs.keyed.extend(
+                self.samples
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| ((gs.v_pref - v).norm().to_bits(), i as u32)),
+            );
+            if gs.keyed.len() >= PARALLEL_SORT {
+                use rayon::slice::ParallelSliceMut;
+                gs.keyed.par_sort_unstable();
+            } else {
+                gs.keyed.sort_unstable();
+            }
+            gs.order.extend(gs.keyed.iter().map(|&(_, i)| i));
+            gs.velocity
+                .extend(gs.order.iter().map(|&i| row(&self.samples[i as usize])));
+        } else {
+            gs.velocity.extend(self.samples.iter().map(row));
+        }
+        self.cco
+            .gpu_rows(&mut gs.grid, &mut gs.obstacles, &mut gs.start);
+        gs.pred.clear();
+        gs.pred.extend((0..self.pred.accel.len()).map(|k| {
+            let row = |a: &Affine<Vector3<f64>>| [f(a.free.x), f(a.free.y), f(a.free.z), f(a.gain)];
+            PredRow {
+                accel: row(&self.pred.accel[k]),
+                jerk: row(&self.pred.jerk[k]),
+                snap: row(&self.pred.snap[k]),
+            }
+        }));
+        if self.tables.mode.checks_thrust() {
+            // Rebuilt only when the heading tables or their order changed.
+            if gs.heading_of.0 != self.heading_generation || gs.heading_of.1 != gs.order_h {
+                gs.heading.clear();
+                gs.heading.extend(gs.order_h.iter().flat_map(|&j| {
+                    self.heading_tables[j]
+                        .iter()
+                        .map(|h| [f(h.cos), f(h.sin), f(h.rate), f(h.accel)])
+                }));
+                gs.heading_of.0 = self.heading_generation;
+                gs.heading_of.1.clone_from(&gs.order_h);
+                gs.heading_token = next_token();
+            }
+            if gs.vehicle.is_none() {
+                let (rotors, mass, gravity, inertia) = self.tables.thrust.gpu_rows();
+                gs.rotors = rotors;
+                gs.vehicle = Some((mass, gravity, inertia));
+            }
+        } else {
+            gs.heading.clear();
+            gs.heading_token = 0;
+            gs.heading_of = (0, Vec::new());
+        }
+        if gs.vehicle.is_none() {
+            let (_, mass, gravity, inertia) = self.tables.thrust.gpu_rows();
+            gs.vehicle = Some((mass, gravity, inertia));
         }
     }
 
-    /// The solution of a tick from the GPU's per-sample results.
-    fn gpu_finish(&self, p: &Problem, tick: GpuTick, out: &GpuOutput) -> Solution {
+    /// The solution of an exhaustive GPU tick from its per-sample results.
+    fn gpu_finish_all(&self, p: &Problem, started: Instant, out: &GpuOutput) -> Solution {
+        let gs = &self.gpu;
         let step = self.tables.grid.step;
         let t_col: Vec<Option<f64>> = out
             .first_interval
@@ -323,67 +473,57 @@ impl Guidance {
         let first: Vec<Option<usize>> = out
             .first_heading_rank
             .iter()
-            .map(|&r| (r != NONE).then(|| tick.order_h[r as usize]))
+            .map(|&r| (r != NONE).then(|| gs.order_h[r as usize]))
             .collect();
-        let eval = Evaluation::new(&self.samples, t_col, first, out.feasible_pairs as usize);
-        let choice = self.select_from(&tick.v_pref, &eval);
-        self.solution(p, tick.v_pref, choice, Some(eval), tick.started)
+        let work = Work {
+            pairs_evaluated: out.pairs_evaluated,
+            pair_steps: out.pair_steps,
+        };
+        let eval = Evaluation::new(
+            &self.samples,
+            t_col,
+            first,
+            out.feasible_pairs as usize,
+            work,
+        );
+        let choice = self.select_from(&gs.v_pref, &eval);
+        self.solution(p, gs.v_pref, choice, Some(eval), None, started)
     }
 
-    /// The f32 tables of the prepared tick for the GPU kernels (headings in cost order).
-    fn gpu_tables(&self, order_h: &[usize]) -> GpuTables {
-        let f = |x: f64| x as f32;
-        let velocity = self
-            .samples
-            .iter()
-            .map(|v| [f(v.x), f(v.y), f(v.z), f(v.norm())])
-            .collect();
-        let (grid, obstacles, start) = self.cco.gpu_rows();
-        let pred = (0..self.pred.accel.len())
-            .map(|k| {
-                let row =
-                    |a: &Affine<Vector3<f64>>| [f(a.free.x), f(a.free.y), f(a.free.z), f(a.gain)];
-                PredRow {
-                    accel: row(&self.pred.accel[k]),
-                    jerk: row(&self.pred.jerk[k]),
-                    snap: row(&self.pred.snap[k]),
-                }
-            })
-            .collect();
-        let heading = if self.tables.mode.checks_thrust() {
-            order_h
-                .iter()
-                .flat_map(|&j| {
-                    self.heading_tables[j]
-                        .iter()
-                        .map(|h| [f(h.cos), f(h.sin), f(h.rate), f(h.accel)])
-                })
-                .collect()
-        } else {
-            Vec::new()
+    /// The solution of an early-exit GPU tick from its answer (ranks back to indices).
+    fn gpu_finish_early(&self, p: &Problem, started: Instant, a: &EarlyAnswer) -> Solution {
+        let gs = &self.gpu;
+        let sample = |rank: u32| gs.order[rank as usize] as usize;
+        let choice = match a.choice {
+            EarlyChoice::CollisionFree { rank, heading_rank } => {
+                Some((sample(rank), gs.order_h[heading_rank as usize], None))
+            }
+            EarlyChoice::MaxTimeToCollision {
+                rank,
+                heading_rank,
+                interval,
+            } => Some((
+                sample(rank),
+                gs.order_h[heading_rank as usize],
+                Some(f64::from(interval - 1) * self.tables.grid.step),
+            )),
+            EarlyChoice::NoFeasibleSample => None,
         };
-        let (rotors, mass, gravity, inertia) = self.tables.thrust.gpu_rows();
-        GpuTables {
-            n_heading: order_h.len() as u32,
-            step: f(self.tables.grid.step),
-            gravity,
-            mass,
-            inertia,
-            check_thrust: self.tables.mode.checks_thrust(),
-            velocity,
-            grid,
-            obstacles,
-            start,
-            pred,
-            heading,
-            rotors,
-        }
+        let work = Work {
+            pairs_evaluated: a.pairs_evaluated,
+            pair_steps: a.pair_steps,
+        };
+        self.solution(p, gs.v_pref, choice, None, Some(work), started)
     }
 }
 
-/// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) with one GPU
-/// submission: every tick is prepared on the CPU, all are evaluated in one dispatch per kernel,
-/// and each is selected as [`Guidance::solve_gpu`] would. The solutions come in `jobs` order.
+/// Samples from which the early exit's cost order is sorted on every core.
+const PARALLEL_SORT: usize = 32_768;
+
+/// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) on the GPU:
+/// every tick is prepared on the CPU (in parallel), the early-exit ticks are answered in one
+/// submission and the exhaustive ones (diagnostics) in another, and each is selected as
+/// [`Guidance::solve_gpu`] would. The solutions come in `jobs` order.
 pub fn solve_gpu_batch(
     jobs: &mut [EvalJob<'_>],
     gpu: &mut GpuSampler,
@@ -392,17 +532,172 @@ pub fn solve_gpu_batch(
     for j in jobs.iter() {
         j.guidance.gpu_supported()?;
     }
-    // The CPU-side preparation and selection of the ticks spread over every core.
-    let ticks: Vec<GpuTick> = jobs
-        .par_iter_mut()
-        .map(|j| j.guidance.gpu_begin(&j.problem))
-        .collect();
-    let inputs: Vec<GpuInput> = ticks.iter().map(|t| t.tables.input()).collect();
-    let outputs = gpu.evaluate_batch(&inputs)?;
-    drop(inputs);
-    Ok(jobs
-        .par_iter()
-        .zip(ticks.into_par_iter().zip(outputs.par_iter()))
-        .map(|(j, (tick, out))| j.guidance.gpu_finish(&j.problem, tick, out))
+    // The CPU-side preparation of the ticks spread over every core (one alone: this thread).
+    let started: Vec<Instant> = if jobs.len() == 1 {
+        let j = &mut jobs[0];
+        vec![j.guidance.gpu_begin(&j.problem, !j.exhaustive)]
+    } else {
+        jobs.par_iter_mut()
+            .map(|j| j.guidance.gpu_begin(&j.problem, !j.exhaustive))
+            .collect()
+    };
+    let mut out: Vec<Option<Solution>> = (0..jobs.len()).map(|_| None).collect();
+    let early: Vec<usize> = (0..jobs.len()).filter(|&i| !jobs[i].exhaustive).collect();
+    if !early.is_empty() {
+        let inputs: Vec<GpuInput> = early
+            .iter()
+            .map(|&i| jobs[i].guidance.gpu.input(jobs[i].guidance))
+            .collect();
+        let answers = gpu.select_batch(&inputs)?;
+        for (&i, a) in early.iter().zip(answers) {
+            let j = &jobs[i];
+            out[i] = Some(j.guidance.gpu_finish_early(&j.problem, started[i], a));
+        }
+    }
+    let all: Vec<usize> = (0..jobs.len()).filter(|&i| jobs[i].exhaustive).collect();
+    if !all.is_empty() {
+        let inputs: Vec<GpuInput> = all
+            .iter()
+            .map(|&i| jobs[i].guidance.gpu.input(jobs[i].guidance))
+            .collect();
+        let outputs = gpu.evaluate_batch(&inputs)?;
+        drop(inputs);
+        let solved: Vec<Solution> = all
+            .par_iter()
+            .zip(outputs.par_iter())
+            .map(|(&i, o)| {
+                jobs[i]
+                    .guidance
+                    .gpu_finish_all(&jobs[i].problem, started[i], o)
+            })
+            .collect();
+        for (&i, s) in all.iter().zip(solved) {
+            out[i] = Some(s);
+        }
+    }
+    Ok(out
+        .into_iter()
+        .map(|s| s.expect("every job answered"))
         .collect())
+}
+
+/// A seeded synthetic tick: a reference cruising at (1.5, 1, 0.5) m/s with small acceleration
+/// and jerk, obstacles within 12 m moving at up to 3 m/s per axis with acceleration bounds up
+/// to 2 m/s², `velocity` − 1 samples uniform in the 4.9 m/s ball (v_pref makes `velocity`),
+/// `heading` equally spaced headings, goal (20, 20, 10) m, desired heading 0.3 rad. The
+/// sampler bench's problems and `auto`'s crossover measurement.
+#[derive(Clone, Debug)]
+pub struct SyntheticTick {
+    /// The reference state.
+    pub reference: ReferenceState,
+    /// The obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// The velocity samples (v_pref not included).
+    pub velocities: Vec<Vector3<f64>>,
+    /// The heading samples.
+    pub headings: Vec<f64>,
+}
+
+impl SyntheticTick {
+    /// The tick of `velocity` × `heading` samples with `obstacles` obstacles (seeded).
+    #[must_use]
+    pub fn new(velocity: usize, heading: usize, obstacles: usize) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let mut v3 = |a: f64| Vector3::from_fn(|_, _| rng.random_range(-a..a));
+        let mut reference =
+            ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.5, 1.0, 0.5), 0.0, 0.0);
+        reference.position[2] = v3(0.3);
+        reference.position[3] = v3(0.5);
+        let obstacles = (0..obstacles)
+            .map(|i| Obstacle {
+                position_r: v3(12.0),
+                velocity_r: v3(3.0),
+                radius: 0.7,
+                accel_bound: 2.0 * (i as f64 + 1.0) / obstacles as f64,
+            })
+            .collect();
+        Self {
+            reference,
+            obstacles,
+            velocities: velocity_ball(velocity.saturating_sub(1), 4.9, 7),
+            headings: headings(heading),
+        }
+    }
+
+    /// The tick as a problem.
+    #[must_use]
+    pub fn problem(&self) -> Problem<'_> {
+        Problem {
+            reference: &self.reference,
+            goal_r: Vector3::new(20.0, 20.0, 10.0),
+            desired_heading: 0.3,
+            obstacles: &self.obstacles,
+            velocity_samples: &self.velocities,
+            heading_samples: &self.headings,
+            previous_target: None,
+        }
+    }
+}
+
+/// The sizes `auto`'s crossover is measured at: velocity × heading samples (5 obstacles each),
+/// from a paper-size tick to the 65 536 × 64 of the sampler bench.
+pub const CROSSOVER_SIZES: [(usize, usize); 6] = [
+    (801, 50),
+    (2_048, 64),
+    (4_096, 64),
+    (9_225, 72),
+    (16_384, 64),
+    (65_536, 64),
+];
+
+/// Measures the GPU/CPU crossover of the early exit on `gpu`: at each of [`CROSSOVER_SIZES`]
+/// (robust mode, quad-x, the paper's parameters), the median of 5 ticks on each path after a
+/// warm-up tick; the crossover is the smallest size from which the GPU was faster at every
+/// measured size (None: the GPU was never faster). The measurement stops once the GPU has won
+/// at two sizes in a row, or when a GPU tick fails (the sizes measured so far decide).
+pub fn measure_crossover(gpu: &mut GpuSampler) -> Crossover {
+    let vehicle = Vehicle::quad_x();
+    let mut measured = Vec::new();
+    let mut wins = 0;
+    for &(nv, nh) in &CROSSOVER_SIZES {
+        let tick = SyntheticTick::new(nv, nh, 5);
+        let p = tick.problem();
+        let Ok(mut g) = Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05) else {
+            break;
+        };
+        let median = |f: &mut dyn FnMut() -> bool| -> Option<f64> {
+            if !f() {
+                return None;
+            }
+            let mut t: Vec<f64> = (0..5)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    f();
+                    t0.elapsed().as_secs_f64() * 1e6
+                })
+                .collect();
+            t.sort_by(f64::total_cmp);
+            Some(t[2])
+        };
+        let Some(gpu_us) = median(&mut || g.solve_gpu(&p, gpu, false).is_ok()) else {
+            break;
+        };
+        let cpu_us = median(&mut || {
+            std::hint::black_box(g.solve(&p, false));
+            true
+        })
+        .unwrap_or(f64::INFINITY);
+        measured.push(CrossoverPoint {
+            velocity_samples: nv,
+            heading_samples: nh,
+            pairs: (nv * nh) as u64,
+            cpu_us,
+            gpu_us,
+        });
+        wins = if gpu_us <= cpu_us { wins + 1 } else { 0 };
+        if wins >= 2 {
+            break;
+        }
+    }
+    Crossover::from_points(measured)
 }

@@ -135,18 +135,24 @@ impl CcoTables {
         self.order.sort_by_key(|&i| self.start[i]);
     }
 
-    /// The tables in the GPU kernels' f32 layout: (g0, g1, 0, 0) per grid point, obstacle rows
-    /// obstacle-major in the scan order, and each obstacle's first interval (same order).
-    #[must_use]
-    pub fn gpu_rows(&self) -> (Vec<[f32; 4]>, Vec<ObstacleRow>, Vec<u32>) {
+    /// The tables in the GPU kernels' f32 layout, into the given vectors (their allocations
+    /// kept): (g0, g1, 0, 0) per grid point, obstacle rows obstacle-major in the scan order, and
+    /// each obstacle's first interval (same order).
+    pub fn gpu_rows(
+        &self,
+        grid: &mut Vec<[f32; 4]>,
+        rows: &mut Vec<ObstacleRow>,
+        start: &mut Vec<u32>,
+    ) {
         let f = |x: f64| x as f32;
-        let grid = self
-            .g0
-            .iter()
-            .zip(&self.g1)
-            .map(|(a, b)| [f(*a), f(*b), 0.0, 0.0])
-            .collect();
-        let mut rows = Vec::with_capacity(self.offset.len() * self.g0.len());
+        grid.clear();
+        grid.extend(
+            self.g0
+                .iter()
+                .zip(&self.g1)
+                .map(|(a, b)| [f(*a), f(*b), 0.0, 0.0]),
+        );
+        rows.clear();
         for &i in &self.order {
             for k in 0..self.g0.len() {
                 let d = &self.offset[i][k];
@@ -156,8 +162,8 @@ impl CcoTables {
                 });
             }
         }
-        let start = self.order.iter().map(|&i| self.start[i] as u32).collect();
-        (grid, rows, start)
+        start.clear();
+        start.extend(self.order.iter().map(|&i| self.start[i] as u32));
     }
 
     /// Number of obstacles.

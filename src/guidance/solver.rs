@@ -29,7 +29,7 @@ use super::preferred::{preferred_velocity, unwrap_near};
 use super::samples::{heading_order, velocity_order};
 use super::thrust::{
     ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
-    pair_feasible, pair_feasible_from, step_feasible_columns,
+    pair_feasible_counted, step_feasible_columns,
 };
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
@@ -152,6 +152,8 @@ pub struct Evaluation {
     pub first_feasible_heading: Vec<Option<usize>>,
     /// Number of feasible (velocity, heading) pairs.
     pub feasible_pairs: usize,
+    /// The evaluation's thrust work.
+    pub work: Work,
 }
 
 impl Evaluation {
@@ -161,6 +163,7 @@ impl Evaluation {
         t_col: Vec<Option<f64>>,
         first_feasible_heading: Vec<Option<usize>>,
         feasible_pairs: usize,
+        work: Work,
     ) -> Self {
         Self {
             velocity_samples: velocity_samples.to_vec(),
@@ -168,6 +171,7 @@ impl Evaluation {
             t_col,
             first_feasible_heading,
             feasible_pairs,
+            work,
         }
     }
 }
@@ -183,6 +187,38 @@ pub struct Counts {
     pub outside_cco: Option<usize>,
     /// Feasible (velocity, heading) pairs; None when the early-exit scan did not evaluate all.
     pub feasible_pairs: Option<usize>,
+    /// (velocity, heading) pairs whose thrust test began ([`Work::pairs_evaluated`]); reported
+    /// with the per-sample results (diagnostics), None otherwise (SPEC §5 *Work counters*).
+    pub pairs_evaluated: Option<u64>,
+    /// Grid steps of the thrust test run ([`Work::pair_steps`]); with the per-sample results
+    /// only, as `pairs_evaluated`.
+    pub pair_steps: Option<u64>,
+}
+
+/// The work a tick's thrust tests did, counted the same way on every path (SPEC §5 *Work
+/// counters*): time is noisy, work is not.
+///
+/// - `pairs_evaluated`: (velocity, heading) pairs whose thrust test began (its grid step 0 was
+///   evaluated);
+/// - `pair_steps`: (pair, grid step) evaluations of eq. (72), the failing step included; a step
+///   with no attitude command counts as evaluated (and failed).
+///
+/// A mode without the thrust test, or tightened bounds that no pair can meet, does no thrust
+/// work. Vector lanes a kernel computes for pairs already decided are not counted: the counters
+/// count pair-steps evaluated, not arithmetic.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Work {
+    /// Pairs whose thrust test began.
+    pub pairs_evaluated: u64,
+    /// (pair, grid step) evaluations.
+    pub pair_steps: u64,
+}
+
+impl std::ops::AddAssign for Work {
+    fn add_assign(&mut self, o: Self) {
+        self.pairs_evaluated += o.pairs_evaluated;
+        self.pair_steps += o.pair_steps;
+    }
 }
 
 /// The answer of a tick.
@@ -202,6 +238,9 @@ pub struct Solution {
     pub counts: Counts,
     /// Per-sample results when the tick was evaluated exhaustively.
     pub evaluation: Option<Evaluation>,
+    /// The thrust tests' work (always counted; reported in `counts` with the per-sample
+    /// results).
+    pub work: Work,
     /// Wall time of the tick \[µs\].
     pub elapsed_us: f64,
 }
@@ -275,7 +314,23 @@ pub struct Guidance {
     pub(super) samples: Vec<Vector3<f64>>,
     headings_unwrapped: Vec<f64>,
     pub(super) heading_tables: Vec<Vec<HeadingStep>>,
+    /// What the heading tables were built from: the heading samples, then the reference's
+    /// heading rows (the grid is the shared tables', fixed). Equal inputs give equal tables, so
+    /// a tick with the same key reuses them (a vehicle holding its heading).
+    heading_key: Vec<f64>,
+    /// Identifies the content of the heading tables (a fresh value each time they are rebuilt;
+    /// clones share it): the GPU path skips re-uploading rows it holds already.
+    pub(super) heading_generation: u64,
     steps: VelocitySteps,
+    /// The GPU path's f32 rows of this guidance's tick (kept: no allocation per tick).
+    pub(super) gpu: super::backend::GpuScratch,
+}
+
+/// A fresh [`Guidance::heading_generation`].
+fn next_heading_generation() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 impl Guidance {
@@ -301,7 +356,10 @@ impl Guidance {
             samples: Vec::new(),
             headings_unwrapped: Vec::new(),
             heading_tables: Vec::new(),
+            heading_key: Vec::new(),
+            heading_generation: 0,
             steps: VelocitySteps::default(),
+            gpu: super::backend::GpuScratch::default(),
         }
     }
 
@@ -397,10 +455,26 @@ impl Guidance {
         self.headings_unwrapped
             .extend(p.heading_samples.iter().map(|&h| unwrap_near(h, psi_cmd)));
         if mode.checks_thrust() {
-            self.heading_tables
-                .resize_with(p.heading_samples.len(), Vec::new);
-            for (table, &psi) in self.heading_tables.iter_mut().zip(&self.headings_unwrapped) {
-                heading_steps(&self.pred, psi, table);
+            let n_h = p.heading_samples.len();
+            // Bit for bit (−0 and +0 differ), so that a reused table is the one a rebuild
+            // would give.
+            let key = p.heading_samples.iter().chain(&p.reference.heading);
+            let same = self.heading_generation != 0
+                && self.heading_key.len() == n_h + p.reference.heading.len()
+                && self
+                    .heading_key
+                    .iter()
+                    .zip(key)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+            if !same {
+                self.heading_tables.resize_with(n_h, Vec::new);
+                for (table, &psi) in self.heading_tables.iter_mut().zip(&self.headings_unwrapped) {
+                    heading_steps(&self.pred, psi, table);
+                }
+                self.heading_key.clear();
+                self.heading_key.extend_from_slice(p.heading_samples);
+                self.heading_key.extend_from_slice(&p.reference.heading);
+                self.heading_generation = next_heading_generation();
             }
         }
         v_pref
@@ -412,13 +486,14 @@ impl Guidance {
         let started = Instant::now();
         let v_pref = self.prepare(p);
         let order_h = heading_order(p.heading_samples, p.desired_heading);
-        let (choice, evaluation) = if exhaustive {
+        let (choice, evaluation, work) = if exhaustive {
             let eval = self.evaluate_all(&order_h);
-            (self.select_from(&v_pref, &eval), Some(eval))
+            (self.select_from(&v_pref, &eval), Some(eval), None)
         } else {
-            (self.scan(&v_pref, &order_h), None)
+            let (choice, work) = self.scan(&v_pref, &order_h);
+            (choice, None, Some(work))
         };
-        self.solution(p, v_pref, choice, evaluation, started)
+        self.solution(p, v_pref, choice, evaluation, work, started)
     }
 
     /// The selection of SPEC §2 over an evaluation of this tick's samples.
@@ -431,13 +506,15 @@ impl Guidance {
         select(&cost, &eval.t_col, &eval.first_feasible_heading)
     }
 
-    /// The solution of a tick from the selection's choice.
+    /// The solution of a tick from the selection's choice; `work` is the early exit's (an
+    /// evaluation carries its own).
     pub(super) fn solution(
         &self,
         p: &Problem,
         v_pref: Vector3<f64>,
         choice: Option<(usize, usize, Option<f64>)>,
         evaluation: Option<Evaluation>,
+        work: Option<Work>,
         started: Instant,
     ) -> Solution {
         let counts = Counts {
@@ -447,7 +524,12 @@ impl Guidance {
                 .as_ref()
                 .map(|e| e.in_cco.iter().filter(|&&c| !c).count()),
             feasible_pairs: evaluation.as_ref().map(|e| e.feasible_pairs),
+            pairs_evaluated: evaluation.as_ref().map(|e| e.work.pairs_evaluated),
+            pair_steps: evaluation.as_ref().map(|e| e.work.pair_steps),
         };
+        let work = work
+            .or(evaluation.as_ref().map(|e| e.work))
+            .unwrap_or_default();
         let (target, outcome, time_to_collision, chosen) = match choice {
             Some((vi, hj, t_col)) => (
                 Target {
@@ -486,6 +568,7 @@ impl Guidance {
             chosen,
             counts,
             evaluation,
+            work,
             elapsed_us: started.elapsed().as_secs_f64() * 1e6,
         }
     }
@@ -494,16 +577,13 @@ impl Guidance {
     /// cannot beat the best fallback so far is skipped without its thrust scan (a tie goes to
     /// the lower cost, which was seen first), which leaves the answer unchanged. From
     /// [`PARALLEL_SCAN_PAIRS`] pairs the scan runs over every core ([`Self::scan_parallel`]).
-    fn scan(
-        &mut self,
-        v_pref: &Vector3<f64>,
-        order_h: &[usize],
-    ) -> Option<(usize, usize, Option<f64>)> {
+    fn scan(&mut self, v_pref: &Vector3<f64>, order_h: &[usize]) -> (Choice, Work) {
         if self.samples.len() * order_h.len().max(1) >= PARALLEL_SCAN_PAIRS {
             return self.scan_parallel(v_pref, order_h);
         }
         let order_v = velocity_order(&self.samples, v_pref);
         let mut best: Option<(usize, usize, f64)> = None;
+        let mut work = Work::default();
         for &vi in &order_v {
             let v = self.samples[vi];
             let t_col = self.cco.time_to_collision(&v);
@@ -519,15 +599,16 @@ impl Guidance {
                 &self.heading_tables,
                 &v,
                 order_h,
+                &mut work,
             ) else {
                 continue;
             };
             match t_col {
-                None => return Some((vi, hj, None)),
+                None => return (Some((vi, hj, None)), work),
                 Some(t) => best = Some((vi, hj, t)),
             }
         }
-        best.map(|(vi, hj, t)| (vi, hj, Some(t)))
+        (best.map(|(vi, hj, t)| (vi, hj, Some(t))), work)
     }
 
     /// [`Self::scan`] over every core: the samples in cost order, in chunks that double from
@@ -538,11 +619,7 @@ impl Guidance {
     /// same; the early exit comes after the first chunk that holds a collision-free pair, and
     /// when none does (every sample inside the CCO) the work is spread over every core instead
     /// of running on one.
-    fn scan_parallel(
-        &self,
-        v_pref: &Vector3<f64>,
-        order_h: &[usize],
-    ) -> Option<(usize, usize, Option<f64>)> {
+    fn scan_parallel(&self, v_pref: &Vector3<f64>, order_h: &[usize]) -> (Choice, Work) {
         use rayon::prelude::*;
         // The cost order of SPEC §2 (cost, then index: the order of a stable sort by cost),
         // sorted on every core.
@@ -556,11 +633,12 @@ impl Guidance {
         let order_v: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
         let columns = self.step_0_columns(order_h);
         let mut best: Option<(usize, usize, f64)> = None;
+        let mut work = Work::default();
         let (mut start, mut len) = (0, FIRST_CHUNK);
         while start < order_v.len() {
             let chunk = &order_v[start..(start + len).min(order_v.len())];
             let beat = best.map(|b| b.2);
-            let tested: Vec<(Option<f64>, Option<usize>)> = chunk
+            let tested: Vec<(Option<f64>, Option<usize>, Work)> = chunk
                 .par_iter()
                 .map_init(
                     || (VelocitySteps::default(), ColumnScratch::default()),
@@ -570,14 +648,19 @@ impl Guidance {
                         if let (Some(t), Some(bt)) = (t_col, beat)
                             && t <= bt
                         {
-                            return (t_col, None);
+                            return (t_col, None, Work::default());
                         }
-                        let (h, _) = self.feasible_headings(&columns, scratch, &v, order_h, false);
-                        (t_col, h)
+                        let (h, _, w) =
+                            self.feasible_headings(&columns, scratch, &v, order_h, false);
+                        (t_col, h, w)
                     },
                 )
                 .collect();
-            for (&vi, (t_col, h)) in chunk.iter().zip(tested) {
+            // Every sample of the chunk was tested: its work counts, answer or not.
+            for (_, _, w) in &tested {
+                work += *w;
+            }
+            for (&vi, (t_col, h, _)) in chunk.iter().zip(tested) {
                 if let (Some(t), Some((_, _, bt))) = (t_col, best)
                     && t <= bt
                 {
@@ -585,14 +668,14 @@ impl Guidance {
                 }
                 let Some(hj) = h else { continue };
                 match t_col {
-                    None => return Some((vi, hj, None)),
+                    None => return (Some((vi, hj, None)), work),
                     Some(t) => best = Some((vi, hj, t)),
                 }
             }
             start += chunk.len();
             len *= 2;
         }
-        best.map(|(vi, hj, t)| (vi, hj, Some(t)))
+        (best.map(|(vi, hj, t)| (vi, hj, Some(t))), work)
     }
 
     /// Grid step 0 of every heading (in `order_h`) as columns, for [`step_feasible_columns`]
@@ -609,9 +692,9 @@ impl Guidance {
     /// The thrust test of velocity sample `v` against the headings in `order_h`: grid step 0
     /// of every heading at once ([`step_feasible_columns`], vectorized across headings; most
     /// pairs fail there, where the snap and ψ̈ jump), then the remaining steps of the pairs that
-    /// passed, in heading cost order. Returns the first feasible heading and, with `all`, the
+    /// passed, in heading cost order. Returns the first feasible heading, with `all` the
     /// number of feasible pairs (without `all` the scan stops at the first feasible heading and
-    /// the count is 0 or 1).
+    /// the count is 0 or 1), and the work.
     fn feasible_headings(
         &self,
         columns: &HeadingColumns,
@@ -619,30 +702,39 @@ impl Guidance {
         v: &Vector3<f64>,
         order_h: &[usize],
         all: bool,
-    ) -> (Option<usize>, usize) {
+    ) -> (Option<usize>, usize, Work) {
         if !self.tables.mode.checks_thrust() {
-            return (order_h.first().copied(), order_h.len());
+            return (order_h.first().copied(), order_h.len(), Work::default());
         }
         if self.tables.thrust.impossible() || order_h.is_empty() {
-            return (None, 0);
+            return (None, 0, Work::default());
         }
+        // Grid step 0 of every heading.
+        let n_h = order_h.len() as u64;
+        let mut work = Work {
+            pairs_evaluated: n_h,
+            pair_steps: n_h,
+        };
         steps.reset(v);
         let Some(s0) = steps.get(&self.tables.thrust, &self.pred, 0) else {
-            return (None, 0);
+            return (None, 0, work);
         };
         let at_0 = step_feasible_columns(&self.tables.thrust, &s0, columns, scratch);
         let mut best: Option<usize> = None;
         let mut count = 0;
         for (rank, &j) in order_h.iter().enumerate() {
-            if at_0[rank]
-                && pair_feasible_from(
-                    &self.tables.thrust,
-                    &self.pred,
-                    steps,
-                    &self.heading_tables[j],
-                    1,
-                )
-            {
+            if !at_0[rank] {
+                continue;
+            }
+            let (ok, evaluated) = pair_feasible_counted(
+                &self.tables.thrust,
+                &self.pred,
+                steps,
+                &self.heading_tables[j],
+                1,
+            );
+            work.pair_steps += evaluated;
+            if ok {
                 count += 1;
                 best.get_or_insert(rank);
                 if !all {
@@ -650,7 +742,7 @@ impl Guidance {
                 }
             }
         }
-        (best.map(|r| order_h[r]), count)
+        (best.map(|r| order_h[r]), count, work)
     }
 
     /// Every sample's CCO membership and every pair's feasibility: per velocity sample, grid
@@ -661,15 +753,15 @@ impl Guidance {
         use rayon::prelude::*;
         let mut seq_scratch = (std::mem::take(&mut self.steps), ColumnScratch::default());
         let columns = self.step_0_columns(order_h);
-        // One velocity sample: (t_col, first feasible heading, feasible pairs).
+        // One velocity sample: (t_col, first feasible heading, feasible pairs, work).
         let one = |scratch: &mut (VelocitySteps, ColumnScratch),
                    v: &Vector3<f64>|
-         -> (Option<f64>, Option<usize>, usize) {
+         -> (Option<f64>, Option<usize>, usize, Work) {
             let t = self.cco.time_to_collision(v);
-            let (first, count) = self.feasible_headings(&columns, scratch, v, order_h, true);
-            (t, first, count)
+            let (first, count, work) = self.feasible_headings(&columns, scratch, v, order_h, true);
+            (t, first, count, work)
         };
-        let results: Vec<(Option<f64>, Option<usize>, usize)> =
+        let results: Vec<(Option<f64>, Option<usize>, usize, Work)> =
             if self.samples.len() * order_h.len().max(1) >= PARALLEL_PAIRS {
                 self.samples
                     .par_iter()
@@ -690,9 +782,16 @@ impl Guidance {
             results.iter().map(|r| r.0).collect(),
             results.iter().map(|r| r.1).collect(),
             results.iter().map(|r| r.2).sum(),
+            results.iter().fold(Work::default(), |mut w, r| {
+                w += r.3;
+                w
+            }),
         )
     }
 }
+
+/// A selection: (velocity index, heading index, t_col for `max_time_to_collision`).
+pub(super) type Choice = Option<(usize, usize, Option<f64>)>;
 
 /// Pairs from which the exhaustive CPU evaluation spreads the velocity samples over every core
 /// (rayon); below it one thread answers (the same results either way: each sample is
@@ -711,7 +810,8 @@ pub const PARALLEL_SCAN_PAIRS: usize = 200_000;
 pub const FIRST_CHUNK: usize = 64;
 
 /// First feasible heading (in `order_h`) of velocity sample `v`, the thrust test scanned
-/// heading by heading (each pair stops at its first violated step).
+/// heading by heading (each pair stops at its first violated step); its work is added to
+/// `work`.
 fn first_feasible_heading(
     tables: &GuidanceTables,
     pred: &Prediction,
@@ -719,6 +819,7 @@ fn first_feasible_heading(
     heading_tables: &[Vec<HeadingStep>],
     v: &Vector3<f64>,
     order_h: &[usize],
+    work: &mut Work,
 ) -> Option<usize> {
     if !tables.mode.checks_thrust() {
         return order_h.first().copied();
@@ -727,10 +828,13 @@ fn first_feasible_heading(
         return None;
     }
     steps.reset(v);
-    order_h
-        .iter()
-        .copied()
-        .find(|&j| pair_feasible(&tables.thrust, pred, steps, &heading_tables[j]))
+    order_h.iter().copied().find(|&j| {
+        let (ok, evaluated) =
+            pair_feasible_counted(&tables.thrust, pred, steps, &heading_tables[j], 0);
+        work.pairs_evaluated += 1;
+        work.pair_steps += evaluated;
+        ok
+    })
 }
 
 /// The selection of SPEC §2 from per-sample results (what the exhaustive and GPU paths do after

@@ -420,11 +420,26 @@ pub fn pair_feasible_from(
     heading: &[HeadingStep],
     from: usize,
 ) -> bool {
-    heading.iter().enumerate().skip(from).all(|(k, h)| {
+    pair_feasible_counted(tables, pred, steps, heading, from).0
+}
+
+/// [`pair_feasible_from`], with the grid steps it evaluated (the failing one included): the
+/// `pair_steps` work counter of `guidance::solver::Work`.
+pub fn pair_feasible_counted(
+    tables: &ThrustTables,
+    pred: &Prediction,
+    steps: &mut VelocitySteps,
+    heading: &[HeadingStep],
+    from: usize,
+) -> (bool, u64) {
+    let mut evaluated = 0;
+    let ok = heading.iter().enumerate().skip(from).all(|(k, h)| {
+        evaluated += 1;
         steps
             .get(tables, pred, k)
             .is_some_and(|s| step_feasible(tables, &s, h))
-    })
+    });
+    (ok, evaluated)
 }
 
 #[cfg(test)]

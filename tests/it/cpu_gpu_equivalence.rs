@@ -176,7 +176,7 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
             let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
             let p = random_problem_with(&mut rng, mode, nv, nh, n_obs);
             let cpu = g.solve(&problem(&p), true);
-            let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu).unwrap();
+            let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu, true).unwrap();
             let t = compare(
                 &mut g,
                 &p.headings,
@@ -251,7 +251,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
                 let mut p = random_problem_with(&mut rng, mode, 500, 24, 0);
                 edit(&mut p);
                 let cpu = g.solve(&problem(&p), true);
-                let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu).unwrap();
+                let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu, true).unwrap();
                 compare(
                     &mut g,
                     &p.headings,
@@ -292,7 +292,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
         previous_target: None,
     };
     let cpu = g.solve(&p, true);
-    let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
+    let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();
     assert_eq!(cpu.chosen, gpu_sol.chosen);
     assert_eq!(cpu.counts, gpu_sol.counts);
 }
@@ -318,7 +318,7 @@ fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
             for (i, rec) in out.ticks.iter().enumerate() {
                 let p = rec.problem();
                 let cpu = g.solve(&p, true);
-                let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
+                let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();
                 let t = compare(
                     &mut g,
                     &rec.heading_samples,
@@ -364,7 +364,7 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     let alone: Vec<Solution> = guidance
         .iter_mut()
         .zip(&problems)
-        .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu).unwrap())
+        .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu, true).unwrap())
         .collect();
     let (batch, cpu_batch) = {
         let mut jobs: Vec<EvalJob> = guidance
@@ -428,7 +428,7 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
     let mut rng = common::rng(1010);
     let p = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
-    match g.solve_gpu(&problem(&p), &mut gpu) {
+    match g.solve_gpu(&problem(&p), &mut gpu, true) {
         Err(GpuError::Unsupported(why)) => assert!(why.contains("10 rotors"), "{why}"),
         other => panic!("expected Unsupported, got {other:?}"),
     }
@@ -447,19 +447,23 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
 
 #[test]
 fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
-    // Given one problem whose heading table is larger than the adapter's biggest binding, the
-    // GPU path returns `Unsupported` naming the table (before this check, wgpu's validation
-    // panicked in create_bind_group), and the sampler keeps working for the next problem.
+    // Given a batch whose heading rows together are larger than the adapter's biggest binding
+    // (problems that share one 16 MiB table, so that the test's own allocation stays bounded
+    // whatever the adapter's limit), both GPU paths return `Unsupported` naming the table
+    // (before this check, wgpu's validation panicked in create_bind_group) before anything is
+    // uploaded, and the sampler keeps working for the next problem.
     let Some(mut gpu) = gpu() else { return };
     use ccoguide::compute::layout::{ObstacleRow, PredRow, RotorRow};
-    use ccoguide::compute::{GpuError, GpuInput};
+    use ccoguide::compute::{GpuError, GpuInput, ThrustTest};
     let limit = gpu.max_buffer_bytes();
     let n_steps = 2_049usize;
-    let n_heading = (limit / (16 * n_steps as u64) + 1) as usize;
-    if n_heading * n_steps * 16 > 1 << 30 {
-        eprintln!("adapter limit {limit} bytes: too large a table to build for this test");
-        return;
-    }
+    let n_heading = 512usize;
+    let per_problem = (16 * n_heading * n_steps) as u64;
+    let problems = (limit / per_problem + 1) as usize;
+    assert!(
+        problems <= 4_096,
+        "adapter limit {limit} bytes: {problems} problems"
+    );
     let heading = vec![[1.0f32, 0.0, 0.0, 0.0]; n_heading * n_steps];
     let grid = vec![[1.0f32, 0.0, 0.0, 0.0]; n_steps];
     let pred = vec![PredRow::default(); n_steps];
@@ -481,21 +485,25 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
         obstacle_start: &[],
         pred: &pred,
         heading: &heading,
+        heading_token: 0,
         rotors: &rotors,
-        check_thrust: true,
+        thrust: ThrustTest::Run,
     };
-    match gpu.evaluate(&input) {
+    let batch = vec![input; problems];
+    match gpu.evaluate_batch(&batch) {
         Err(GpuError::Unsupported(why)) => assert!(why.contains("heading rows"), "{why}"),
-        other => panic!(
-            "expected Unsupported, got {:?}",
-            other.map(|o| o.feasible_pairs)
-        ),
+        other => panic!("expected Unsupported, got {:?}", other.map(|o| o.len())),
+    }
+    match gpu.select_batch(&batch) {
+        Err(GpuError::Unsupported(why)) => assert!(why.contains("heading rows"), "{why}"),
+        other => panic!("expected Unsupported, got {:?}", other.map(<[_]>::len)),
     }
     let vehicle = Vehicle::quad_x();
     let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
     let mut rng = common::rng(2024);
     let p = random_problem_with(&mut rng, Mode::Robust, 200, 16, 2);
-    assert!(g.solve_gpu(&problem(&p), &mut gpu).is_ok());
+    assert!(g.solve_gpu(&problem(&p), &mut gpu, true).is_ok());
+    assert!(g.solve_gpu(&problem(&p), &mut gpu, false).is_ok());
 }
 
 #[test]
@@ -520,7 +528,7 @@ fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
         let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
             let p = rec.problem();
             let cpu = g.solve(&p, true);
-            let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
+            let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();
             (cpu.chosen != gpu_sol.chosen).then(|| {
                 let t = compare(
                     &mut g,

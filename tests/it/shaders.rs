@@ -53,7 +53,11 @@ fn wgsl_member_offsets_match_the_rust_layouts() {
                 ("n_samples", offset_of!(GpuParams, n_samples)),
                 ("n_problems", offset_of!(GpuParams, n_problems)),
                 ("capacity", offset_of!(GpuParams, capacity)),
-                ("unused", offset_of!(GpuParams, unused)),
+                ("groups", offset_of!(GpuParams, groups)),
+                ("cache_steps", offset_of!(GpuParams, cache_steps)),
+                ("unused_0", offset_of!(GpuParams, unused_0)),
+                ("unused_1", offset_of!(GpuParams, unused_1)),
+                ("unused_2", offset_of!(GpuParams, unused_2)),
             ],
         ),
         (
@@ -64,6 +68,7 @@ fn wgsl_member_offsets_match_the_rust_layouts() {
                 ("samples", offset_of!(ProblemRow, samples)),
                 ("consts", offset_of!(ProblemRow, consts)),
                 ("inertia", offset_of!(ProblemRow, inertia)),
+                ("early", offset_of!(ProblemRow, early)),
             ],
         ),
         (
@@ -112,7 +117,10 @@ fn wgsl_member_offsets_match_the_rust_layouts() {
 fn wgsl_constants_match_the_rust_ones() {
     // The constants both sides index with: a mismatch would shift every result.
     use ccoguide::compute::SAMPLER_WGSL;
-    use ccoguide::compute::layout::{INVOCATION_SAMPLES, MAX_ROTORS, NONE, RESULTS_HEAD};
+    use ccoguide::compute::layout::{
+        CACHE_STEPS, INVOCATION_SAMPLES, MAX_ROTORS, NONE, PLAN_LIST, RESULTS_HEAD, STATE_WORDS,
+        THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
+    };
     let module = naga::front::wgsl::parse_str(SAMPLER_WGSL).unwrap();
     let value = |name: &str| -> u64 {
         let (_, c) = module
@@ -129,4 +137,37 @@ fn wgsl_constants_match_the_rust_ones() {
     assert_eq!(value("INVOCATION_SAMPLES"), INVOCATION_SAMPLES as u64);
     assert_eq!(value("MAX_ROTORS"), MAX_ROTORS as u64);
     assert_eq!(value("NONE"), u64::from(NONE));
+    assert_eq!(value("STATE_WORDS"), STATE_WORDS as u64);
+    assert_eq!(value("PLAN_LIST"), PLAN_LIST as u64);
+    assert_eq!(value("CACHE_STEPS"), CACHE_STEPS as u64);
+    assert_eq!(value("THRUST_NONE"), u64::from(THRUST_NONE));
+    assert_eq!(value("THRUST_TEST"), u64::from(THRUST_TEST));
+    assert_eq!(value("THRUST_IMPOSSIBLE"), u64::from(THRUST_IMPOSSIBLE));
+}
+
+#[test]
+fn the_early_exit_state_words_match_the_rust_layout() {
+    // The host reads each problem's state back as an `EarlyState`: its fields sit at the
+    // word indices the kernels write (ST_* in shaders/early.wgsl).
+    use ccoguide::compute::SAMPLER_WGSL;
+    use ccoguide::compute::layout::EarlyState;
+    use std::mem::offset_of;
+    let module = naga::front::wgsl::parse_str(SAMPLER_WGSL).unwrap();
+    let word = |name: &str| -> usize {
+        let (_, c) = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("the sampler declares {name}"));
+        match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(v)) => 4 * v as usize,
+            ref e => panic!("{name} = {e:?}"),
+        }
+    };
+    assert_eq!(word("ST_BEST1"), offset_of!(EarlyState, best1));
+    assert_eq!(word("ST_BEST2"), offset_of!(EarlyState, best2));
+    assert_eq!(word("ST_PAIRS"), offset_of!(EarlyState, pairs));
+    assert_eq!(word("ST_STEPS"), offset_of!(EarlyState, steps));
+    assert_eq!(word("ST_HEAD1"), offset_of!(EarlyState, head1));
+    assert_eq!(word("ST_HEAD2"), offset_of!(EarlyState, head2));
 }

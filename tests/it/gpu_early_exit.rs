@@ -1,0 +1,462 @@
+//! The GPU's early exit (`shaders/early.wgsl`: cost-ordered phase 1, the device-written plan,
+//! phase 2 by indirect dispatch, selection on the device) decides as the exhaustive kernels and
+//! as the CPU do, on random and on built edge cases, and does no more thrust work than the
+//! exhaustive kernels.
+//!
+//! Tolerances (as `cpu_gpu_equivalence`): a selection may differ from the CPU's only where one
+//! of the two chosen samples has a decision within the f32 tolerance of its boundary — a CCO
+//! interval margin within 1e-3 m, or a thrust slack within 1e-3 N at a pair's decisive step,
+//! for the headings up to the chosen ones (the CPU's f64 margins judge). Against the exhaustive
+//! kernels (the same f32 arithmetic: `cco_groups`, `feasible_four`) the same judge applies; a
+//! difference there is counted and printed.
+
+use crate::common;
+
+use ccoguide::compute::{GpuError, GpuSampler};
+use ccoguide::guidance::cco::Obstacle;
+use ccoguide::guidance::samples::heading_order;
+use ccoguide::guidance::thrust::pair_margins;
+use ccoguide::guidance::{
+    EvalJob, Guidance, GuidanceParams, Mode, Outcome, Solution, solve_batch, solve_gpu_batch,
+};
+use ccoguide::model::vehicle::{PerRotor, Vehicle};
+use common::{RandomProblem, problem, random_problem_with};
+use nalgebra::Vector3;
+use rand_chacha::ChaCha8Rng;
+
+const TOL_CCO: f64 = 1e-3;
+const TOL_THRUST: f64 = 1e-3;
+
+/// The GPU sampler, or None (with a loud message) where no adapter exists outside CI.
+fn gpu() -> Option<GpuSampler> {
+    match GpuSampler::new() {
+        Ok(g) => Some(g),
+        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
+            panic!("CI requires a GPU adapter for the early-exit tests: {e}")
+        }
+        Err(e) => {
+            eprintln!("\n*** GPU EARLY-EXIT TESTS NOT RUN: {e} ***\n");
+            None
+        }
+    }
+}
+
+/// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
+/// decisive step (the first one below zero, else the smallest), or before it.
+fn near_thrust_boundary(m: &[f64]) -> bool {
+    let decisive = m
+        .iter()
+        .copied()
+        .find(|x| *x < 0.0)
+        .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
+    m.iter()
+        .take_while(|x| **x >= 0.0)
+        .chain(std::iter::once(&decisive))
+        .any(|x| x.abs() <= TOL_THRUST)
+}
+
+/// Whether velocity sample `vi` has a decision near its boundary: a CCO interval margin, or a
+/// thrust slack of one of the headings up to heading rank `upto` (all with None).
+fn sample_near(g: &Guidance, p: &RandomProblem, vi: usize, upto: Option<usize>) -> bool {
+    let v = if vi < p.velocities.len() {
+        p.velocities[vi]
+    } else {
+        g.preferred_velocity(&p.reference, &p.goal)
+    };
+    let q = g.cco_tables().interval_margins(&v);
+    if q.iter().skip(1).any(|x| x.abs() <= TOL_CCO) {
+        return true;
+    }
+    if !g.mode().checks_thrust() {
+        return false;
+    }
+    let order_h = heading_order(&p.headings, p.desired_heading);
+    let n = upto.map_or(order_h.len(), |r| (r + 1).min(order_h.len()));
+    order_h[..n].iter().any(|&j| {
+        near_thrust_boundary(&pair_margins(
+            g.thrust_tables(),
+            g.prediction(),
+            &v,
+            g.heading_table(j),
+        ))
+    })
+}
+
+/// Whether two selections of the same prepared tick may differ: the same, or a chosen sample
+/// of either side near a boundary.
+fn explained(g: &Guidance, p: &RandomProblem, a: &Solution, b: &Solution) -> bool {
+    if a.chosen == b.chosen && a.outcome == b.outcome && a.time_to_collision == b.time_to_collision
+    {
+        return true;
+    }
+    let order_h = heading_order(&p.headings, p.desired_heading);
+    let rank = |h: usize| order_h.iter().position(|&j| j == h);
+    let upto = [a, b]
+        .iter()
+        .filter_map(|s| s.chosen.and_then(|(_, h)| rank(h)))
+        .max();
+    [a, b]
+        .iter()
+        .filter_map(|s| s.chosen)
+        .any(|(vi, _)| sample_near(g, p, vi, upto))
+}
+
+/// Tallies of a comparison run.
+#[derive(Default, Debug)]
+struct Tally {
+    problems: usize,
+    by_outcome: [usize; 3],
+    near_vs_exhaustive: usize,
+    near_vs_cpu: usize,
+    work_early: u64,
+    work_exhaustive: u64,
+    work_cpu: u64,
+}
+
+fn outcome_index(o: Outcome) -> usize {
+    match o {
+        Outcome::CollisionFree => 0,
+        Outcome::MaxTimeToCollision => 1,
+        Outcome::NoFeasibleSample => 2,
+    }
+}
+
+/// Solves `p` four ways (CPU early exit and exhaustive, GPU exhaustive and early exit) and
+/// checks the early exit against the other three; returns the early-exit solution.
+fn check(
+    g: &mut Guidance,
+    gpu: &mut GpuSampler,
+    p: &RandomProblem,
+    what: &str,
+    t: &mut Tally,
+) -> Solution {
+    let cpu = g.solve(&problem(p), false);
+    let cpu_all = g.solve(&problem(p), true);
+    let gpu_all = g.solve_gpu(&problem(p), gpu, true).unwrap();
+    let early = g.solve_gpu(&problem(p), gpu, false).unwrap();
+    // The early exit reports no per-sample counts and no work in `counts` (diagnostics only).
+    assert_eq!(early.counts.outside_cco, None, "{what}");
+    assert_eq!(early.counts.feasible_pairs, None, "{what}");
+    assert_eq!(early.counts.pairs_evaluated, None, "{what}");
+    assert!(early.evaluation.is_none(), "{what}");
+    assert_eq!(
+        cpu.chosen, cpu_all.chosen,
+        "{what}: CPU early exit vs exhaustive"
+    );
+    if !explained(g, p, &early, &gpu_all) {
+        panic!(
+            "{what}: early exit {:?} {:?} {:?} vs exhaustive kernels {:?} {:?} {:?}, no sample near a boundary",
+            early.outcome,
+            early.chosen,
+            early.time_to_collision,
+            gpu_all.outcome,
+            gpu_all.chosen,
+            gpu_all.time_to_collision
+        );
+    }
+    if early.chosen != gpu_all.chosen {
+        t.near_vs_exhaustive += 1;
+    }
+    if !explained(g, p, &early, &cpu) {
+        panic!(
+            "{what}: GPU early exit {:?} {:?} {:?} vs CPU {:?} {:?} {:?}, no sample near a boundary",
+            early.outcome,
+            early.chosen,
+            early.time_to_collision,
+            cpu.outcome,
+            cpu.chosen,
+            cpu.time_to_collision
+        );
+    }
+    if early.chosen != cpu.chosen {
+        t.near_vs_cpu += 1;
+    }
+    // A subset of the exhaustive kernels' pair-steps: each pair tested stops no later.
+    assert!(
+        early.work.pair_steps <= gpu_all.work.pair_steps,
+        "{what}: early exit {} pair-steps, exhaustive {}",
+        early.work.pair_steps,
+        gpu_all.work.pair_steps
+    );
+    assert!(
+        early.work.pairs_evaluated <= gpu_all.work.pairs_evaluated,
+        "{what}"
+    );
+    if !g.mode().checks_thrust() {
+        assert_eq!(early.work.pair_steps, 0, "{what}");
+    }
+    t.problems += 1;
+    t.by_outcome[outcome_index(early.outcome)] += 1;
+    t.work_early += early.work.pair_steps;
+    t.work_exhaustive += gpu_all.work.pair_steps;
+    t.work_cpu += cpu.work.pair_steps;
+    early
+}
+
+#[test]
+fn the_early_exit_decides_as_the_exhaustive_kernels_and_the_cpu_on_random_problems() {
+    // Given 600 seeded random problems (200 per mode: 64 to 3 000 velocity samples, 8 to 64
+    // headings, 0 to 16 obstacles, quad-x and a hexarotor), the GPU's early exit chooses what
+    // the exhaustive kernels and the CPU choose, except near a boundary, with at most the
+    // exhaustive kernels' pair-steps; all three outcomes occur.
+    let Some(mut gpu) = gpu() else { return };
+    let vehicles = [
+        Vehicle::quad_x(),
+        Vehicle::new(&common::multirotor(6)).unwrap(),
+    ];
+    let mut t = Tally::default();
+    for mode in Mode::ALL {
+        for (vi, vehicle) in vehicles.iter().enumerate() {
+            let mut g = Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap();
+            let mut rng = common::rng(7000 + 10 * mode as u64 + vi as u64);
+            for case in 0..100 {
+                let nv = common::uniform(&mut rng, 64.0, 3_000.0) as usize;
+                let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
+                let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
+                let p = random_problem_with(&mut rng, mode, nv, nh, n_obs);
+                check(
+                    &mut g,
+                    &mut gpu,
+                    &p,
+                    &format!("{mode:?} vehicle {vi} case {case}"),
+                    &mut t,
+                );
+            }
+        }
+    }
+    eprintln!("random problems: {t:?}");
+    assert_eq!(t.problems, 600);
+    assert!(t.by_outcome.iter().all(|&n| n > 0), "{t:?}");
+}
+
+/// A random robust problem with every sample inside the CCO: an obstacle touching the vehicle
+/// (every sample flags interval 1: t_col ties everywhere, broken by cost).
+fn touching(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
+    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
+    p.obstacles = vec![Obstacle {
+        position_r: p.reference.position[0] + Vector3::new(0.3, 0.0, 0.0),
+        velocity_r: Vector3::zeros(),
+        radius: 0.7,
+        accel_bound: 0.0,
+    }];
+    p
+}
+
+/// Obstacles all around, closing in: every sample inside, with first intervals spread out.
+fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
+    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
+    let spin = common::uniform(rng, 0.0, 6.0);
+    p.obstacles = (0..14)
+        .map(|i| {
+            let a = spin + i as f64 * 2.4;
+            let d = Vector3::new(a.cos(), a.sin(), ((i % 3) as f64 - 1.0) * 0.7).normalize();
+            Obstacle {
+                position_r: p.reference.position[0] + d * 8.0,
+                velocity_r: -d * 2.0,
+                radius: 3.0,
+                accel_bound: 1.0,
+            }
+        })
+        .collect();
+    p
+}
+
+/// Cost ties: every sample repeated, and each one mirrored through v_pref (v_pref ± d have
+/// exactly equal costs), so that the (cost, index) order decides between equals.
+fn with_cost_ties(g: &Guidance, mut p: RandomProblem) -> RandomProblem {
+    let v_pref = g.preferred_velocity(&p.reference, &p.goal);
+    let n = p.velocities.len() / 3;
+    let base: Vec<Vector3<f64>> = p.velocities[..n].to_vec();
+    p.velocities.clear();
+    for v in base {
+        let d = v - v_pref;
+        p.velocities.extend([v, v_pref - d, v]);
+    }
+    p
+}
+
+#[test]
+fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
+    // Given the fallback cases (every sample inside the CCO: t_col ties, spread-out t_col),
+    // cost ties (duplicates and mirrored samples), no feasible sample (rotor limits no pair
+    // meets, and a band so narrow that almost nothing passes), on quad-x and a hexarotor, the
+    // early exit decides as the exhaustive kernels and the CPU.
+    let Some(mut gpu) = gpu() else { return };
+    let mut narrow = Vehicle::quad_x_params();
+    narrow.rotor_min = PerRotor::All(2.4);
+    narrow.rotor_max = PerRotor::All(2.6);
+    let mut tight = Vehicle::quad_x_params();
+    tight.rotor_min = PerRotor::All(1.9);
+    tight.rotor_max = PerRotor::All(4.0);
+    let vehicles = [
+        ("quad-x", Vehicle::quad_x()),
+        ("hexa", Vehicle::new(&common::multirotor(6)).unwrap()),
+        ("impossible", Vehicle::new(&narrow).unwrap()),
+        ("tight", Vehicle::new(&tight).unwrap()),
+    ];
+    let mut rng = common::rng(4242);
+    let mut t = Tally::default();
+    let mut ties_resolved = 0;
+    for (name, vehicle) in &vehicles {
+        for mode in Mode::ALL {
+            let mut g = Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap();
+            for case in 0..12 {
+                let nv = common::uniform(&mut rng, 100.0, 2_000.0) as usize;
+                let nh = common::uniform(&mut rng, 4.0, 70.0) as usize;
+                let cases = [
+                    ("touching", touching(&mut rng, nv, nh)),
+                    ("surrounded", surrounded(&mut rng, nv, nh)),
+                    ("cost ties", {
+                        let p = random_problem_with(&mut rng, mode, nv, nh, 6);
+                        with_cost_ties(&g, p)
+                    }),
+                    ("cost and t_col ties", {
+                        let p = touching(&mut rng, nv, nh);
+                        with_cost_ties(&g, p)
+                    }),
+                ];
+                for (kind, p) in cases {
+                    let s = check(
+                        &mut g,
+                        &mut gpu,
+                        &p,
+                        &format!("{name} {mode:?} {kind} {case}"),
+                        &mut t,
+                    );
+                    if kind.contains("ties")
+                        && let Some((vi, _)) = s.chosen
+                    {
+                        // The duplicate of the chosen sample (one index later) was not chosen.
+                        ties_resolved += usize::from(vi % 3 == 0);
+                    }
+                    if *name == "impossible" && mode.checks_thrust() {
+                        assert_eq!(s.outcome, Outcome::NoFeasibleSample, "{name} {kind}");
+                        assert_eq!(s.work.pair_steps, 0, "no work where no pair can pass");
+                    }
+                    if kind.starts_with("touching") || kind == "cost and t_col ties" {
+                        assert_ne!(s.outcome, Outcome::CollisionFree, "{name} {kind}");
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("edge cases: {t:?}, ties resolved to the first of equals: {ties_resolved}");
+    assert!(t.problems >= 500, "{}", t.problems);
+    assert!(t.by_outcome.iter().all(|&n| n > 0), "{t:?}");
+    assert!(ties_resolved > 0);
+}
+
+#[test]
+fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
+    // Given one batch of 30 problems: collision-free ones (answered in phase 1), every sample
+    // inside (phase 2), impossible rotor limits (neither), all three modes, quad-x and a
+    // hexarotor (the batch pads the quad's rotor rows): the batched early exit chooses for each
+    // problem what the problem alone chooses on the GPU (the same kernels: exact) and what the
+    // CPU chooses (near a boundary aside).
+    let Some(mut gpu) = gpu() else { return };
+    let mut narrow = Vehicle::quad_x_params();
+    narrow.rotor_min = PerRotor::All(2.4);
+    narrow.rotor_max = PerRotor::All(2.6);
+    let vehicles = [
+        Vehicle::quad_x(),
+        Vehicle::new(&common::multirotor(6)).unwrap(),
+        Vehicle::new(&narrow).unwrap(),
+    ];
+    let mut rng = common::rng(31337);
+    let mut guidance = Vec::new();
+    let mut problems = Vec::new();
+    for i in 0..30 {
+        let mode = Mode::ALL[i % 3];
+        let vehicle = &vehicles[(i / 3) % 3];
+        guidance.push(Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap());
+        let nv = common::uniform(&mut rng, 64.0, 4_000.0) as usize;
+        let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
+        problems.push(match i % 4 {
+            0 => touching(&mut rng, nv, nh),
+            1 => surrounded(&mut rng, nv, nh),
+            _ => {
+                let n_obs = common::uniform(&mut rng, 0.0, 6.0) as usize;
+                random_problem_with(&mut rng, mode, nv, nh, n_obs)
+            }
+        });
+    }
+    let alone: Vec<Solution> = guidance
+        .iter_mut()
+        .zip(&problems)
+        .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu, false).unwrap())
+        .collect();
+    let (batch, cpu) = {
+        let mut jobs: Vec<EvalJob> = guidance
+            .iter_mut()
+            .zip(&problems)
+            .map(|(g, p)| EvalJob {
+                guidance: g,
+                problem: problem(p),
+                exhaustive: false,
+            })
+            .collect();
+        (
+            solve_gpu_batch(&mut jobs, &mut gpu).unwrap(),
+            solve_batch(&mut jobs),
+        )
+    };
+    let mut outcomes = [0; 3];
+    for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
+        assert_eq!(batch[i].chosen, alone[i].chosen, "problem {i}");
+        assert_eq!(batch[i].outcome, alone[i].outcome, "problem {i}");
+        assert_eq!(
+            batch[i].time_to_collision, alone[i].time_to_collision,
+            "problem {i}"
+        );
+        // Re-prepare the tick for the judge's margins.
+        let again = g.solve(&problem(p), false);
+        assert_eq!(again.chosen, cpu[i].chosen, "problem {i}");
+        assert!(
+            explained(g, p, &batch[i], &cpu[i]),
+            "problem {i}: GPU {:?} {:?} vs CPU {:?} {:?}",
+            batch[i].outcome,
+            batch[i].chosen,
+            cpu[i].outcome,
+            cpu[i].chosen
+        );
+        outcomes[outcome_index(batch[i].outcome)] += 1;
+    }
+    eprintln!("batch of 30: outcomes {outcomes:?}");
+    assert!(outcomes.iter().all(|&n| n > 0), "{outcomes:?}");
+}
+
+#[test]
+fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
+    // Given a problem whose fallback key does not fit 32 bits (2^18 + 1 velocity samples take
+    // 19 rank bits, leaving 13 for the first flagged interval, and a grid of K = 10 000 steps),
+    // the early exit refuses it with a reason naming the key, the `gpu` evaluator answers it on
+    // the CPU as the CPU would, and the sampler keeps working.
+    let Some(mut gpu) = gpu() else { return };
+    use ccoguide::compute::batch::key_fits;
+    use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
+    assert!(key_fits(65_537, 10_001));
+    assert!(key_fits(1 << 20, 2_048));
+    assert!(!key_fits((1 << 20) + 1, 2_049));
+    assert!(!key_fits((1 << 18) + 1, 10_001));
+    let params = GuidanceParams {
+        horizon: 5.0,
+        ..GuidanceParams::default()
+    };
+    let vehicle = Vehicle::quad_x();
+    let mut g = Guidance::new(Mode::OriginalCco, params, &vehicle, 0.0005).unwrap();
+    assert_eq!(g.grid().delta.len(), 10_001);
+    let mut rng = common::rng(99);
+    let p = random_problem_with(&mut rng, Mode::OriginalCco, 1 << 18, 2, 0);
+    match g.solve_gpu(&problem(&p), &mut gpu, false) {
+        Err(GpuError::Unsupported(why)) => assert!(why.contains("fallback key"), "{why}"),
+        other => panic!("expected Unsupported, got {:?}", other.map(|s| s.outcome)),
+    }
+    let mut eval = Evaluator::new(BackendKind::Gpu).unwrap();
+    let (s, used) = eval.solve(&mut g, &problem(&p), false);
+    assert_eq!(used.backend, Backend::Cpu);
+    assert_eq!(s.chosen, g.solve(&problem(&p), false).chosen);
+    let mut small = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let q = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
+    let (_, used) = eval.solve(&mut small, &problem(&q), false);
+    assert_eq!(used.backend, Backend::Gpu);
+}
