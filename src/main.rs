@@ -137,8 +137,9 @@ enum Command {
     ///
     /// Exit status 0 on success, 2 on a bad request (one line on stderr that names the field).
     /// Limits: 65 536 velocity samples, 1 024 heading samples, 1 024 obstacles, 10 000 grid steps.
-    /// Without "diagnostics" the early-exit Algorithm 1 runs and counts.outside_cco and
-    /// counts.feasible_pairs are null; with it every pair is evaluated.
+    /// Without "diagnostics" the early-exit Algorithm 1 runs (on the CPU or the GPU) and
+    /// counts.outside_cco, counts.feasible_pairs, counts.pairs_evaluated and counts.pair_steps
+    /// are null; with it every pair is evaluated and counted.
     Solve {
         /// Evaluator (overrides the request's "backend").
         #[arg(long, value_enum)]
@@ -201,7 +202,9 @@ enum Command {
         iterations: usize,
     },
     /// Print the GPU adapters found (name, backend, device type, driver), the chosen one's
-    /// limits, and which backend `auto` would use, as JSON.
+    /// limits and kernel shape, which backend `auto` would use, and, where `auto` takes a
+    /// hardware GPU, its GPU/CPU crossover (measured now on synthetic ticks: a second or two),
+    /// as JSON.
     Info,
     /// Print a vehicle preset as the JSON parameter object that `--vehicle FILE` reads back.
     Vehicle {
@@ -452,9 +455,11 @@ fn execute(command: Command) -> Result<(), String> {
             .map_err(|e| e.to_string())
         }
         Command::Info => {
+            let mut info = ccoguide::compute::info();
+            info.auto_crossover = ccoguide::guidance::backend::auto_crossover();
             println!(
                 "{}",
-                serde_json::to_string_pretty(&ccoguide::compute::info()).expect("info serializes")
+                serde_json::to_string_pretty(&info).expect("info serializes")
             );
             Ok(())
         }

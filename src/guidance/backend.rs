@@ -639,6 +639,16 @@ impl SyntheticTick {
     }
 }
 
+/// `auto`'s crossover on this machine: measured on the adapter `auto` would open (a hardware
+/// GPU, or the one `CCOGUIDE_ADAPTER` names), None where `auto` answers on the CPU (what
+/// `ccoguide info` reports; the service measures its own when its evaluator opens).
+#[must_use]
+pub fn auto_crossover() -> Option<Crossover> {
+    crate::compute::auto_adapter()?;
+    let mut gpu = GpuSampler::new().ok()?;
+    Some(measure_crossover(&mut gpu))
+}
+
 /// The sizes `auto`'s crossover is measured at: velocity × heading samples (5 obstacles each),
 /// from a paper-size tick to the 65 536 × 64 of the sampler bench.
 pub const CROSSOVER_SIZES: [(usize, usize); 6] = [

@@ -639,6 +639,7 @@ async fn info_route(State(state): State<AppState>) -> Response {
             version: env!("CARGO_PKG_VERSION").to_owned(),
             backend: d.backend(),
             adapter: d.adapter().map(str::to_owned),
+            auto_crossover: d.crossover().cloned(),
             limits: LimitsDto {
                 velocity_samples: MAX_REQUEST_VELOCITIES,
                 heading_samples: MAX_REQUEST_HEADINGS,

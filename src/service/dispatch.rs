@@ -83,6 +83,7 @@ pub struct Dispatcher {
     config: DispatchConfig,
     backend: Backend,
     adapter: Option<String>,
+    crossover: Option<crate::compute::Crossover>,
     metrics: Arc<Metrics>,
     worker: Mutex<Option<std::thread::JoinHandle<()>>>,
 }
@@ -95,6 +96,7 @@ impl Dispatcher {
         let depth = Arc::new(AtomicUsize::new(0));
         let backend = evaluator.backend();
         let adapter = evaluator.adapter().map(str::to_owned);
+        let crossover = evaluator.crossover().cloned();
         let worker = {
             let depth = Arc::clone(&depth);
             let metrics = Arc::clone(&metrics);
@@ -109,6 +111,7 @@ impl Dispatcher {
             config,
             backend,
             adapter,
+            crossover,
             metrics,
             worker: Mutex::new(Some(worker)),
         }
@@ -124,6 +127,12 @@ impl Dispatcher {
     #[must_use]
     pub fn adapter(&self) -> Option<&str> {
         self.adapter.as_deref()
+    }
+
+    /// `auto`'s measured GPU/CPU crossover, when `auto` opened a GPU.
+    #[must_use]
+    pub fn crossover(&self) -> Option<&crate::compute::Crossover> {
+        self.crossover.as_ref()
     }
 
     /// The batching configuration.

@@ -253,10 +253,20 @@ pub struct CountsDto {
     pub velocity_samples: usize,
     /// Heading samples.
     pub heading_samples: usize,
-    /// Velocity samples outside the CCO; null when the early-exit scan did not evaluate all.
+    /// Velocity samples outside the CCO; null without `"diagnostics": true` (the early exit,
+    /// on the CPU and on the GPU, does not evaluate every sample).
     pub outside_cco: Option<usize>,
-    /// Feasible (velocity, heading) pairs; null when the early-exit scan did not evaluate all.
+    /// Feasible (velocity, heading) pairs; null without `"diagnostics": true` (as
+    /// `outside_cco`).
     pub feasible_pairs: Option<usize>,
+    /// With `"diagnostics": true`: (velocity, heading) pairs whose thrust test began (work
+    /// counter, SPEC §5); null otherwise.
+    #[serde(default)]
+    pub pairs_evaluated: Option<u64>,
+    /// With `"diagnostics": true`: grid steps of the thrust test run over all pairs (work
+    /// counter, SPEC §5); null otherwise.
+    #[serde(default)]
+    pub pair_steps: Option<u64>,
 }
 
 impl From<Counts> for CountsDto {
@@ -266,6 +276,8 @@ impl From<Counts> for CountsDto {
             heading_samples: c.heading_samples,
             outside_cco: c.outside_cco,
             feasible_pairs: c.feasible_pairs,
+            pairs_evaluated: c.pairs_evaluated,
+            pair_steps: c.pair_steps,
         }
     }
 }
@@ -580,6 +592,9 @@ pub struct InfoResponse {
     pub backend: Backend,
     /// The GPU adapter, when one is open.
     pub adapter: Option<String>,
+    /// `auto` on a hardware GPU: the GPU/CPU crossover measured at start-up (each backend call
+    /// of at least `pairs` pairs goes to the GPU); null otherwise.
+    pub auto_crossover: Option<crate::compute::Crossover>,
     /// Request limits.
     pub limits: LimitsDto,
     /// The evaluator's queue.
