@@ -43,13 +43,13 @@ fn parts(c: &mut Criterion) {
     let dt = 1e-3;
     let x = PlantState::at_rest(Vector3::zeros(), 0.0);
     let reference = initial_reference(
-        p.h,
+        p.gains.h,
         &x,
         vehicle.mass(),
-        p.gravity,
-        vehicle.mass() * p.gravity,
+        p.gains.gravity,
+        vehicle.mass() * p.gains.gravity,
     );
-    let mut filters = ReferenceFilters::new(p.h, 0.15, 0.2, dt).unwrap();
+    let mut filters = ReferenceFilters::new(p.gains.h, 0.15, 0.2, dt).unwrap();
     let mut controller = Controller::new(p, vehicle.clone(), dt, 0.0, &x, &reference).unwrap();
     let plant = Plant::new(vehicle, 9.81, config.disturbance.clone(), false);
     let v_star = Vector3::new(2.8, 2.8, 1.4);

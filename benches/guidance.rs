@@ -12,6 +12,7 @@
 
 use std::hint::black_box;
 
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::Target;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::SamplePreset;
@@ -48,7 +49,14 @@ fn tick(c: &mut Criterion) {
     let mut group = c.benchmark_group("tick");
     for t in [1.0, 2.5] {
         let (reference, obstacles, goal) = problem_at(t);
-        let g0 = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+        let g0 = Guidance::new(
+            Mode::Robust,
+            params.clone(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
         // The paper's samples as a session builds them: 800 uniform + the bridge from the held
         // (cruise) target.
         let hold = Target {
@@ -72,7 +80,14 @@ fn tick(c: &mut Criterion) {
             heading_samples: &hs,
             previous_target: None,
         };
-        let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            Mode::Robust,
+            params.clone(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
         let s = g.solve(&problem, true);
         eprintln!(
             "t = {t} s: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}",

@@ -22,6 +22,7 @@
 use std::hint::black_box;
 
 use ccoguide::compute::GpuSampler;
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
 use ccoguide::guidance::solver::select;
@@ -109,8 +110,14 @@ fn sampler(c: &mut Criterion) {
             let cs = case(nv, nh, n_obs);
             let p = problem(&cs);
             let id = format!("{nv}x{nh}/{n_obs}obs");
-            let mut g =
-                Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05).unwrap();
+            let mut g = Guidance::new(
+                Mode::Robust,
+                GuidanceParams::paper(),
+                &ControlGains::default(),
+                &vehicle,
+                0.05,
+            )
+            .unwrap();
             let s = g.solve(&p, true);
             eprintln!(
                 "{id}: outcome {:?}, outside_cco {:?}, feasible_pairs {:?}",
@@ -132,7 +139,16 @@ fn sampler(c: &mut Criterion) {
     // Eight paper-size ticks in one call.
     let cases: Vec<Case> = (0..8).map(|_| case(801, 50, 5)).collect();
     let mut guidance: Vec<Guidance> = (0..8)
-        .map(|_| Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05).unwrap())
+        .map(|_| {
+            Guidance::new(
+                Mode::Robust,
+                GuidanceParams::paper(),
+                &ControlGains::default(),
+                &vehicle,
+                0.05,
+            )
+            .unwrap()
+        })
         .collect();
     group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
         b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &cases)).len()))

@@ -6,13 +6,16 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use tracing::info;
 
-use ccoguide::guidance::Guidance;
 use ccoguide::guidance::backend::{BackendKind, Evaluator};
 use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
 use ccoguide::service::ServiceConfig;
-use ccoguide::service::dispatch::DispatchConfig;
-use ccoguide::service::validate::{parse_request, solve_response};
+use ccoguide::service::auth::{BearerToken, TOKEN_FILE_ENV};
+use ccoguide::service::convert::solve_response;
+use ccoguide::service::dispatch::{DispatchConfig, evaluate};
+use ccoguide::service::host::SessionHost;
+use ccoguide::service::limits::Limits;
+use ccoguide::service::validate::parse_request;
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run};
 use ccoguide::sim::montecarlo::{MonteCarloConfig, montecarlo, write as write_mc};
@@ -150,6 +153,16 @@ enum Command {
     /// POST /v1/sessions/{id}/tick, GET and DELETE /v1/sessions/{id}, GET /healthz,
     /// GET /v1/info, GET /metrics, GET /openapi.json. Prints {"listening": "ADDR"} on stdout
     /// once bound. Concurrent solves and ticks are coalesced into one backend call.
+    ///
+    /// Limits (README, Deploying): a declared body over 8 MiB is refused (413) before it is
+    /// read; a body slower than --min-body-rate is cut off (408); a request head not complete
+    /// within --header-timeout-ms closes the connection, as does a kept-alive connection idle
+    /// that long; past --max-connections new connections are closed at once.
+    ///
+    /// Authentication: with --token-file (or CCOGUIDE_TOKEN_FILE) every /v1/* route needs
+    /// `Authorization: Bearer <token>` (the file's content, trimmed); /healthz stays open, and
+    /// /metrics unless --protect-metrics. The service speaks plain HTTP: put it behind a TLS
+    /// reverse proxy on any network you do not trust.
     #[command(verbatim_doc_comment)]
     Serve {
         /// Address to bind (port 0: any free port).
@@ -176,6 +189,24 @@ enum Command {
         /// Longest a request may take [ms].
         #[arg(long, default_value_t = 30_000)]
         timeout_ms: u64,
+        /// Longest wait for a complete request head, and longest idle time of a kept-alive
+        /// connection [ms].
+        #[arg(long, default_value_t = 5_000, value_parser = clap::value_parser!(u64).range(1..))]
+        header_timeout_ms: u64,
+        /// Most connections open at once; more are closed as soon as they are accepted.
+        #[arg(long, default_value_t = 4_096, value_parser = clap::value_parser!(u64).range(1..))]
+        max_connections: u64,
+        /// Slowest average rate a request body may arrive at, after a grace of the header
+        /// timeout [bytes/s].
+        #[arg(long, default_value_t = 65_536, value_parser = clap::value_parser!(u64).range(1..))]
+        min_body_rate: u64,
+        /// File holding the bearer token every /v1/* route then needs (default: the file
+        /// CCOGUIDE_TOKEN_FILE names, if set).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Make /metrics need the token too.
+        #[arg(long, requires = "token_file")]
+        protect_metrics: bool,
     },
     /// Estimate ε^r, ε^v and the ΔW̄ half-widths by simulating the closed loop (robust guidance
     /// to random goals and headings, with and without obstacles, under random disturbances
@@ -224,12 +255,21 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
     serde_json::from_str(&text).map_err(|e| format!("--vehicle {spec}: {e}"))
 }
 
-/// `--params`: a JSON object of guidance parameter overrides, inline or in a file, over the
-/// defaults (validated, the field named on error). The closed loop flies the Table 1
-/// controller, so its h, gravity and gains are not overridable here.
-fn load_params(spec: Option<&str>) -> Result<ccoguide::guidance::GuidanceParams, String> {
+/// `--params`: a JSON object of guidance parameter and controller gain overrides (the solve
+/// request's `params`), inline or in a file, over the defaults (validated, the field named on
+/// error). `h`, `gravity` and `k1`–`k3` set the simulated controller's, which the guidance
+/// assumes too.
+fn load_params(
+    spec: Option<&str>,
+) -> Result<
+    (
+        ccoguide::guidance::GuidanceParams,
+        ccoguide::control::ControlGains,
+    ),
+    String,
+> {
     let Some(spec) = spec else {
-        return Ok(ccoguide::guidance::GuidanceParams::default());
+        return Ok(Default::default());
     };
     let text = if spec.trim_start().starts_with('{') {
         spec.to_owned()
@@ -239,14 +279,7 @@ fn load_params(spec: Option<&str>) -> Result<ccoguide::guidance::GuidanceParams,
     };
     let value: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("--params: {e}"))?;
-    for k in ["h", "gravity", "k1", "k2", "k3"] {
-        if value.get(k).is_some() {
-            return Err(format!(
-                "--params: params.{k} belongs to the simulated controller (Table 1), not an override here"
-            ));
-        }
-    }
-    ccoguide::service::validate::guidance_params(Some(&value)).map_err(|e| format!("--params: {e}"))
+    ccoguide::service::validate::flight_params(Some(&value)).map_err(|e| format!("--params: {e}"))
 }
 
 fn main() -> ExitCode {
@@ -278,44 +311,32 @@ fn solve(backend: Option<BackendKind>) -> ExitCode {
         eprintln!("error: cannot read stdin: {e}");
         return ExitCode::from(1);
     }
-    let prepared = parse_request(&text).and_then(|mut req| {
+    let host = SessionHost::new();
+    let job = parse_request(&text).and_then(|mut req| {
         if let Some(b) = backend {
             req.backend = b;
         }
-        req.prepare()
+        host.solve_job(&req)
     });
-    let prepared = match prepared {
-        Ok(p) => p,
+    let job = match job {
+        Ok(j) => j,
         Err(e) => {
             eprintln!("error: bad request: {e}");
             return ExitCode::from(2);
         }
     };
-    let mut evaluator = match Evaluator::new(prepared.backend) {
+    let mut evaluator = match Evaluator::new(job.backend) {
         Ok(ev) => ev,
         Err(e) => {
-            eprintln!("error: backend {:?}: {e}", prepared.backend);
+            eprintln!("error: backend {:?}: {e}", job.backend);
             return ExitCode::from(1);
         }
     };
-    let tables = match prepared.tables() {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: bad request: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let (sol, used) = evaluator.solve(
-        &mut Guidance::from_tables(tables),
-        &prepared.problem.problem(),
-        prepared.diagnostics,
-    );
-    let resp = solve_response(
-        &sol,
-        &prepared.problem.heading_samples,
-        &used,
-        prepared.diagnostics,
-    );
+    let headings = job.item.problem.heading_samples.clone();
+    let r = evaluate(&mut evaluator, vec![job.item])
+        .pop()
+        .expect("one answer per item");
+    let resp = solve_response(&r.solution, &headings, &r.used, job.diagnostics);
     println!(
         "{}",
         serde_json::to_string(&resp).expect("a response serializes")
@@ -340,7 +361,7 @@ fn execute(command: Command) -> Result<(), String> {
             params,
         } => {
             let mut config = SimConfig::new(scenario, seed, mode);
-            config.guidance = load_params(params.as_deref())?;
+            (config.guidance, config.control.gains) = load_params(params.as_deref())?;
             config.backend = backend;
             config.samples = samples.spec();
             config.transport = match (in_process, service) {
@@ -383,6 +404,7 @@ fn execute(command: Command) -> Result<(), String> {
             params,
             out,
         } => {
+            let (params, gains) = load_params(params.as_deref())?;
             let cfg = MonteCarloConfig {
                 runs,
                 modes,
@@ -390,7 +412,8 @@ fn execute(command: Command) -> Result<(), String> {
                 backend,
                 seed,
                 threads,
-                params: load_params(params.as_deref())?,
+                params,
+                gains,
                 ..MonteCarloConfig::default()
             };
             let total = (cfg.runs * cfg.modes.len()) as u64;
@@ -433,7 +456,16 @@ fn execute(command: Command) -> Result<(), String> {
             session_ttl,
             max_sessions,
             timeout_ms,
+            header_timeout_ms,
+            max_connections,
+            min_body_rate,
+            token_file,
+            protect_metrics,
         } => {
+            let token = match &token_file {
+                Some(path) => Some(BearerToken::from_file(path).map_err(|e| e.to_string())?),
+                None => BearerToken::from_env().map_err(|e| format!("{TOKEN_FILE_ENV}: {e}"))?,
+            };
             let config = ServiceConfig {
                 backend,
                 dispatch: DispatchConfig {
@@ -444,6 +476,13 @@ fn execute(command: Command) -> Result<(), String> {
                 session_ttl: std::time::Duration::from_secs(session_ttl),
                 max_sessions,
                 request_timeout: std::time::Duration::from_millis(timeout_ms),
+                limits: Limits {
+                    header_timeout: std::time::Duration::from_millis(header_timeout_ms),
+                    max_connections: max_connections as usize,
+                    min_body_rate,
+                },
+                token,
+                protect_metrics,
                 ..ServiceConfig::default()
             };
             ccoguide::service::server::serve(addr, config, |bound| {

@@ -95,7 +95,7 @@ impl AttitudeController {
         vehicle: &crate::model::vehicle::Vehicle,
     ) -> Result<Self, ParamError> {
         Self::new(
-            Vector3::from(p.k1),
+            Vector3::from(p.gains.k1),
             Vector3::from(p.c),
             Vector3::from(p.tau_max),
             *vehicle.inertia_b(),

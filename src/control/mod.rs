@@ -17,7 +17,7 @@ use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
 use attitude::{AttitudeController, AttitudeOutput};
 use command::{AttitudeCommand, CommandError, HeadingCommand, attitude_command};
-pub use params::ControlParams;
+pub use params::{ControlGains, ControlParams};
 use position::{PositionController, PositionOutput, PositionReference, body_z_rate_r};
 
 /// The reference signals at one instant: the filter states' rows, their highest derivative
@@ -144,13 +144,13 @@ impl Controller {
     ) -> Result<Self, ParamError> {
         params.validate()?;
         ParamError::check_positive("dt", dt)?;
-        if reference0.h() != params.h {
+        if reference0.h() != params.gains.h {
             return Err(ParamError::invalid(
                 "reference",
                 format!(
                     "has h = {} but the controller h = {}",
                     reference0.h(),
-                    params.h
+                    params.gains.h
                 ),
             ));
         }

@@ -119,11 +119,11 @@ impl PositionController {
         let observer = Differentiator::new(&p.observer, Vector3::zeros())?;
         Ok(Self {
             mass,
-            gravity: p.gravity,
-            k2: Vector3::from(p.k2),
-            k3: Vector3::from(p.k3),
+            gravity: p.gains.gravity,
+            k2: Vector3::from(p.gains.k2),
+            k3: Vector3::from(p.gains.k3),
             t_s: p.t_s,
-            h: p.h,
+            h: p.gains.h,
             observer,
             beta,
             pending: None,

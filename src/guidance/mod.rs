@@ -2,6 +2,7 @@
 //! the GPU sampler is held to, and its GPU path.
 //!
 //! - [`params`]: parameters and the three modes of SPEC §3;
+//! - [`plausible`]: bounds on reported states and obstacles beyond finiteness;
 //! - [`prediction`]: the reference filters' closed-form prediction on the time grid;
 //! - [`obstacles`]: obstacle acceleration-bound estimation (56)–(58);
 //! - [`cco`]: CCO membership with a sound time discretization, t_col;
@@ -17,6 +18,7 @@ pub mod backend;
 pub mod cco;
 pub mod obstacles;
 pub mod params;
+pub mod plausible;
 pub mod prediction;
 pub mod preferred;
 pub mod samples;

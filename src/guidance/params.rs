@@ -1,8 +1,8 @@
-//! Guidance parameters (paper Table 1, SPEC §4) and modes (SPEC §3).
+//! Guidance parameters (paper Table 1, SPEC §4) and modes (SPEC §3). The controller gains the
+//! guidance must assume are [`crate::control::ControlGains`], taken from the controller.
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::ControlParams;
 use crate::error::ParamError;
 use crate::math::differentiator::DifferentiatorGains;
 
@@ -59,12 +59,13 @@ impl Mode {
     }
 }
 
-/// Guidance parameters. The names are those of the solve request's `params` (SPEC §5).
+/// Guidance parameters. The names are those of the solve request's `params` (SPEC §5), which
+/// also carries the [`ControlGains`](crate::control::ControlGains) (`h`, `gravity`, `k1`–`k3`): those are the controller's,
+/// and the guidance takes them from the controller parameters it flies with
+/// (`GuidanceTables::new`), never a copy of its own.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GuidanceParams {
-    /// Smoothness parameter h (≥ 2).
-    pub h: usize,
     /// Position filter time constant τ_p \[s\].
     pub tau_p: f64,
     /// Heading filter time constant τ_ψ \[s\].
@@ -77,14 +78,6 @@ pub struct GuidanceParams {
     pub epsilon_v: f64,
     /// Speed limit of V [m/s].
     pub v_max: f64,
-    /// Gravity g [m/s²].
-    pub gravity: f64,
-    /// K1 diagonal of the attitude law [1/s²] (margin 2K1 of (66)).
-    pub k1: [f64; 3],
-    /// K2 diagonal [1/s²] (ΔF of (66)).
-    pub k2: [f64; 3],
-    /// K̄3 diagonal [1/s] (ΔF of (66)).
-    pub k3: [f64; 3],
     /// f^max of Assumption 4 \[N\] (ΔF of (66)).
     pub f_max: [f64; 3],
     /// Half-widths of the box ΔW̄ of (71) [rad/s²], estimated by `ccoguide calibrate`.
@@ -112,23 +105,17 @@ pub const PAPER_HORIZON: f64 = 5.0;
 pub const DEFAULT_HORIZON: f64 = 2.5;
 
 impl Default for GuidanceParams {
-    /// Paper Table 1 and SPEC §4: h = 2, τ_p = 0.15 s, τ_ψ = 0.2 s, ε^r = 0.06 m,
-    /// ε^v = 0.1 m/s, v_max = 5 m/s, the controller gains of Table 1, f^max = 0.25·1 N; the
-    /// horizon τ = [`DEFAULT_HORIZON`] (the paper's is [`PAPER_HORIZON`]).
+    /// Paper Table 1 and SPEC §4: τ_p = 0.15 s, τ_ψ = 0.2 s, ε^r = 0.06 m, ε^v = 0.1 m/s,
+    /// v_max = 5 m/s, f^max = 0.25·1 N; the horizon τ = [`DEFAULT_HORIZON`] (the paper's is
+    /// [`PAPER_HORIZON`]).
     fn default() -> Self {
-        let c = ControlParams::default();
         Self {
-            h: c.h,
             tau_p: 0.15,
             tau_psi: 0.2,
             horizon: DEFAULT_HORIZON,
             epsilon_r: 0.06,
             epsilon_v: 0.1,
             v_max: 5.0,
-            gravity: c.gravity,
-            k1: c.k1,
-            k2: c.k2,
-            k3: c.k3,
             f_max: [0.25; 3],
             delta_w: DEFAULT_DELTA_W,
             k_pref: 0.5,
@@ -137,10 +124,9 @@ impl Default for GuidanceParams {
 }
 
 impl GuidanceParams {
-    /// Checks every field. Allowed: h in [2, 8]; τ_p, τ_ψ in (0, 10] s; horizon in (0, 60] s;
-    /// ε^r, ε^v, f_max, delta_w ≥ 0 and finite; v_max > ε^v; gravity, gains, k_pref > 0.
+    /// Checks every field. Allowed: τ_p, τ_ψ in (0, 10] s; horizon in (0, 60] s; ε^r, ε^v,
+    /// f_max, delta_w ≥ 0 and finite; v_max > ε^v; k_pref > 0.
     pub fn validate(&self) -> Result<(), ParamError> {
-        ParamError::check_range("h", self.h as f64, 2.0, 8.0)?;
         ParamError::check_positive_at_most("tau_p", self.tau_p, 10.0)?;
         ParamError::check_positive_at_most("tau_psi", self.tau_psi, 10.0)?;
         ParamError::check_positive_at_most("horizon", self.horizon, 60.0)?;
@@ -153,12 +139,6 @@ impl GuidanceParams {
                 value: self.v_max,
                 allowed: format!("> epsilon_v = {}", self.epsilon_v),
             });
-        }
-        ParamError::check_positive("gravity", self.gravity)?;
-        for (name, v) in [("k1", &self.k1), ("k2", &self.k2), ("k3", &self.k3)] {
-            for &x in v {
-                ParamError::check_positive(name, x)?;
-            }
         }
         for (name, v) in [("f_max", &self.f_max), ("delta_w", &self.delta_w)] {
             for &x in v {
@@ -175,20 +155,6 @@ impl GuidanceParams {
     pub fn paper() -> Self {
         Self {
             horizon: PAPER_HORIZON,
-            ..Self::default()
-        }
-    }
-
-    /// The guidance parameters that match controller `c` (h, gains, gravity) with the other
-    /// fields at their defaults.
-    #[must_use]
-    pub fn matching(c: &ControlParams) -> Self {
-        Self {
-            h: c.h,
-            gravity: c.gravity,
-            k1: c.k1,
-            k2: c.k2,
-            k3: c.k3,
             ..Self::default()
         }
     }

@@ -17,6 +17,7 @@
 use nalgebra::Vector3;
 
 use super::params::GuidanceParams;
+use crate::control::ControlGains;
 use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState, Transition};
 
@@ -77,11 +78,17 @@ pub struct GridTables {
 }
 
 impl GridTables {
-    /// Tables for `params` with grid step `step` \[s\] (K = round(τ/Δ) ≤ [`MAX_GRID_STEPS`]).
-    pub fn new(params: &GuidanceParams, step: f64) -> Result<Self, ParamError> {
+    /// Tables for `params` with the filters of order h of the controller's `gains` and grid step
+    /// `step` \[s\] (K = round(τ/Δ) ≤ [`MAX_GRID_STEPS`]).
+    pub fn new(
+        params: &GuidanceParams,
+        gains: &ControlGains,
+        step: f64,
+    ) -> Result<Self, ParamError> {
         let k_max = Self::steps_for(params, step)?;
-        let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
-        let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
+        gains.validate()?;
+        let position = ChainFilter::new(ChainKind::Position, gains.h, params.tau_p)?;
+        let heading = ChainFilter::new(ChainKind::Heading, gains.h, params.tau_psi)?;
         let delta: Vec<f64> = (0..=k_max).map(|k| k as f64 * step).collect();
         let position_tr: Vec<Transition> = delta.iter().map(|&d| position.transition(d)).collect();
         let heading_tr: Vec<Transition> = delta.iter().map(|&d| heading.transition(d)).collect();

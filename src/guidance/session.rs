@@ -13,20 +13,22 @@
 //! batched with other sessions' ticks) and [`Session::commit`]s the answer. A rejected tick
 //! leaves the session exactly as it was, so the next good tick answers as if it had never
 //! come. An obstacle id missing from a tick is forgotten (its differentiator dropped); a new
-//! id starts one. [`Session::tick`] does the three steps with an evaluator of the caller's.
+//! id starts one. The service's session host (`service::host::SessionHost`) runs these steps
+//! for every caller of the session API.
 
 use std::collections::HashMap;
 use std::sync::Arc;
 
 use nalgebra::Vector3;
 
-use super::backend::{Evaluator, Used};
+use super::backend::Used;
 use super::cco::Obstacle;
 use super::obstacles::ObstacleTracker;
 use super::params::{GuidanceParams, Mode, ObstacleTracking};
+use super::plausible;
 use super::samples::SampleSpec;
 use super::solver::{Guidance, GuidanceTables, OwnedProblem, Solution, Target};
-use crate::control::initial_reference;
+use crate::control::{ControlGains, initial_reference};
 use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState};
 use crate::model::plant::PlantState;
@@ -131,6 +133,7 @@ impl Session {
     pub fn new(
         mode: Mode,
         params: GuidanceParams,
+        gains: &ControlGains,
         vehicle: &Vehicle,
         samples: &SampleSpec,
         tracking: ObstacleTracking,
@@ -140,7 +143,7 @@ impl Session {
         goal_r: Vector3<f64>,
         desired_heading: f64,
     ) -> Result<Self, ParamError> {
-        let tables = GuidanceTables::new(mode, params, vehicle, samples.time_step)?;
+        let tables = GuidanceTables::new(mode, params, gains, vehicle, samples.time_step)?;
         Self::from_tables(
             tables,
             samples,
@@ -175,9 +178,11 @@ impl Session {
         if !x0.is_finite() {
             return Err(ParamError::invalid("initial_state", "must be finite"));
         }
-        if !goal_r.iter().all(|x| x.is_finite()) {
-            return Err(ParamError::invalid("desired.position", "must be finite"));
-        }
+        let v_max = tables.params().v_max;
+        plausible::position("initial_state.position", &x0.r_r)?;
+        plausible::speed("initial_state.velocity", &x0.v_r, v_max)?;
+        plausible::angular_rate("initial_state.angular_velocity", &x0.omega_b)?;
+        plausible::position("desired.position", &goal_r)?;
         ParamError::check_range(
             "desired.heading",
             desired_heading,
@@ -197,11 +202,11 @@ impl Session {
         // The tracker parameters, checked once here so that no tick can fail on them.
         ObstacleTracker::new(&tracking, t0, Vector3::zeros())
             .map_err(|e| ParamError::invalid("tracking", e.to_string()))?;
-        let position = ChainFilter::new(ChainKind::Position, params.h, params.tau_p)?;
-        let heading = ChainFilter::new(ChainKind::Heading, params.h, params.tau_psi)?;
+        let gains = tables.gains();
+        let position = ChainFilter::new(ChainKind::Position, gains.h, params.tau_p)?;
+        let heading = ChainFilter::new(ChainKind::Heading, gains.h, params.tau_psi)?;
         let mass = tables.mass();
-        let reference =
-            initial_reference(params.h, x0, mass, params.gravity, mass * params.gravity);
+        let reference = initial_reference(gains.h, x0, mass, gains.gravity, mass * gains.gravity);
         let target = Target {
             velocity_r: reference.position[1],
             heading: reference.heading[0],
@@ -228,6 +233,12 @@ impl Session {
     /// Records every tick's problem from now on (see [`Self::take_recorded`]).
     pub fn record_problems(&mut self) {
         self.recorded.get_or_insert_with(Vec::new);
+    }
+
+    /// Whether [`Self::record_problems`] is on.
+    #[must_use]
+    pub fn records_problems(&self) -> bool {
+        self.recorded.is_some()
     }
 
     /// The recorded problems (emptied).
@@ -311,8 +322,9 @@ impl Session {
 
     /// Validates tick `input` and computes its problem and the session's state after it,
     /// changing nothing. Rejected: a time not after the last tick's (the first tick may come
-    /// at the start time), a non-finite goal or heading, a non-finite or negative obstacle
-    /// field, an obstacle id given twice.
+    /// at the start time), a non-finite goal or heading, an obstacle field that is not
+    /// plausible ([`plausible`]: position, speed, a radius outside [0, 1e3] m), an obstacle id
+    /// given twice.
     pub fn begin_tick(
         &self,
         input: &TickInput<'_>,
@@ -345,9 +357,7 @@ impl Session {
             });
         }
         let goal_r = input.goal_r.unwrap_or(self.goal_r);
-        if !goal_r.iter().all(|x| x.is_finite()) {
-            return Err(ParamError::invalid("desired.position", "must be finite"));
-        }
+        plausible::position("desired.position", &goal_r)?;
         let desired_heading = input.desired_heading.unwrap_or(self.desired_heading);
         ParamError::check_range(
             "desired.heading",
@@ -356,24 +366,12 @@ impl Session {
             f64::INFINITY,
         )?;
         let mut seen = std::collections::HashSet::with_capacity(input.obstacles.len());
+        let v_max = self.guidance.params().v_max;
         for (i, o) in input.obstacles.iter().enumerate() {
-            let finite = o
-                .position_r
-                .iter()
-                .chain(o.velocity_r.iter())
-                .all(|x| x.is_finite());
-            if !finite {
-                return Err(ParamError::invalid(
-                    &format!("obstacles[{i}]"),
-                    "position and velocity must be finite",
-                ));
-            }
-            ParamError::check_range(
-                &format!("obstacles[{i}].radius"),
-                o.radius,
-                0.0,
-                f64::INFINITY,
-            )?;
+            let f = |name: &str| format!("obstacles[{i}].{name}");
+            plausible::position(&f("position"), &o.position_r)?;
+            plausible::speed(&f("velocity"), &o.velocity_r, v_max)?;
+            ParamError::check_range(&f("radius"), o.radius, 0.0, plausible::MAX_OBSTACLE_RADIUS)?;
             if !seen.insert(o.id.as_str()) {
                 return Err(ParamError::invalid(
                     &format!("obstacles[{i}].id"),
@@ -500,18 +498,5 @@ impl Session {
             obstacles: pending.tracked,
             used,
         }
-    }
-
-    /// One tick with `evaluator`: [`Self::begin_tick`], the early-exit solve on this session's
-    /// own guidance, [`Self::commit`].
-    pub fn tick(
-        &mut self,
-        evaluator: &mut Evaluator,
-        input: &TickInput<'_>,
-    ) -> Result<TickOutput, ParamError> {
-        let (problem, pending) = self.begin_tick(input)?;
-        let (solution, used) = evaluator.solve(&mut self.guidance, &problem.problem(), false);
-        let keep = self.recorded.is_some().then_some(problem);
-        Ok(self.commit(pending, solution, used, keep))
     }
 }

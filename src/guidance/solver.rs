@@ -31,6 +31,7 @@ use super::thrust::{
     ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
     pair_feasible, pair_feasible_from, step_feasible_columns,
 };
+use crate::control::ControlGains;
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -213,6 +214,7 @@ pub struct Solution {
 pub struct GuidanceTables {
     pub(super) mode: Mode,
     pub(super) params: GuidanceParams,
+    pub(super) gains: ControlGains,
     pub(super) rho_b: f64,
     pub(super) mass: f64,
     pub(super) grid: GridTables,
@@ -220,17 +222,21 @@ pub struct GuidanceTables {
 }
 
 impl GuidanceTables {
-    /// The tables for `vehicle` in `mode` with `params` and grid step `time_step` \[s\].
+    /// The tables for `vehicle` in `mode` with `params`, the gains of the controller that flies
+    /// the targets (`gains`: the filters' order h, g and the K1, K2, K̄3 of the thrust test's
+    /// tightening) and grid step `time_step` \[s\].
     pub fn new(
         mode: Mode,
         params: GuidanceParams,
+        gains: &ControlGains,
         vehicle: &Vehicle,
         time_step: f64,
     ) -> Result<Arc<Self>, ParamError> {
-        let grid = GridTables::new(&params, time_step)?;
-        let thrust = ThrustTables::new(vehicle, &params);
+        let grid = GridTables::new(&params, gains, time_step)?;
+        let thrust = ThrustTables::new(vehicle, &params, gains);
         Ok(Arc::new(Self {
             mode,
+            gains: gains.clone(),
             rho_b: vehicle.radius(),
             mass: vehicle.mass(),
             grid,
@@ -249,6 +255,12 @@ impl GuidanceTables {
     #[must_use]
     pub fn params(&self) -> &GuidanceParams {
         &self.params
+    }
+
+    /// The controller gains the tables were built for.
+    #[must_use]
+    pub fn gains(&self) -> &ControlGains {
+        &self.gains
     }
 
     /// The vehicle's mass m \[kg\].
@@ -279,15 +291,17 @@ pub struct Guidance {
 }
 
 impl Guidance {
-    /// A guidance for `vehicle` in `mode` with `params` and grid step `time_step` \[s\].
+    /// A guidance for `vehicle` in `mode` with `params`, the controller's `gains` and grid step
+    /// `time_step` \[s\] (see [`GuidanceTables::new`]).
     pub fn new(
         mode: Mode,
         params: GuidanceParams,
+        gains: &ControlGains,
         vehicle: &Vehicle,
         time_step: f64,
     ) -> Result<Self, ParamError> {
         Ok(Self::from_tables(GuidanceTables::new(
-            mode, params, vehicle, time_step,
+            mode, params, gains, vehicle, time_step,
         )?))
     }
 

@@ -27,6 +27,7 @@ use nalgebra::{Matrix3, Vector3};
 use super::params::GuidanceParams;
 use super::prediction::Prediction;
 use crate::compute::layout::RotorRow;
+use crate::control::ControlGains;
 use crate::control::command::{RateParts, SIN_MAX_PITCH, Tilt};
 use crate::model::vehicle::Vehicle;
 
@@ -45,20 +46,21 @@ pub struct ThrustTables {
 }
 
 impl ThrustTables {
-    /// The test for `vehicle` under `params` (ΔF from K2, K3, ε^r, ε^v, f^max; K1; ΔW̄).
+    /// The test for `vehicle` under `params` and the controller's `gains` (ΔF of (66) from K2,
+    /// K̄3, ε^r, ε^v, f^max; 2K1; ΔW̄).
     #[must_use]
-    pub fn new(vehicle: &Vehicle, params: &GuidanceParams) -> Self {
+    pub fn new(vehicle: &Vehicle, params: &GuidanceParams, gains: &ControlGains) -> Self {
         let m = vehicle.mass();
         let j = *vehicle.inertia_b();
         let max = |v: &[f64; 3]| v.iter().copied().fold(0.0, f64::max);
-        let delta_f = max(&params.k2) * params.epsilon_r
-            + max(&params.k3) * params.epsilon_v
+        let delta_f = max(&gains.k2) * params.epsilon_r
+            + max(&gains.k3) * params.epsilon_v
             + Vector3::from(params.f_max).norm() / m;
         let delta = [
             delta_f,
-            2.0 * params.k1[0] + params.delta_w[0],
-            2.0 * params.k1[1] + params.delta_w[1],
-            2.0 * params.k1[2] + params.delta_w[2],
+            2.0 * gains.k1[0] + params.delta_w[0],
+            2.0 * gains.k1[1] + params.delta_w[1],
+            2.0 * gains.k1[2] + params.delta_w[2],
         ];
         let gi = vehicle.allocation_inv();
         let n_r = vehicle.rotor_count();
@@ -79,7 +81,7 @@ impl ThrustTables {
         }
         Self {
             mass: m,
-            gravity: params.gravity,
+            gravity: gains.gravity,
             inertia_b: j,
             alloc,
             lower,
@@ -437,7 +439,11 @@ mod tests {
         // m|Γ⁻¹₀| = 0.25 → 0.396 N; roll, pitch: J 1/(4·0.25/√2) (2K1 + ΔW̄) = 0.0212·(1 + 3.00)
         // and 0.0212·(1 + 3.05); yaw: J_zz/(4c)(2K1_z + ΔW̄_z) = 0.3125·1.14. Total 0.923 N, so
         // F = [1.25, 4] N tightens to [2.173, 3.077] N (the README's figure). Tolerance 1e-3 N.
-        let t = ThrustTables::new(&Vehicle::quad_x(), &GuidanceParams::default());
+        let t = ThrustTables::new(
+            &Vehicle::quad_x(),
+            &GuidanceParams::default(),
+            &ControlGains::default(),
+        );
         let (lo, hi) = t.bounds();
         let a = 0.015 * std::f64::consts::SQRT_2;
         let margin = 0.25 * (0.15 + 1.0 + 0.25 * 3f64.sqrt())

@@ -2,18 +2,22 @@
 //! a socket (`tower::ServiceExt::oneshot`) or served by [`super::server::serve`].
 //!
 //! Every route answers JSON; errors have the one shape of [`super::error`]. Bodies must be
-//! `application/json` (415 otherwise) and at most `body_limit` bytes (413). Each request is
-//! logged at info (route, status, latency) and counted in the metrics; a request that takes
-//! longer than `request_timeout` is answered 503 `timeout` (a session tick cut short this way
-//! leaves its session unchanged: ticks commit only after their answer). A panic in a handler
-//! becomes a logged 500 and the server goes on.
+//! `application/json` (415 otherwise), at most `body_limit` bytes (413, a declared length
+//! before any of the body is read) and arrive at the minimum rate of [`super::limits`] (408).
+//! With a token ([`super::auth`]) every `/v1/*` route needs it (401). Each request is logged at
+//! info (route, status, latency; never a header) and counted in the metrics; a request that
+//! takes longer than `request_timeout` is answered 503 `timeout` (a session tick cut short this
+//! way leaves its session unchanged: ticks commit only after their answer). A panic in a
+//! handler becomes a logged 500 and the server goes on.
+//!
+//! The handlers only adapt HTTP to the [`SessionHost`], which runs every session step, and to
+//! the [`Dispatcher`], which evaluates.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use axum::Router;
-use axum::body::Bytes;
+use axum::body::{Body, Bytes};
 use axum::extract::{DefaultBodyLimit, FromRequest, MatchedPath, Path, Request, State};
 use axum::http::{StatusCode, header};
 use axum::middleware::{self, Next};
@@ -22,23 +26,22 @@ use axum::routing::{get, post};
 use serde::de::DeserializeOwned;
 use tracing::{error, info};
 
-use super::dispatch::{DispatchConfig, Dispatcher, EvalItem};
-use super::error::{ApiError, ErrorBody};
+use super::auth::{BearerToken, protected};
+use super::convert::solve_response;
+use super::dispatch::{DispatchConfig, Dispatcher};
+use super::error::{ApiError, ErrorBody, RequestError};
+use super::host::{SessionHost, SolveJob};
+use super::limits::{Limits, MinRateBody, SlowBodyFlag};
 use super::metrics::{Metrics, RouteLabel, RouteStatus};
-use super::sessions::{Entry, SessionStore};
-use super::validate::{
-    MAX_REQUEST_HEADINGS, MAX_REQUEST_OBSTACLES, MAX_REQUEST_VELOCITIES, RequestError,
-    reference_dto, resolved_samples, solve_response, state_dto, tick_response,
-};
+use super::sessions::SessionStore;
+use super::validate::{MAX_REQUEST_HEADINGS, MAX_REQUEST_OBSTACLES, MAX_REQUEST_VELOCITIES};
 use super::wire::{
-    BatchItem, CreateSessionRequest, DesiredDto, Health, InfoResponse, LimitsDto, QueueDto,
-    SessionCreated, SessionTickRequest, SessionView, SessionsDto, SolveRequest, SolveResponse,
-    TargetDto, TickResponse, TrackedObstacleDto,
+    BatchItem, CreateSessionRequest, Health, InfoResponse, LimitsDto, QueueDto, SessionCreated,
+    SessionTickRequest, SessionView, SessionsDto, SolveRequest, SolveResponse, TickResponse,
 };
 use crate::guidance::backend::{BackendKind, Evaluator};
 use crate::guidance::prediction::MAX_GRID_STEPS;
 use crate::guidance::samples::MAX_BRIDGE;
-use crate::guidance::{Guidance, GuidanceTables};
 
 /// Work in a handler (obstacle differentiator steps, samples drawn) above which it runs under
 /// `block_in_place`, so that the async worker's other connections move to another thread.
@@ -69,7 +72,7 @@ pub const MAX_BATCH_REQUESTS: usize = 256;
 pub const MAX_BATCH_PAIR_STEPS: u64 = 4 * super::validate::MAX_PAIR_STEPS;
 
 /// The service's settings (`ccoguide serve` flags).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct ServiceConfig {
     /// Evaluator: `auto` (GPU when an adapter exists), `cpu` or `gpu`.
     pub backend: BackendKind,
@@ -83,11 +86,12 @@ pub struct ServiceConfig {
     pub body_limit: usize,
     /// Longest a request may take.
     pub request_timeout: Duration,
-    /// Test hook: every GPU dispatch fails (the evaluator answers on the CPU and counts a
-    /// fallback).
-    pub inject_gpu_failures: bool,
-    /// Test hook: `GET /v1/debug/panic` panics in its handler.
-    pub test_routes: bool,
+    /// Connection, header and body-rate limits ([`super::limits`]).
+    pub limits: Limits,
+    /// The bearer token every `/v1/*` route needs ([`super::auth`]); None: no authentication.
+    pub token: Option<BearerToken>,
+    /// Whether `/metrics` needs the token too.
+    pub protect_metrics: bool,
     /// Log each request at info (else at debug: the loopback service of `sim`).
     pub log_requests: bool,
 }
@@ -101,48 +105,11 @@ impl Default for ServiceConfig {
             max_sessions: 1024,
             body_limit: 8 << 20,
             request_timeout: Duration::from_secs(30),
-            inject_gpu_failures: false,
-            test_routes: false,
+            limits: Limits::default(),
+            token: None,
+            protect_metrics: false,
             log_requests: true,
         }
-    }
-}
-
-/// Guidance tables by (mode, parameters, vehicle, grid step), built once each.
-#[derive(Debug, Default)]
-struct TablesCache {
-    map: Mutex<HashMap<String, Arc<GuidanceTables>>>,
-}
-
-/// Distinct table sets kept; past it the cache starts over.
-const TABLES_CACHED: usize = 256;
-
-impl TablesCache {
-    fn get(
-        &self,
-        mode: crate::guidance::Mode,
-        params: &crate::guidance::GuidanceParams,
-        vehicle: &crate::model::vehicle::Vehicle,
-        time_step: f64,
-    ) -> Result<Arc<GuidanceTables>, RequestError> {
-        let key = format!(
-            "{}|{}|{}|{:x}",
-            mode.name(),
-            serde_json::to_string(params).expect("params serialize"),
-            serde_json::to_string(vehicle).expect("a vehicle serializes"),
-            time_step.to_bits()
-        );
-        if let Some(t) = self.map.lock().expect("tables lock").get(&key) {
-            return Ok(Arc::clone(t));
-        }
-        let tables = GuidanceTables::new(mode, params.clone(), vehicle, time_step)
-            .map_err(RequestError::from)?;
-        let mut map = self.map.lock().expect("tables lock");
-        if map.len() >= TABLES_CACHED {
-            map.clear();
-        }
-        map.insert(key, Arc::clone(&tables));
-        Ok(tables)
     }
 }
 
@@ -155,9 +122,10 @@ pub struct Inner {
     pub dispatcher: Dispatcher,
     /// Live sessions.
     pub sessions: SessionStore,
+    /// The session host (tables cache, session steps).
+    pub host: SessionHost,
     /// Metrics.
     pub metrics: Arc<Metrics>,
-    tables: TablesCache,
 }
 
 /// The shared state of the router.
@@ -168,10 +136,14 @@ impl AppState {
     /// Opens the evaluator of `config.backend` (`gpu` fails without an adapter) and starts
     /// its worker.
     pub fn new(config: ServiceConfig) -> Result<Self, crate::compute::GpuError> {
-        let mut evaluator = Evaluator::new(config.backend)?;
-        if config.inject_gpu_failures {
-            evaluator.inject_gpu_failures();
-        }
+        let evaluator = Evaluator::new(config.backend)?;
+        Ok(Self::with_evaluator(config, evaluator))
+    }
+
+    /// The service over an evaluator the caller opened (`config.backend` is then not used):
+    /// how an embedding program, or a test, hands the service its own.
+    #[must_use]
+    pub fn with_evaluator(config: ServiceConfig, evaluator: Evaluator) -> Self {
         let metrics = Arc::new(Metrics::default());
         let dispatcher = Dispatcher::start(evaluator, config.dispatch, Arc::clone(&metrics));
         let sessions = SessionStore::new(
@@ -184,20 +156,21 @@ impl AppState {
             adapter = dispatcher.adapter().unwrap_or("-"),
             queue = config.dispatch.queue_capacity,
             max_batch = config.dispatch.max_batch,
+            authentication = config.token.is_some(),
             "guidance service ready"
         );
-        Ok(Self(Arc::new(Inner {
+        Self(Arc::new(Inner {
             config,
             dispatcher,
             sessions,
+            host: SessionHost::new(),
             metrics,
-            tables: TablesCache::default(),
-        })))
+        }))
     }
 }
 
-/// A JSON body: `application/json`, within the body limit, parsed with the field named on
-/// error (the `solve` CLI's messages).
+/// A JSON body: `application/json`, within the body limit and the body rate, parsed with the
+/// field named on error (the `solve` CLI's messages).
 pub struct JsonBody<T>(pub T);
 
 impl<T: DeserializeOwned> FromRequest<AppState> for JsonBody<T> {
@@ -218,8 +191,11 @@ impl<T: DeserializeOwned> FromRequest<AppState> for JsonBody<T> {
                 ct.map_or_else(|| "missing".to_owned(), |c| format!("{c:?}")),
             ));
         }
+        let slow = req.extensions().get::<SlowBodyFlag>().cloned();
         let bytes = Bytes::from_request(req, state).await.map_err(|r| {
-            if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            if slow.as_ref().is_some_and(SlowBodyFlag::is_set) {
+                ApiError::request_timeout(state.0.config.limits.min_body_rate)
+            } else if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::payload_too_large(state.0.config.body_limit)
             } else {
                 ApiError::bad_request(format!("request: {}", r.body_text()))
@@ -251,33 +227,86 @@ impl<S: Send + Sync> axum::extract::FromRequestParts<S> for SessionId {
     }
 }
 
-/// The router of SPEC §5 over `state`.
+/// The router of SPEC §5 over `state`: [`routes`] with the service's layers ([`layered`]).
 pub fn app(state: AppState) -> Router {
-    let inner = &state.0;
+    layered(routes(&state), state)
+}
+
+/// The SPEC §5 routes, without the layers (a program embedding the service, or a test, may add
+/// routes before [`layered`] wraps them all).
+pub fn routes(state: &AppState) -> Router<AppState> {
     // The routes that need the evaluator refuse at once when its queue is full.
     let evaluating = Router::new()
         .route("/v1/solve", post(solve))
         .route("/v1/solve/batch", post(solve_batch))
         .route("/v1/sessions/{id}/tick", post(tick_session))
         .route_layer(middleware::from_fn_with_state(state.clone(), admit));
-    let mut router = evaluating
+    evaluating
         .route("/v1/sessions", post(create_session))
         .route("/v1/sessions/{id}", get(get_session).delete(delete_session))
         .route("/healthz", get(healthz))
         .route("/v1/info", get(info_route))
         .route("/metrics", get(metrics_route))
-        .route("/openapi.json", get(openapi_route));
-    if inner.config.test_routes {
-        router = router.route("/v1/debug/panic", get(panic_route));
-    }
-    let limit = inner.config.body_limit;
+        .route("/openapi.json", get(openapi_route))
+}
+
+/// `router` with the service's fallbacks and layers, outermost first: panics caught (500),
+/// each request observed (log, metrics, timeout), the bearer token checked, an oversized body
+/// refused (413, a declared one before it is read), the body's rate bounded (408).
+pub fn layered(router: Router<AppState>, state: AppState) -> Router {
+    let limit = state.0.config.body_limit;
     router
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
+        .layer(middleware::from_fn_with_state(state.clone(), min_rate))
+        .layer(tower_http::limit::RequestBodyLimitLayer::new(limit))
+        .layer(middleware::map_response_with_state(state.clone(), json_413))
+        .layer(middleware::from_fn_with_state(state.clone(), authorize))
         .layer(middleware::from_fn_with_state(state.clone(), observe))
         .layer(DefaultBodyLimit::max(limit))
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(on_panic))
         .with_state(state)
+}
+
+/// Every request body arrives at the minimum rate or ends (408, [`super::limits`]).
+async fn min_rate(State(state): State<AppState>, mut req: Request, next: Next) -> Response {
+    let l = state.0.config.limits;
+    let flag = SlowBodyFlag::default();
+    req.extensions_mut().insert(flag.clone());
+    let req = req.map(|b| Body::new(MinRateBody::new(b, l.min_body_rate, l.header_timeout, flag)));
+    next.run(req).await
+}
+
+/// tower-http's 413 (a declared length over the limit, refused before the body is read) in the
+/// service's JSON error shape.
+async fn json_413(State(state): State<AppState>, resp: Response) -> Response {
+    let json = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    if resp.status() == StatusCode::PAYLOAD_TOO_LARGE && !json {
+        ApiError::payload_too_large(state.0.config.body_limit).into_response()
+    } else {
+        resp
+    }
+}
+
+/// The bearer token on every protected route ([`super::auth`]); 401 before anything else runs.
+async fn authorize(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let config = &state.0.config;
+    if let Some(token) = &config.token
+        && protected(req.uri().path(), config.protect_metrics)
+    {
+        let why = match req.headers().get(header::AUTHORIZATION) {
+            None => Some("missing bearer token (Authorization: Bearer <token>)"),
+            Some(v) if !token.admits(v.as_bytes()) => Some("invalid bearer token"),
+            Some(_) => None,
+        };
+        if let Some(why) = why {
+            return ApiError::unauthorized(why).into_response();
+        }
+    }
+    next.run(req).await
 }
 
 /// Admission: 503 before the body is parsed when the evaluator's queue is full (the body is
@@ -312,6 +341,8 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
     let m = &state.0.metrics;
     match status.as_u16() {
         400 => m.reject("bad_request"),
+        401 => m.reject("unauthorized"),
+        408 => m.reject("slow_body"),
         413 => m.reject("payload_too_large"),
         415 => m.reject("unsupported_media_type"),
         _ => {}
@@ -350,10 +381,6 @@ async fn method_not_allowed() -> ApiError {
     ApiError::method_not_allowed()
 }
 
-async fn panic_route() -> &'static str {
-    panic!("test hook: /v1/debug/panic")
-}
-
 fn json<T: serde::Serialize>(status: StatusCode, body: &T) -> Response {
     (status, axum::Json(body)).into_response()
 }
@@ -361,6 +388,7 @@ fn json<T: serde::Serialize>(status: StatusCode, body: &T) -> Response {
 /// One tick without state: the SPEC §5 solve.
 #[utoipa::path(post, path = "/v1/solve", request_body = SolveRequest,
     responses((status = 200, body = SolveResponse), (status = 400, body = ErrorBody),
+              (status = 401, body = ErrorBody), (status = 408, body = ErrorBody),
               (status = 413, body = ErrorBody), (status = 415, body = ErrorBody),
               (status = 503, body = ErrorBody)))]
 async fn solve(
@@ -369,8 +397,13 @@ async fn solve(
 ) -> Result<Response, ApiError> {
     let s = &state.0;
     // Validation draws the samples: blocking work for large requests.
-    let prepare = || solve_item(s, &req);
-    let (item, headings, diagnostics, _) = if large(&req) {
+    let prepare = || s.host.solve_job(&req);
+    let SolveJob {
+        item,
+        headings,
+        diagnostics,
+        ..
+    } = if large(&req) {
         tokio::task::block_in_place(prepare)
     } else {
         prepare()
@@ -383,40 +416,10 @@ async fn solve(
     ))
 }
 
-/// A validated solve request as an evaluator job (with what its response needs).
-/// (The job, the heading samples its diagnostics need, diagnostics, its work in pair-steps.)
-fn solve_item(
-    s: &Inner,
-    req: &SolveRequest,
-) -> Result<(EvalItem, Vec<f64>, bool, u64), RequestError> {
-    let prepared = req.prepare()?;
-    let tables = s.tables.get(
-        prepared.mode,
-        &prepared.params,
-        &prepared.vehicle,
-        prepared.samples.time_step,
-    )?;
-    let headings = if prepared.diagnostics {
-        prepared.problem.heading_samples.clone()
-    } else {
-        Vec::new()
-    };
-    Ok((
-        EvalItem {
-            guidance: Guidance::from_tables(tables),
-            problem: prepared.problem,
-            exhaustive: prepared.diagnostics,
-        },
-        headings,
-        prepared.diagnostics,
-        prepared.work,
-    ))
-}
-
 /// Many solves in one backend call; each bad element answered with its own error.
 #[utoipa::path(post, path = "/v1/solve/batch", request_body = Vec<SolveRequest>,
     responses((status = 200, body = Vec<BatchItem>), (status = 400, body = ErrorBody),
-              (status = 503, body = ErrorBody)))]
+              (status = 401, body = ErrorBody), (status = 503, body = ErrorBody)))]
 async fn solve_batch(
     State(state): State<AppState>,
     JsonBody(reqs): JsonBody<Vec<serde_json::Value>>,
@@ -434,15 +437,16 @@ async fn solve_batch(
     tokio::task::block_in_place(|| {
         for (i, value) in reqs.into_iter().enumerate() {
             let at = format!("[{i}]");
-            let item = super::validate::from_value::<SolveRequest>(value, &at).and_then(|r| {
-                solve_item(s, &r)
+            let job = super::validate::from_value::<SolveRequest>(value, &at).and_then(|r| {
+                s.host
+                    .solve_job(&r)
                     .map_err(|e| RequestError::new(format!("{at}.{}", e.field), e.problem))
             });
-            match item {
-                Ok((item, headings, diagnostics, w)) => {
-                    work += w;
-                    items.push(item);
-                    slots.push(Ok((headings, diagnostics)));
+            match job {
+                Ok(job) => {
+                    work += job.work;
+                    items.push(job.item);
+                    slots.push(Ok((job.headings, job.diagnostics)));
                 }
                 Err(e) => slots.push(Err(ApiError::from(e))),
             }
@@ -480,39 +484,30 @@ async fn solve_batch(
 /// Starts a session.
 #[utoipa::path(post, path = "/v1/sessions", request_body = CreateSessionRequest,
     responses((status = 201, body = SessionCreated), (status = 400, body = ErrorBody),
-              (status = 503, body = ErrorBody)))]
+              (status = 401, body = ErrorBody), (status = 503, body = ErrorBody)))]
 async fn create_session(
     State(state): State<AppState>,
     JsonBody(req): JsonBody<CreateSessionRequest>,
 ) -> Result<Response, ApiError> {
     let s = &state.0;
-    let prepared = req.prepare()?;
-    let tables = s.tables.get(
-        prepared.mode,
-        &prepared.params,
-        &prepared.vehicle,
-        prepared.samples.time_step,
-    )?;
-    let (session, created) = super::client::open_session(&prepared, tables)?;
-    let body = SessionCreated {
-        ttl_s: s.sessions.ttl().as_secs_f64(),
-        ..created
-    };
-    let state_now = prepared.state;
-    let id = s.sessions.insert(Entry {
-        session,
-        prepared,
-        state: state_now,
-        scratch: None,
-    })?;
-    Ok(json(StatusCode::CREATED, &SessionCreated { id, ..body }))
+    let (hosted, created) = s.host.open(&req)?;
+    let id = s.sessions.insert(hosted)?;
+    Ok(json(
+        StatusCode::CREATED,
+        &SessionCreated {
+            id,
+            ttl_s: s.sessions.ttl().as_secs_f64(),
+            ..created
+        },
+    ))
 }
 
 /// One guidance tick of a session (all or nothing).
 #[utoipa::path(post, path = "/v1/sessions/{id}/tick", request_body = SessionTickRequest,
     params(("id" = String, Path, description = "session id")),
     responses((status = 200, body = TickResponse), (status = 400, body = ErrorBody),
-              (status = 404, body = ErrorBody), (status = 503, body = ErrorBody)))]
+              (status = 401, body = ErrorBody), (status = 404, body = ErrorBody),
+              (status = 503, body = ErrorBody)))]
 async fn tick_session(
     State(state): State<AppState>,
     SessionId(id): SessionId,
@@ -520,29 +515,17 @@ async fn tick_session(
 ) -> Result<Response, ApiError> {
     let s = &state.0;
     let slot = s.sessions.get(&id)?;
-    let tick = req.prepare()?;
-    let mut entry = slot.entry.lock().await;
+    let mut hosted = slot.entry.lock().await;
     // The obstacle differentiators integrate the time since the last tick at the control
     // step: after a long gap with many obstacles that is blocking work (a typical 20 ms tick
     // with a few obstacles is a few tens of µs, cheaper than handing the thread over).
-    let steps = tick.obstacles.len() as f64 * (tick.t - entry.session.time()).max(0.0)
-        / entry.prepared.control_dt;
-    let begin = || entry.session.begin_tick(&tick.input());
-    let (problem, pending) = if steps > BLOCKING_WORK {
+    let blocking = hosted.tracker_steps(req.t, req.obstacles.len()) > BLOCKING_WORK;
+    let mut begin = || s.host.begin(&mut hosted, &req);
+    let (item, pending) = if blocking {
         tokio::task::block_in_place(begin)
     } else {
         begin()
-    }
-    .map_err(RequestError::from)?;
-    let guidance = match entry.scratch.take() {
-        Some(g) => g,
-        None => entry.session.job_guidance(),
-    };
-    let item = EvalItem {
-        guidance,
-        problem,
-        exhaustive: false,
-    };
+    }?;
     let mut out = s.dispatcher.evaluate(vec![item]).await?;
     let r = out.pop().ok_or_else(ApiError::internal)?;
     if slot.removed() {
@@ -551,63 +534,33 @@ async fn tick_session(
             "session {id:?} was deleted while this tick was evaluated"
         )));
     }
-    entry.scratch = Some(r.guidance);
-    let output = entry.session.commit(pending, r.solution, r.used, None);
-    entry.state = tick.state;
+    let resp = s.host.finish(&mut hosted, pending, r);
     slot.touch();
-    Ok(json(StatusCode::OK, &tick_response(&output, tick.t)))
+    Ok(json(StatusCode::OK, &resp))
 }
 
 /// What a session holds now.
 #[utoipa::path(get, path = "/v1/sessions/{id}",
     params(("id" = String, Path, description = "session id")),
-    responses((status = 200, body = SessionView), (status = 404, body = ErrorBody)))]
+    responses((status = 200, body = SessionView), (status = 401, body = ErrorBody),
+              (status = 404, body = ErrorBody)))]
 async fn get_session(
     State(state): State<AppState>,
     SessionId(id): SessionId,
 ) -> Result<Response, ApiError> {
     let s = &state.0;
     let (slot, idle) = s.sessions.get_idle(&id)?;
-    let entry = slot.entry.lock().await;
-    let session = &entry.session;
-    let target = session.target();
-    let v = target.velocity_r;
-    let g = session.goal();
-    let view = SessionView {
-        id,
-        mode: session.mode(),
-        t: session.time(),
-        ticks: session.ticks(),
-        target: TargetDto {
-            velocity: [v.x, v.y, v.z],
-            heading: target.heading,
-        },
-        reference: reference_dto(session.reference()),
-        desired: DesiredDto {
-            position: [g.x, g.y, g.z],
-            heading: Some(session.desired_heading()),
-        },
-        obstacles: session
-            .tracked()
-            .into_iter()
-            .map(|o| TrackedObstacleDto {
-                id: o.id,
-                accel_bound: o.accel_bound,
-                converged: o.converged,
-            })
-            .collect(),
-        state: state_dto(&entry.state, None),
-        samples: resolved_samples(&entry.prepared.samples),
-        idle_s: idle.as_secs_f64(),
-        ttl_s: s.sessions.ttl().as_secs_f64(),
-    };
-    Ok(json(StatusCode::OK, &view))
+    let hosted = slot.entry.lock().await;
+    Ok(json(
+        StatusCode::OK,
+        &hosted.view(id, idle, s.sessions.ttl()),
+    ))
 }
 
 /// Ends a session.
 #[utoipa::path(delete, path = "/v1/sessions/{id}",
     params(("id" = String, Path, description = "session id")),
-    responses((status = 204), (status = 404, body = ErrorBody)))]
+    responses((status = 204), (status = 401, body = ErrorBody), (status = 404, body = ErrorBody)))]
 async fn delete_session(
     State(state): State<AppState>,
     SessionId(id): SessionId,
@@ -628,7 +581,8 @@ async fn healthz() -> Response {
 }
 
 /// Version, evaluator, limits, queue and sessions.
-#[utoipa::path(get, path = "/v1/info", responses((status = 200, body = InfoResponse)))]
+#[utoipa::path(get, path = "/v1/info", responses((status = 200, body = InfoResponse),
+              (status = 401, body = ErrorBody)))]
 async fn info_route(State(state): State<AppState>) -> Response {
     let s = &state.0;
     let d = &s.dispatcher;
@@ -648,6 +602,9 @@ async fn info_route(State(state): State<AppState>) -> Response {
                 batch_requests: MAX_BATCH_REQUESTS,
                 body_bytes: s.config.body_limit,
                 timeout_ms: s.config.request_timeout.as_millis() as u64,
+                header_timeout_ms: s.config.limits.header_timeout.as_millis() as u64,
+                max_connections: s.config.limits.max_connections,
+                min_body_rate: s.config.limits.min_body_rate,
             },
             queue: QueueDto {
                 capacity: cfg.queue_capacity,
@@ -664,8 +621,9 @@ async fn info_route(State(state): State<AppState>) -> Response {
     )
 }
 
-/// Prometheus / OpenMetrics text.
-#[utoipa::path(get, path = "/metrics", responses((status = 200, content_type = "application/openmetrics-text", body = String)))]
+/// Prometheus / OpenMetrics text (needs the token with `--protect-metrics`).
+#[utoipa::path(get, path = "/metrics", responses((status = 200, content_type = "application/openmetrics-text", body = String),
+              (status = 401, body = ErrorBody)))]
 async fn metrics_route(State(state): State<AppState>) -> Response {
     (
         [(

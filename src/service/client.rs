@@ -1,16 +1,14 @@
 //! Clients of the session API, the guidance interface of the simulator: one trait,
 //! [`GuidanceClient`], with two transports that answer alike — [`HttpClient`] (a real HTTP
-//! client, `ureq`, one keep-alive connection) and [`InProcess`] (the same validation, session
-//! and response code the handlers run, called directly, with the caller's own evaluator).
+//! client, `ureq`, one keep-alive connection, the bearer token of [`super::auth::TOKEN_FILE_ENV`]
+//! when set) and [`InProcess`] (the session host the handlers run, called directly, with the
+//! caller's own evaluator).
 
-use std::sync::Arc;
-
-use super::error::ErrorBody;
-use super::validate::{RequestError, reference_dto, resolved_samples, tick_response};
+use super::dispatch::evaluate;
+use super::error::{ErrorBody, RequestError};
+use super::host::{HostedSession, SessionHost};
 use super::wire::{CreateSessionRequest, SessionCreated, SessionTickRequest, TickResponse};
-use crate::guidance::GuidanceTables;
 use crate::guidance::backend::{BackendKind, Evaluator};
-use crate::guidance::session::Session;
 
 /// Why a call failed.
 #[derive(Debug, thiserror::Error)]
@@ -32,6 +30,9 @@ pub enum ClientError {
     /// A call out of order (a tick before the session exists).
     #[error("{0}")]
     State(&'static str),
+    /// The token file of `CCOGUIDE_TOKEN_FILE` could not be read.
+    #[error("{0}")]
+    Token(#[from] super::auth::TokenError),
 }
 
 /// One vehicle's guidance over the session API.
@@ -50,6 +51,8 @@ pub struct HttpClient {
     agent: ureq::Agent,
     base: String,
     id: Option<String>,
+    /// `Authorization` header value (never printed).
+    authorization: Option<String>,
 }
 
 impl std::fmt::Debug for HttpClient {
@@ -57,14 +60,24 @@ impl std::fmt::Debug for HttpClient {
         f.debug_struct("HttpClient")
             .field("base", &self.base)
             .field("id", &self.id)
+            .field("token", &self.authorization.is_some())
             .finish_non_exhaustive()
     }
 }
 
 impl HttpClient {
-    /// A client of the service at `base` (`http://host:port`), keeping its connection alive.
+    /// A client of the service at `base` (`http://host:port`), keeping its connection alive,
+    /// sending the bearer token of the file [`super::auth::TOKEN_FILE_ENV`] names when set.
+    pub fn new(base: &str) -> Result<Self, ClientError> {
+        Ok(Self::with_authorization(
+            base,
+            super::auth::client_authorization()?,
+        ))
+    }
+
+    /// A client sending `authorization` (an `Authorization` header value) with every request.
     #[must_use]
-    pub fn new(base: &str) -> Self {
+    pub fn with_authorization(base: &str, authorization: Option<String>) -> Self {
         let agent: ureq::Agent = ureq::Agent::config_builder()
             .http_status_as_error(false)
             .build()
@@ -73,6 +86,7 @@ impl HttpClient {
             agent,
             base: base.trim_end_matches('/').to_owned(),
             id: None,
+            authorization,
         }
     }
 
@@ -83,10 +97,14 @@ impl HttpClient {
         body: &B,
     ) -> Result<R, ClientError> {
         let text = serde_json::to_string(body).expect("a request serializes");
-        let mut resp = self
+        let mut req = self
             .agent
             .post(format!("{}{path}", self.base))
-            .header("content-type", "application/json")
+            .header("content-type", "application/json");
+        if let Some(a) = &self.authorization {
+            req = req.header("authorization", a);
+        }
+        let mut resp = req
             .send(text)
             .map_err(|e| ClientError::Transport(e.to_string()))?;
         let status = resp.status().as_u16();
@@ -124,9 +142,11 @@ impl GuidanceClient for HttpClient {
         let Some(id) = self.id.take() else {
             return Ok(());
         };
-        let mut resp = self
-            .agent
-            .delete(format!("{}/v1/sessions/{id}", self.base))
+        let mut req = self.agent.delete(format!("{}/v1/sessions/{id}", self.base));
+        if let Some(a) = &self.authorization {
+            req = req.header("authorization", a);
+        }
+        let mut resp = req
             .call()
             .map_err(|e| ClientError::Transport(e.to_string()))?;
         let status = resp.status().as_u16();
@@ -140,12 +160,13 @@ impl GuidanceClient for HttpClient {
     }
 }
 
-/// The session API called in this process: the handlers' validation, session and response
-/// code, without HTTP and JSON, on the caller's evaluator.
+/// The session API called in this process: the session host the handlers run, without HTTP
+/// and JSON, on the caller's evaluator.
 #[derive(Debug)]
 pub struct InProcess {
     evaluator: Evaluator,
-    session: Option<Session>,
+    host: SessionHost,
+    session: Option<HostedSession>,
     record: bool,
 }
 
@@ -154,6 +175,7 @@ impl InProcess {
     pub fn new(backend: BackendKind) -> Result<Self, crate::compute::GpuError> {
         Ok(Self {
             evaluator: Evaluator::new(backend)?,
+            host: SessionHost::new(),
             session: None,
             record: false,
         })
@@ -171,42 +193,14 @@ impl InProcess {
     pub fn take_recorded(&mut self) -> Vec<crate::guidance::OwnedProblem> {
         self.session
             .as_mut()
-            .map(Session::take_recorded)
+            .map(HostedSession::take_recorded)
             .unwrap_or_default()
     }
 }
 
-/// The session a validated `POST /v1/sessions` asks for, and the answer's body (without its
-/// id): what the handler and [`InProcess`] both build.
-pub fn open_session(
-    prepared: &super::validate::PreparedSession,
-    tables: Arc<GuidanceTables>,
-) -> Result<(Session, SessionCreated), RequestError> {
-    let session = Session::from_tables(
-        tables,
-        &prepared.samples,
-        prepared.tracking.clone(),
-        prepared.control_dt,
-        prepared.t0,
-        &prepared.state,
-        prepared.goal_r,
-        prepared.desired_heading,
-    )?;
-    let created = SessionCreated {
-        id: String::new(),
-        mode: prepared.mode,
-        t: prepared.t0,
-        samples: resolved_samples(&prepared.samples),
-        ttl_s: 0.0,
-        reference: reference_dto(session.reference()),
-    };
-    Ok((session, created))
-}
-
 impl GuidanceClient for InProcess {
     fn start(&mut self, req: &CreateSessionRequest) -> Result<SessionCreated, ClientError> {
-        let prepared = req.prepare()?;
-        let (mut session, created) = open_session(&prepared, prepared.tables()?)?;
+        let (mut session, created) = self.host.open(req)?;
         if self.record {
             session.record_problems();
         }
@@ -222,11 +216,11 @@ impl GuidanceClient for InProcess {
             .session
             .as_mut()
             .ok_or(ClientError::State("tick before the session was started"))?;
-        let tick = req.prepare()?;
-        let out = session
-            .tick(&mut self.evaluator, &tick.input())
-            .map_err(RequestError::from)?;
-        Ok(tick_response(&out, tick.t))
+        let (item, pending) = self.host.begin(session, req)?;
+        let answer = evaluate(&mut self.evaluator, vec![item])
+            .pop()
+            .expect("one answer per item");
+        Ok(self.host.finish(session, pending, answer))
     }
 
     fn finish(&mut self) -> Result<(), ClientError> {

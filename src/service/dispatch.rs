@@ -43,14 +43,45 @@ pub struct EvalResult {
     pub solution: Solution,
     /// Who answered.
     pub used: Used,
-    /// The item's guidance, back for its next tick (its scratch space stays allocated).
-    pub guidance: Guidance,
+    /// The item, back: its guidance for the next tick (its scratch space stays allocated), its
+    /// problem for a session that records them.
+    pub item: EvalItem,
+}
+
+/// Evaluates `items` with `evaluator` in one backend call ([`Evaluator::solve_batch`]: one GPU
+/// submission, or the CPU's pool); the answers in `items` order. What the dispatcher's worker
+/// runs for each batch, and what callers with an evaluator of their own run directly (the
+/// in-process client, the lockstep Monte Carlo).
+pub fn evaluate(evaluator: &mut Evaluator, mut items: Vec<EvalItem>) -> Vec<EvalResult> {
+    let (solutions, used) = {
+        let mut jobs: Vec<EvalJob> = items
+            .iter_mut()
+            .map(|it| EvalJob {
+                guidance: &mut it.guidance,
+                problem: it.problem.problem(),
+                exhaustive: it.exhaustive,
+            })
+            .collect();
+        evaluator.solve_batch(&mut jobs)
+    };
+    assert_eq!(solutions.len(), items.len(), "one solution per problem");
+    items
+        .into_iter()
+        .zip(solutions)
+        .map(|(item, solution)| EvalResult {
+            solution,
+            used: used.clone(),
+            item,
+        })
+        .collect()
 }
 
 type Reply = oneshot::Sender<Result<Vec<EvalResult>, ()>>;
 
 struct Job {
     items: Vec<EvalItem>,
+    /// Items the job sent (its answers, in order).
+    n: usize,
     reply: Reply,
 }
 
@@ -162,7 +193,11 @@ impl Dispatcher {
     /// Evaluates `items` (answers in their order); 503 at once when the queue is full.
     pub async fn evaluate(&self, items: Vec<EvalItem>) -> Result<Vec<EvalResult>, ApiError> {
         let (reply, rx) = oneshot::channel();
-        let job = Job { items, reply };
+        let job = Job {
+            n: items.len(),
+            items,
+            reply,
+        };
         // Counted before the send: the worker may take the job before this thread goes on.
         let d = self.depth.fetch_add(1, Ordering::Relaxed) + 1;
         let sent = {
@@ -247,47 +282,32 @@ fn work(
             continue;
         }
         metrics.batch_size.observe(n as f64);
-        let answered = std::panic::catch_unwind(AssertUnwindSafe(|| {
-            let mut eval_jobs: Vec<EvalJob> = jobs
-                .iter_mut()
-                .flat_map(|j| j.items.iter_mut())
-                .map(|it| EvalJob {
-                    guidance: &mut it.guidance,
-                    problem: it.problem.problem(),
-                    exhaustive: it.exhaustive,
-                })
-                .collect();
-            evaluator.solve_batch(&mut eval_jobs)
-        }));
+        let items: Vec<EvalItem> = jobs.iter_mut().flat_map(|j| j.items.drain(..)).collect();
+        let answered =
+            std::panic::catch_unwind(AssertUnwindSafe(|| evaluate(&mut evaluator, items)));
         let fallbacks = evaluator.gpu_fallbacks();
         metrics.gpu_fallbacks.inc_by(fallbacks - fallbacks_seen);
         fallbacks_seen = fallbacks;
         match answered {
-            Ok((solutions, used)) => {
+            Ok(results) => {
+                let backend = results
+                    .first()
+                    .map_or(evaluator.backend(), |r| r.used.backend);
                 metrics
                     .backend_calls
                     .get_or_create(&BackendLabel {
-                        backend: used.backend.name().to_owned(),
+                        backend: backend.name().to_owned(),
                     })
                     .inc();
                 debug!(
                     problems = n,
                     jobs = jobs.len(),
-                    backend = used.backend.name(),
+                    backend = backend.name(),
                     "batch"
                 );
-                let mut it = solutions.into_iter();
+                let mut it = results.into_iter();
                 for job in jobs {
-                    let results = job
-                        .items
-                        .into_iter()
-                        .zip(it.by_ref())
-                        .map(|(item, solution)| EvalResult {
-                            solution,
-                            used: used.clone(),
-                            guidance: item.guidance,
-                        })
-                        .collect();
+                    let results: Vec<EvalResult> = it.by_ref().take(job.n).collect();
                     // A caller that went away (timeout, closed connection) is no error.
                     let _ = job.reply.send(Ok(results));
                 }

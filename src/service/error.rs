@@ -3,9 +3,11 @@
 //! | status | code | when |
 //! | --- | --- | --- |
 //! | 400 | `bad_request` | a body that does not parse, or a field out of range (the message names it) |
+//! | 401 | `unauthorized` | a `/v1/*` route without the bearer token the server was started with (`WWW-Authenticate` set) |
 //! | 404 | `not_found` | an unknown (or expired) session, or an unknown route |
 //! | 405 | `method_not_allowed` | a known route with the wrong method |
-//! | 413 | `payload_too_large` | a body over the size limit |
+//! | 408 | `request_timeout` | a body that arrived slower than the minimum rate (the connection is closed) |
+//! | 413 | `payload_too_large` | a body over the size limit (a declared one is refused before any of it is read) |
 //! | 415 | `unsupported_media_type` | a body that is not `application/json` |
 //! | 503 | `overloaded` | the evaluator's queue or the session table is full (`Retry-After` set) |
 //! | 503 | `timeout` | the request took longer than the request timeout |
@@ -17,7 +19,7 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 
-use super::validate::RequestError;
+use crate::error::ParamError;
 
 /// The body of every error response.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -29,8 +31,9 @@ pub struct ErrorBody {
 /// What went wrong.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ErrorDetail {
-    /// Machine-readable code (`bad_request`, `not_found`, `method_not_allowed`,
-    /// `payload_too_large`, `unsupported_media_type`, `overloaded`, `timeout`, `internal`).
+    /// Machine-readable code (`bad_request`, `unauthorized`, `not_found`, `method_not_allowed`,
+    /// `request_timeout`, `payload_too_large`, `unsupported_media_type`, `overloaded`,
+    /// `timeout`, `internal`).
     pub code: String,
     /// One line for a person; for bad input it names the field (`samples.time_step: ...`).
     pub message: String,
@@ -63,6 +66,22 @@ impl ApiError {
     /// 400: bad input (the message names the field).
     pub fn bad_request(message: impl Into<String>) -> Self {
         Self::new(StatusCode::BAD_REQUEST, "bad_request", message)
+    }
+
+    /// 401 with `WWW-Authenticate`: a missing or wrong bearer token (`why` says which; never
+    /// the token).
+    pub fn unauthorized(why: impl Into<String>) -> Self {
+        Self::new(StatusCode::UNAUTHORIZED, "unauthorized", why)
+    }
+
+    /// 408: the body arrived slower than `min_rate` bytes/s (the connection is closed).
+    #[must_use]
+    pub fn request_timeout(min_rate: u64) -> Self {
+        Self::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "request_timeout",
+            format!("request body arrived slower than {min_rate} bytes/s"),
+        )
     }
 
     /// 404: an unknown or expired session, or an unknown route.
@@ -151,11 +170,69 @@ impl From<RequestError> for ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let mut resp = (self.status, axum::Json(self.body())).into_response();
+        let headers = resp.headers_mut();
         if let Some(s) = self.retry_after_s {
-            resp.headers_mut()
-                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+            headers.insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        match self.status {
+            StatusCode::UNAUTHORIZED => {
+                headers.insert(
+                    header::WWW_AUTHENTICATE,
+                    HeaderValue::from_static(r#"Bearer realm="ccoguide""#),
+                );
+            }
+            // The rest of the body is never read: the connection cannot serve another request.
+            StatusCode::REQUEST_TIMEOUT | StatusCode::PAYLOAD_TOO_LARGE => {
+                headers.insert(header::CONNECTION, HeaderValue::from_static("close"));
+            }
+            _ => {}
         }
         resp
+    }
+}
+
+/// A request's bad input: the field (as a JSON path) and the problem.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{field}: {problem}")]
+pub struct RequestError {
+    /// JSON path of the field, e.g. `samples.time_step` or `obstacles[2].radius`.
+    pub field: String,
+    /// What is wrong with it.
+    pub problem: String,
+}
+
+impl RequestError {
+    /// An error of `field`.
+    pub fn new(field: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+
+    /// The same error under `p` (`vehicle` + `mass` → `vehicle.mass`).
+    #[must_use]
+    pub fn prefixed(self, p: &str) -> Self {
+        Self::new(format!("{p}.{}", self.field), self.problem)
+    }
+}
+
+impl From<ParamError> for RequestError {
+    /// The field is the parameter's name; the problem says the rest (not the name again).
+    fn from(e: ParamError) -> Self {
+        match e {
+            ParamError::OutOfRange {
+                name,
+                value,
+                allowed,
+            } => Self::new(name, format!("is {value}, out of range: allowed {allowed}")),
+            ParamError::Length {
+                name,
+                expected,
+                got,
+            } => Self::new(name, format!("has {got} entries, expected {expected}")),
+            ParamError::Invalid { name, reason } => Self::new(name, reason),
+        }
     }
 }
 

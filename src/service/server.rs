@@ -1,14 +1,30 @@
 //! Serving [`super::app()`]: `ccoguide serve` ([`serve`]: bind, log the address, answer until
 //! SIGINT or SIGTERM, then let the requests in flight finish and return) and a loopback server
 //! inside the calling process ([`Loopback`], what `sim` talks HTTP to by default).
+//!
+//! Both run one accept loop ([`accept_loop`]) over hyper's HTTP/1.1 connection builder, because
+//! `axum::serve` exposes none of the limits a network needs ([`super::limits`]): the connection
+//! cap is taken at accept (a connection past it is closed at once, counted as
+//! `connection_cap`), hyper's header-read timeout closes a connection whose request head does
+//! not arrive in time, or that idles that long between requests (counted as `header_timeout`),
+//! and every connection is watched for a graceful shutdown.
 
+use std::future::Future;
 use std::net::SocketAddr;
+use std::sync::Arc;
 use std::time::Duration;
 
+use axum::Router;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::server::graceful::GracefulShutdown;
+use hyper_util::service::TowerToHyperService;
 use tokio::net::TcpListener;
-use tracing::info;
+use tokio::sync::Semaphore;
+use tracing::{debug, info, warn};
 
 use super::app::{AppState, ServiceConfig, app};
+use super::limits::Limits;
+use super::metrics::Metrics;
 
 /// Why the server could not start or stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +70,75 @@ async fn shutdown_signal() {
     }
 }
 
+/// Whether hyper closed a connection for its header-read timeout.
+fn is_header_timeout(e: &hyper::Error) -> bool {
+    e.is_timeout()
+}
+
+/// Serves `router` on `listener` under `limits` until `shutdown` resolves, then stops
+/// accepting, closes idle connections and waits for the requests in flight.
+pub async fn accept_loop(
+    listener: TcpListener,
+    router: Router,
+    limits: Limits,
+    metrics: Arc<Metrics>,
+    shutdown: impl Future<Output = ()>,
+) {
+    let permits = Arc::new(Semaphore::new(limits.max_connections));
+    let graceful = GracefulShutdown::new();
+    let mut http = hyper::server::conn::http1::Builder::new();
+    http.timer(TokioTimer::new())
+        .header_read_timeout(limits.header_timeout);
+    tokio::pin!(shutdown);
+    loop {
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            () = &mut shutdown => break,
+        };
+        let (stream, peer) = match accepted {
+            Ok(a) => a,
+            Err(e) => {
+                // Out of file descriptors and the like: back off instead of spinning.
+                warn!("accept failed: {e}");
+                tokio::time::sleep(Duration::from_millis(10)).await;
+                continue;
+            }
+        };
+        let Ok(permit) = Arc::clone(&permits).try_acquire_owned() else {
+            metrics.reject("connection_cap");
+            debug!(%peer, "connection refused: {} open", limits.max_connections);
+            drop(stream);
+            continue;
+        };
+        let _ = stream.set_nodelay(true);
+        let service = TowerToHyperService::new(router.clone());
+        let conn = http.serve_connection(TokioIo::new(stream), service);
+        let conn = graceful.watch(conn);
+        let metrics = Arc::clone(&metrics);
+        tokio::spawn(async move {
+            if let Err(e) = conn.await {
+                if is_header_timeout(&e) {
+                    metrics.reject("header_timeout");
+                }
+                debug!(%peer, "connection ended: {e}");
+            }
+            drop(permit);
+        });
+    }
+    drop(listener);
+    graceful.shutdown().await;
+}
+
+/// Logs a warning when `addr` is reachable from other hosts and no token guards the routes.
+fn warn_if_open(addr: &SocketAddr, config: &ServiceConfig) {
+    if !addr.ip().is_loopback() && config.token.is_none() {
+        warn!(
+            %addr,
+            "serving on a non-loopback address without authentication: anyone who can reach it can open sessions (use --token-file or CCOGUIDE_TOKEN_FILE, and a TLS reverse proxy)"
+        );
+    }
+}
+
 /// `ccoguide serve`: binds `addr`, calls `on_bound` with the bound address (port 0 picks a
 /// free one), serves until SIGINT or SIGTERM, then waits for the requests in flight and stops
 /// the evaluator.
@@ -62,6 +147,8 @@ pub fn serve(
     config: ServiceConfig,
     on_bound: impl FnOnce(SocketAddr),
 ) -> Result<(), ServeError> {
+    warn_if_open(&addr, &config);
+    let limits = config.limits;
     let state = AppState::new(config)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -73,9 +160,15 @@ pub fn serve(
         info!(addr = %bound, "listening");
         on_bound(bound);
         spawn_sweeper(&state);
-        axum::serve(listener, app(state.clone()))
-            .with_graceful_shutdown(shutdown_signal())
-            .await?;
+        let metrics = Arc::clone(&state.0.metrics);
+        accept_loop(
+            listener,
+            app(state.clone()),
+            limits,
+            metrics,
+            shutdown_signal(),
+        )
+        .await;
         Ok::<(), std::io::Error>(())
     })?;
     state.0.dispatcher.shutdown();
@@ -95,7 +188,15 @@ pub struct Loopback {
 impl Loopback {
     /// Starts the service on 127.0.0.1 (a free port).
     pub fn start(config: ServiceConfig) -> Result<Self, ServeError> {
-        let state = AppState::new(config)?;
+        Self::start_with(AppState::new(config)?, app)
+    }
+
+    /// Starts the service over `state` with the router `router` builds from it (a test's
+    /// extra routes, an embedding program's own), on 127.0.0.1 (a free port).
+    pub fn start_with(
+        state: AppState,
+        router: impl FnOnce(AppState) -> Router,
+    ) -> Result<Self, ServeError> {
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
             .enable_all()
@@ -104,16 +205,18 @@ impl Loopback {
         let listener = rt.block_on(TcpListener::bind(("127.0.0.1", 0)))?;
         let addr = listener.local_addr()?;
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let limits = state.0.config.limits;
+        let metrics = Arc::clone(&state.0.metrics);
+        let router = router(state.clone());
         let thread = std::thread::Builder::new()
             .name("ccoguide-loopback".into())
             .spawn(move || {
                 rt.block_on(async move {
                     spawn_sweeper(&state);
-                    let _ = axum::serve(listener, app(state))
-                        .with_graceful_shutdown(async {
-                            let _ = stopped.await;
-                        })
-                        .await;
+                    accept_loop(listener, router, limits, metrics, async {
+                        let _ = stopped.await;
+                    })
+                    .await;
                 });
             })?;
         Ok(Self {

@@ -12,29 +12,14 @@ use std::time::{Duration, Instant};
 use rand::RngExt;
 
 use super::error::ApiError;
+use super::host::HostedSession;
 use super::metrics::Metrics;
-use super::validate::PreparedSession;
-use crate::guidance::session::Session;
-use crate::model::plant::PlantState;
-
-/// One live session and what the service reports of it.
-#[derive(Debug)]
-pub struct Entry {
-    /// The library's session.
-    pub session: Session,
-    /// The request it was built from (validated).
-    pub prepared: PreparedSession,
-    /// The last state reported (the initial state before the first tick).
-    pub state: PlantState,
-    /// The session's guidance scratch between ticks (None while a tick is evaluated).
-    pub scratch: Option<crate::guidance::Guidance>,
-}
 
 /// A session slot: the entry behind its lock, and when it was last used.
 #[derive(Debug)]
 pub struct Slot {
-    /// The entry.
-    pub entry: tokio::sync::Mutex<Entry>,
+    /// The session.
+    pub entry: tokio::sync::Mutex<HostedSession>,
     last_used: Mutex<Instant>,
     removed: std::sync::atomic::AtomicBool,
 }
@@ -104,7 +89,7 @@ impl SessionStore {
     }
 
     /// Adds a session; 503 when the table is full (after dropping expired ones).
-    pub fn insert(&self, entry: Entry) -> Result<String, ApiError> {
+    pub fn insert(&self, entry: HostedSession) -> Result<String, ApiError> {
         let mut slots = self.slots.lock().expect("session table lock");
         if slots.len() >= self.cap {
             self.expire(&mut slots);

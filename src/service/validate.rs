@@ -1,7 +1,10 @@
 //! Validation of the JSON types of [`super::wire`]: every field checked (finite numbers,
-//! lengths, signs, limits) before anything is built, with a message that names the field as a
-//! JSON path (`samples.time_step`, `obstacles[2].radius`). Shared by `ccoguide solve`, the HTTP
-//! handlers and the in-process transport of `sim`, so all three answer alike.
+//! lengths, signs, limits, plausible states: [`crate::guidance::plausible`]) before anything is
+//! built, with a message that names the field as a JSON path (`samples.time_step`,
+//! `obstacles[2].radius`), and turned into the library's validated types ([`Prepared`],
+//! [`PreparedSession`], [`PreparedTick`]). Shared by `ccoguide solve`, the HTTP handlers and the
+//! in-process transport of `sim` (all through [`super::host::SessionHost`]), so all three answer
+//! alike. The other direction, library → wire, is [`super::convert`].
 //!
 //! Limits (a request over them is rejected): velocity samples (uniform + local) ≤
 //! [`MAX_REQUEST_VELOCITIES`], heading samples ≤ [`MAX_REQUEST_HEADINGS`], obstacles ≤
@@ -12,19 +15,21 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::de::DeserializeOwned;
 
+pub use super::error::RequestError;
 use super::wire::{
-    CountOrList, CreateSessionRequest, Diagnostics, ReferenceDto, ResolvedSamplesDto, SamplesDto,
-    SessionTickRequest, SolveRequest, SolveResponse, StateDto, TargetDto, TickReferenceDto,
-    TickResponse, TrackedObstacleDto, VehicleSpec,
+    CountOrList, CreateSessionRequest, ReferenceDto, SamplesDto, SessionTickRequest, SolveRequest,
+    StateDto, TargetDto, VehicleSpec,
 };
-use crate::error::ParamError;
-use crate::guidance::backend::{BackendKind, Used};
+use crate::control::ControlGains;
+use crate::control::params::GAIN_NAMES;
+use crate::guidance::backend::BackendKind;
 use crate::guidance::cco::Obstacle;
 use crate::guidance::params::ObstacleTracking;
+use crate::guidance::plausible;
 use crate::guidance::samples::{SampleSet, SampleSpec};
-use crate::guidance::session::{ObservedObstacle, TickInput, TickOutput};
-use crate::guidance::solver::{Solution, Target};
-use crate::guidance::{GuidanceParams, GuidanceTables, Mode, OwnedProblem};
+use crate::guidance::session::{ObservedObstacle, TickInput};
+use crate::guidance::solver::Target;
+use crate::guidance::{GuidanceParams, Mode, OwnedProblem};
 use crate::math::filter::ReferenceState;
 use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
@@ -40,51 +45,6 @@ pub const MAX_OBSTACLE_ID: usize = 128;
 /// Most pair-steps (velocity × heading samples × grid points) in one problem: 65 536 × 640 ×
 /// 101, or 65 536 × 64 × 1 001 (about a second of every core here at worst).
 pub const MAX_PAIR_STEPS: u64 = 1 << 32;
-/// Largest |heading| accepted for a held target \[rad\].
-const MAX_HEADING_ABS: f64 = 1e6;
-
-/// A request's bad input: the field (as a JSON path) and the problem.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-#[error("{field}: {problem}")]
-pub struct RequestError {
-    /// JSON path of the field, e.g. `samples.time_step` or `obstacles[2].radius`.
-    pub field: String,
-    /// What is wrong with it.
-    pub problem: String,
-}
-
-impl RequestError {
-    /// An error of `field`.
-    pub fn new(field: impl Into<String>, problem: impl Into<String>) -> Self {
-        Self {
-            field: field.into(),
-            problem: problem.into(),
-        }
-    }
-
-    fn prefixed(self, p: &str) -> Self {
-        Self::new(format!("{p}.{}", self.field), self.problem)
-    }
-}
-
-impl From<ParamError> for RequestError {
-    /// The field is the parameter's name; the problem says the rest (not the name again).
-    fn from(e: ParamError) -> Self {
-        match e {
-            ParamError::OutOfRange {
-                name,
-                value,
-                allowed,
-            } => Self::new(name, format!("is {value}, out of range: allowed {allowed}")),
-            ParamError::Length {
-                name,
-                expected,
-                got,
-            } => Self::new(name, format!("has {got} entries, expected {expected}")),
-            ParamError::Invalid { name, reason } => Self::new(name, reason),
-        }
-    }
-}
 
 /// Parses a JSON body into `T`, naming the offending field on failure (`request` for the
 /// whole body: not JSON, not an object, truncated, too deeply nested).
@@ -154,36 +114,48 @@ fn within_speed(field: &str, v: Vector3<f64>, limit: f64) -> Result<Vector3<f64>
     }
 }
 
-/// The guidance parameters: the defaults with the request's overrides by name.
-pub fn guidance_params(
+/// The guidance parameters and the controller gains of a request's `params`: the defaults
+/// (SPEC §4, Table 1) with the overrides by name. `h`, `gravity`, `k1`–`k3` are the controller's
+/// ([`ControlGains`]: the gains the caller's controller flies with), the rest the guidance's.
+pub fn flight_params(
     overrides: Option<&serde_json::Value>,
-) -> Result<GuidanceParams, RequestError> {
-    let mut params = GuidanceParams::default();
+) -> Result<(GuidanceParams, ControlGains), RequestError> {
+    let (mut params, mut gains) = (GuidanceParams::default(), ControlGains::default());
     if let Some(overrides) = overrides {
-        let mut merged = serde_json::to_value(&params).expect("params serialize");
         let serde_json::Value::Object(map) = overrides else {
             return Err(RequestError::new(
                 "params",
                 "must be an object of parameter overrides",
             ));
         };
+        let mut merged_params = serde_json::to_value(&params).expect("params serialize");
+        let mut merged_gains = serde_json::to_value(&gains).expect("gains serialize");
         for (k, v) in map {
-            if merged.get(k).is_none() {
+            let into = if GAIN_NAMES.contains(&k.as_str()) {
+                &mut merged_gains
+            } else if merged_params.get(k).is_some() {
+                &mut merged_params
+            } else {
                 return Err(RequestError::new(
                     format!("params.{k}"),
                     "unknown parameter (known: h, tau_p, tau_psi, horizon, epsilon_r, epsilon_v, v_max, gravity, k1, k2, k3, f_max, delta_w, k_pref)",
                 ));
-            }
-            merged[k] = v.clone();
+            };
+            into[k] = v.clone();
         }
-        params = serde_path_to_error::deserialize(merged).map_err(|e| {
+        let named = |e: serde_path_to_error::Error<serde_json::Error>| {
             RequestError::new(format!("params.{}", e.path()), e.into_inner().to_string())
-        })?;
+        };
+        params = serde_path_to_error::deserialize(merged_params).map_err(named)?;
+        gains = serde_path_to_error::deserialize(merged_gains).map_err(named)?;
     }
     params
         .validate()
         .map_err(|e| RequestError::from(e).prefixed("params"))?;
-    Ok(params)
+    gains
+        .validate()
+        .map_err(|e| RequestError::from(e).prefixed("params"))?;
+    Ok((params, gains))
 }
 
 /// The vehicle of a request.
@@ -283,22 +255,11 @@ fn check_work(params: &GuidanceParams, samples: &SampleSpec) -> Result<u64, Requ
     Ok(work)
 }
 
-/// What the service reports of a resolved sample spec.
-#[must_use]
-pub fn resolved_samples(spec: &SampleSpec) -> ResolvedSamplesDto {
-    ResolvedSamplesDto {
-        preset: spec.preset.name().to_owned(),
-        velocity: spec.velocity.len(),
-        local: spec.local,
-        local_radius: spec.local_radius,
-        heading: spec.heading.len(),
-        bridge: spec.bridge,
-        seed: spec.seed,
-        time_step: spec.time_step,
-    }
-}
-
-fn reference_state(dto: &ReferenceDto, h: usize) -> Result<ReferenceState, RequestError> {
+fn reference_state(
+    dto: &ReferenceDto,
+    h: usize,
+    v_max: f64,
+) -> Result<ReferenceState, RequestError> {
     if dto.position.len() != h + 2 {
         return Err(RequestError::new(
             "reference.position",
@@ -320,29 +281,37 @@ fn reference_state(dto: &ReferenceDto, h: usize) -> Result<ReferenceState, Reque
     }
     let mut position = Vec::with_capacity(h + 2);
     for (i, row) in dto.position.iter().enumerate() {
-        position.push(finite3(&format!("reference.position[{i}]"), row)?);
+        let field = format!("reference.position[{i}]");
+        let v = finite3(&field, row)?;
+        match i {
+            0 => plausible::position(&field, &v),
+            1 => plausible::speed(&field, &v, v_max),
+            _ => plausible::reference_derivative(&field, &v),
+        }?;
+        position.push(v);
     }
     let mut heading = Vec::with_capacity(h);
     for (i, &x) in dto.heading.iter().enumerate() {
-        heading.push(finite(&format!("reference.heading[{i}]"), x)?);
+        let field = format!("reference.heading[{i}]");
+        let x = finite(&field, x)?;
+        let bound = if i == 0 {
+            plausible::MAX_HEADING
+        } else {
+            plausible::MAX_REFERENCE_DERIVATIVE
+        };
+        plausible::scalar(&field, x, bound)?;
+        heading.push(x);
     }
     Ok(ReferenceState { position, heading })
 }
 
-/// The wire form of a filter state.
-#[must_use]
-pub fn reference_dto(r: &ReferenceState) -> ReferenceDto {
-    ReferenceDto {
-        position: r.position.iter().map(|v| [v.x, v.y, v.z]).collect(),
-        heading: r.heading.clone(),
-    }
-}
-
-fn radius(field: &str, r: f64) -> Result<f64, RequestError> {
+/// A finite number in [0, `max`].
+fn bounded(field: &str, r: f64, max: f64) -> Result<f64, RequestError> {
     let r = finite(field, r)?;
     if r < 0.0 {
         return Err(RequestError::new(field, format!("is {r}, must be >= 0")));
     }
+    plausible::scalar(field, r, max)?;
     Ok(r)
 }
 
@@ -363,6 +332,8 @@ pub struct Prepared {
     pub mode: Mode,
     /// Parameters after the overrides.
     pub params: GuidanceParams,
+    /// The gains of the caller's controller after the overrides.
+    pub gains: ControlGains,
     /// Vehicle.
     pub vehicle: Vehicle,
     /// The tick's problem (uniform, local and bridge samples; v_pref is added by the solver).
@@ -381,11 +352,12 @@ impl SolveRequest {
     /// Validates every field and builds the problem (its samples drawn as a session's first
     /// tick would draw them).
     pub fn prepare(&self) -> Result<Prepared, RequestError> {
-        let params = guidance_params(self.params.as_ref())?;
+        let (params, gains) = flight_params(self.params.as_ref())?;
         let speed_limit = params.speed_limit(self.mode);
         let vehicle = vehicle(&self.vehicle)?;
-        let reference = reference_state(&self.reference, params.h)?;
+        let reference = reference_state(&self.reference, gains.h, params.v_max)?;
         let goal_r = finite3("desired.position", &self.desired.position)?;
+        plausible::position("desired.position", &goal_r)?;
         let desired_heading = match self.desired.heading {
             Some(x) => finite("desired.heading", x)?,
             None => reference.heading[0],
@@ -394,11 +366,15 @@ impl SolveRequest {
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         for (i, o) in self.obstacles.iter().enumerate() {
             let f = |name: &str| format!("obstacles[{i}].{name}");
+            let position_r = finite3(&f("position"), &o.position)?;
+            plausible::position(&f("position"), &position_r)?;
+            let velocity_r = finite3(&f("velocity"), &o.velocity)?;
+            plausible::speed(&f("velocity"), &velocity_r, params.v_max)?;
             obstacles.push(Obstacle {
-                position_r: finite3(&f("position"), &o.position)?,
-                velocity_r: finite3(&f("velocity"), &o.velocity)?,
-                radius: radius(&f("radius"), o.radius)?,
-                accel_bound: radius(&f("accel_bound"), o.accel_bound)?,
+                position_r,
+                velocity_r,
+                radius: bounded(&f("radius"), o.radius, plausible::MAX_OBSTACLE_RADIUS)?,
+                accel_bound: bounded(&f("accel_bound"), o.accel_bound, plausible::MAX_ACCEL_BOUND)?,
             });
         }
         let samples = sample_spec(&self.samples, speed_limit)?;
@@ -424,6 +400,7 @@ impl SolveRequest {
         Ok(Prepared {
             mode: self.mode,
             params,
+            gains,
             vehicle,
             problem: OwnedProblem {
                 reference,
@@ -444,12 +421,7 @@ impl SolveRequest {
 
 fn target(t: &TargetDto, speed_limit: f64) -> Result<Target, RequestError> {
     let heading = finite("previous_target.heading", t.heading)?;
-    if heading.abs() > MAX_HEADING_ABS {
-        return Err(RequestError::new(
-            "previous_target.heading",
-            format!("is {heading}, |heading| must be <= {MAX_HEADING_ABS} rad"),
-        ));
-    }
+    plausible::scalar("previous_target.heading", heading, plausible::MAX_HEADING)?;
     let v = finite3("previous_target.velocity", &t.velocity)?;
     Ok(Target {
         velocity_r: within_speed("previous_target.velocity", v, speed_limit)?,
@@ -457,72 +429,24 @@ fn target(t: &TargetDto, speed_limit: f64) -> Result<Target, RequestError> {
     })
 }
 
-impl Prepared {
-    /// The guidance tables of this request (built, or shared from a cache by the service).
-    pub fn tables(&self) -> Result<std::sync::Arc<GuidanceTables>, RequestError> {
-        GuidanceTables::new(
-            self.mode,
-            self.params.clone(),
-            &self.vehicle,
-            self.samples.time_step,
-        )
-        .map_err(RequestError::from)
-    }
-}
-
-/// The solve response for a solution answered by `used`; per-sample results only with
-/// `diagnostics`.
-#[must_use]
-pub fn solve_response(
-    sol: &Solution,
-    heading_samples: &[f64],
-    used: &Used,
-    diagnostics: bool,
-) -> SolveResponse {
-    let v3 = |v: &Vector3<f64>| [v.x, v.y, v.z];
-    SolveResponse {
-        target_velocity: v3(&sol.target.velocity_r),
-        target_heading: sol.target.heading,
-        outcome: sol.outcome,
-        time_to_collision: sol.time_to_collision,
-        counts: sol.counts.into(),
-        backend: used.backend,
-        adapter: used.adapter.clone(),
-        elapsed_us: sol.elapsed_us,
-        diagnostics: if diagnostics {
-            sol.evaluation.as_ref().map(|e| Diagnostics {
-                velocity_samples: e.velocity_samples.iter().map(v3).collect(),
-                in_cco: e.in_cco.clone(),
-                t_col: e.t_col.clone(),
-                first_feasible_heading: e.first_feasible_heading.clone(),
-                heading_samples: heading_samples.to_vec(),
-                preferred_velocity: v3(&sol.preferred_velocity),
-            })
-        } else {
-            None
-        },
-    }
-}
-
-/// A vehicle state from the wire: finite, with a unit quaternion (to 1e-6, then normalized).
-pub fn plant_state(field: &str, s: &StateDto) -> Result<PlantState, RequestError> {
+/// A vehicle state from the wire: finite and plausible ([`plausible`]: position, speed against
+/// `v_max` [m/s], angular velocity), with a unit quaternion (to
+/// [`plausible::QUATERNION_NORM_TOLERANCE`], then normalized).
+pub fn plant_state(field: &str, s: &StateDto, v_max: f64) -> Result<PlantState, RequestError> {
     let f = |name: &str| format!("{field}.{name}");
+    plausible::unit_quaternion(&f("attitude"), &s.attitude)?;
     let q = &s.attitude;
-    if !q.iter().all(|x| x.is_finite()) {
-        return Err(RequestError::new(f("attitude"), "must be finite numbers"));
-    }
-    let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
-    if (norm - 1.0).abs() > 1e-6 {
-        return Err(RequestError::new(
-            f("attitude"),
-            format!("has norm {norm}, must be a unit quaternion [w, x, y, z] (to 1e-6)"),
-        ));
-    }
+    let r_r = finite3(&f("position"), &s.position)?;
+    plausible::position(&f("position"), &r_r)?;
+    let v_r = finite3(&f("velocity"), &s.velocity)?;
+    plausible::speed(&f("velocity"), &v_r, v_max)?;
+    let omega_b = finite3(&f("angular_velocity"), &s.angular_velocity)?;
+    plausible::angular_rate(&f("angular_velocity"), &omega_b)?;
     Ok(PlantState {
-        r_r: finite3(&f("position"), &s.position)?,
-        v_r: finite3(&f("velocity"), &s.velocity)?,
+        r_r,
+        v_r,
         q_rb: UnitQuaternion::new_normalize(Quaternion::new(q[0], q[1], q[2], q[3])),
-        omega_b: finite3(&f("angular_velocity"), &s.angular_velocity)?,
+        omega_b,
     })
 }
 
@@ -533,6 +457,8 @@ pub struct PreparedSession {
     pub mode: Mode,
     /// Parameters after the overrides.
     pub params: GuidanceParams,
+    /// The gains of the caller's controller after the overrides.
+    pub gains: ControlGains,
     /// Vehicle.
     pub vehicle: Vehicle,
     /// The resolved sample sets.
@@ -551,23 +477,10 @@ pub struct PreparedSession {
     pub desired_heading: f64,
 }
 
-impl PreparedSession {
-    /// The guidance tables of this session (built; the service shares them from a cache).
-    pub fn tables(&self) -> Result<std::sync::Arc<GuidanceTables>, RequestError> {
-        GuidanceTables::new(
-            self.mode,
-            self.params.clone(),
-            &self.vehicle,
-            self.samples.time_step,
-        )
-        .map_err(RequestError::from)
-    }
-}
-
 impl CreateSessionRequest {
     /// Validates every field.
     pub fn prepare(&self) -> Result<PreparedSession, RequestError> {
-        let params = guidance_params(self.params.as_ref())?;
+        let (params, gains) = flight_params(self.params.as_ref())?;
         let speed_limit = params.speed_limit(self.mode);
         let vehicle = vehicle(&self.vehicle)?;
         let samples = sample_spec(&self.samples, speed_limit)?;
@@ -579,9 +492,10 @@ impl CreateSessionRequest {
                 format!("is {control_dt}, must be in (0, 0.1] s"),
             ));
         }
-        let state = plant_state("initial_state", &self.initial_state)?;
+        let state = plant_state("initial_state", &self.initial_state, params.v_max)?;
         let t0 = finite("initial_state.t", self.initial_state.t.unwrap_or(0.0))?;
         let goal_r = finite3("desired.position", &self.desired.position)?;
+        plausible::position("desired.position", &goal_r)?;
         // Without a desired heading, the vehicle keeps the one it starts with.
         let start_heading = crate::math::so3::Euler123::from_dcm(&state.d_br()).psi;
         let desired_heading = finite(
@@ -592,6 +506,7 @@ impl CreateSessionRequest {
         Ok(PreparedSession {
             mode: self.mode,
             params,
+            gains,
             vehicle,
             samples,
             tracking,
@@ -633,10 +548,11 @@ impl PreparedTick {
 }
 
 impl SessionTickRequest {
-    /// Validates every field (times against the session are checked by the session).
-    pub fn prepare(&self) -> Result<PreparedTick, RequestError> {
+    /// Validates every field for a session whose speed limit is `v_max` [m/s] (times against
+    /// the session are checked by the session).
+    pub fn prepare(&self, v_max: f64) -> Result<PreparedTick, RequestError> {
         let t = finite("t", self.t)?;
-        let state = plant_state("state", &self.state)?;
+        let state = plant_state("state", &self.state, v_max)?;
         if let Some(ts) = self.state.t
             && ts != t
         {
@@ -683,76 +599,5 @@ impl SessionTickRequest {
             obstacles,
             state,
         })
-    }
-}
-
-/// The wire answer of a tick.
-#[must_use]
-pub fn tick_response(out: &TickOutput, t: f64) -> TickResponse {
-    let sol = &out.solution;
-    let v = sol.target.velocity_r;
-    TickResponse {
-        target_velocity: [v.x, v.y, v.z],
-        target_heading: sol.target.heading,
-        outcome: sol.outcome,
-        time_to_collision: sol.time_to_collision,
-        reference: TickReferenceDto {
-            t,
-            position: out
-                .reference
-                .position
-                .iter()
-                .map(|v| [v.x, v.y, v.z])
-                .collect(),
-            heading: out.reference.heading.clone(),
-        },
-        obstacles: out
-            .obstacles
-            .iter()
-            .map(|o| TrackedObstacleDto {
-                id: o.id.clone(),
-                accel_bound: o.accel_bound,
-                converged: o.converged,
-            })
-            .collect(),
-        counts: sol.counts.into(),
-        backend: out.used.backend,
-        adapter: out.used.adapter.clone(),
-        elapsed_us: sol.elapsed_us,
-    }
-}
-
-/// The wire form of a plant state at time `t`.
-#[must_use]
-pub fn state_dto(s: &PlantState, t: Option<f64>) -> StateDto {
-    let q = s.q_rb.quaternion();
-    StateDto {
-        t,
-        position: s.r_r.into(),
-        velocity: s.v_r.into(),
-        attitude: [q.w, q.i, q.j, q.k],
-        angular_velocity: s.omega_b.into(),
-    }
-}
-
-/// The wire form of a sample spec, every field explicit (what `sim` sends when it opens its
-/// session): [`sample_spec`] of it gives `spec` back.
-#[must_use]
-pub fn samples_dto(spec: &SampleSpec) -> SamplesDto {
-    SamplesDto {
-        preset: Some(spec.preset),
-        velocity: Some(match &spec.velocity {
-            SampleSet::Count(n) => CountOrList::Count(*n),
-            SampleSet::List(v) => CountOrList::List(v.iter().map(|x| [x.x, x.y, x.z]).collect()),
-        }),
-        local: Some(spec.local),
-        local_radius: Some(spec.local_radius),
-        heading: Some(match &spec.heading {
-            SampleSet::Count(n) => CountOrList::Count(*n),
-            SampleSet::List(h) => CountOrList::List(h.clone()),
-        }),
-        seed: Some(spec.seed),
-        time_step: Some(spec.time_step),
-        bridge: Some(spec.bridge),
     }
 }

@@ -1,7 +1,8 @@
 //! The JSON types of SPEC §5 as they travel: the solve request and response, the session
 //! requests and responses, and the service's reports. Validation (what each field may hold,
-//! with messages that name the field) lives in [`super::validate`]; these types only say the
-//! shape. Unknown fields are rejected everywhere.
+//! with messages that name the field) lives in [`super::validate`], the conversions from the
+//! library's types in [`super::convert`]; these types only say the shape. Unknown fields are
+//! rejected everywhere.
 //!
 //! All lengths in m, times in s, angles in rad, vectors `[x, y, z]` in the reference frame;
 //! `attitude` is the unit quaternion `[w, x, y, z]` rotating body-frame vectors into the
@@ -13,7 +14,6 @@ use utoipa::ToSchema;
 use crate::guidance::backend::{Backend, BackendKind};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::samples::SamplePreset;
-use crate::guidance::solver::Counts;
 use crate::guidance::{Mode, Outcome};
 use crate::model::vehicle::VehicleParams;
 
@@ -257,17 +257,6 @@ pub struct CountsDto {
     pub outside_cco: Option<usize>,
     /// Feasible (velocity, heading) pairs; null when the early-exit scan did not evaluate all.
     pub feasible_pairs: Option<usize>,
-}
-
-impl From<Counts> for CountsDto {
-    fn from(c: Counts) -> Self {
-        Self {
-            velocity_samples: c.velocity_samples,
-            heading_samples: c.heading_samples,
-            outside_cco: c.outside_cco,
-            feasible_pairs: c.feasible_pairs,
-        }
-    }
 }
 
 /// The solve response of SPEC §5.
@@ -544,6 +533,13 @@ pub struct LimitsDto {
     pub body_bytes: usize,
     /// Request timeout \[ms\].
     pub timeout_ms: u64,
+    /// Longest wait for a request head, and longest idle time of a kept-alive connection
+    /// \[ms\].
+    pub header_timeout_ms: u64,
+    /// Most connections open at once (more are refused).
+    pub max_connections: usize,
+    /// Slowest average rate a request body may arrive at \[bytes/s\].
+    pub min_body_rate: u64,
 }
 
 /// The evaluator's queue.

@@ -22,7 +22,9 @@ use serde::{Deserialize, Serialize};
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
 use crate::control::command::Tilt;
-use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
+use crate::control::{
+    ControlGains, ControlParams, Controller, ReferenceSignals, initial_reference,
+};
 use crate::error::{ParamError, SimError};
 use crate::guidance::OwnedProblem;
 use crate::guidance::backend::{Backend, BackendKind};
@@ -37,11 +39,11 @@ use crate::model::plant::{Plant, PlantState};
 use crate::model::vehicle::Vehicle;
 use crate::service::ServiceConfig;
 use crate::service::client::{GuidanceClient, HttpClient, InProcess};
+use crate::service::convert::params_value;
 use crate::service::server::Loopback;
-use crate::service::validate::{samples_dto, state_dto};
 use crate::service::wire::{
-    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SessionObstacleDto, SessionTickRequest,
-    TickResponse, VehicleSpec,
+    CreateSessionRequest, DesiredDto, DesiredUpdateDto, SamplesDto, SessionObstacleDto,
+    SessionTickRequest, StateDto, TickResponse, VehicleSpec,
 };
 
 /// What chooses the filter inputs.
@@ -110,7 +112,8 @@ pub struct SimConfig {
     pub mode: SimMode,
     /// Vehicle model.
     pub vehicle: Vehicle,
-    /// Controller gains.
+    /// Controller parameters; the guidance takes its h, gravity and gains from
+    /// `control.gains` (one value for both).
     pub control: ControlParams,
     /// Guidance parameters (filters, bounds, v_pref; shared by `direct`).
     pub guidance: GuidanceParams,
@@ -156,7 +159,7 @@ impl SimConfig {
             seed,
             mode,
             vehicle: Vehicle::quad_x(),
-            guidance: GuidanceParams::matching(&control),
+            guidance: GuidanceParams::default(),
             control,
             samples: SampleSpec::default(),
             tracking: ObstacleTracking::default(),
@@ -227,12 +230,13 @@ impl Stage {
                 })
                 .map_err(|e| SimError::Backend(e.to_string()))?;
                 Self::Http {
-                    client: HttpClient::new(&server.url()),
+                    client: HttpClient::new(&server.url())
+                        .map_err(|e| SimError::Guidance(e.to_string()))?,
                     _server: Some(server),
                 }
             }
             (Some(_), Transport::Service(url)) => Self::Http {
-                client: HttpClient::new(url),
+                client: HttpClient::new(url).map_err(|e| SimError::Guidance(e.to_string()))?,
                 _server: None,
             },
         })
@@ -297,6 +301,7 @@ pub struct ClosedLoop {
     tracking: ObstacleTracking,
     direct_target: Option<crate::guidance::Target>,
     gp: GuidanceParams,
+    gains: ControlGains,
     vehicle: Vehicle,
     gravity: f64,
     rate: f64,
@@ -356,17 +361,14 @@ impl ClosedLoop {
         if sc.heading_profile.is_empty() {
             return Err(ParamError::invalid("heading_profile", "needs at least one entry").into());
         }
-        if config.guidance.h != config.control.h {
-            return Err(ParamError::invalid("guidance.h", "must equal the controller's h").into());
-        }
         config.guidance.validate()?;
         let rate = f64::from(config.control_rate_hz);
         let dt = 1.0 / rate;
         let vehicle = config.vehicle.clone();
         let mass = vehicle.mass();
-        let gravity = config.control.gravity;
+        let gravity = config.control.gains.gravity;
         let gp = config.guidance.clone();
-        let h = config.control.h;
+        let h = config.control.gains.h;
         let filters = ReferenceFilters::new(h, gp.tau_p, gp.tau_psi, dt)?;
         let x = config
             .initial_state
@@ -435,6 +437,7 @@ impl ClosedLoop {
             started: Instant::now(),
             ticks: Vec::new(),
             gp,
+            gains: config.control.gains.clone(),
             vehicle,
             sc,
         })
@@ -448,11 +451,14 @@ impl ClosedLoop {
         Some(CreateSessionRequest {
             mode,
             vehicle: VehicleSpec::Params(self.vehicle.params()),
-            params: Some(serde_json::to_value(&self.gp).expect("params serialize")),
-            samples: samples_dto(&self.samples),
+            params: Some(params_value(&self.gp, &self.gains)),
+            samples: SamplesDto::from(&self.samples),
             tracking: Some(self.tracking.clone()),
             control_dt: Some(self.dt),
-            initial_state: state_dto(&self.x, Some(0.0)),
+            initial_state: StateDto {
+                t: Some(0.0),
+                ..StateDto::from(&self.x)
+            },
             desired: DesiredDto {
                 position: self.sc.goal_r.into(),
                 heading: Some(self.sc.desired_heading(0.0)),
@@ -482,7 +488,7 @@ impl ClosedLoop {
         let t = self.time();
         SessionTickRequest {
             t,
-            state: state_dto(&self.x, None),
+            state: StateDto::from(&self.x),
             desired: Some(DesiredUpdateDto {
                 position: None,
                 heading: Some(self.sc.desired_heading(t)),

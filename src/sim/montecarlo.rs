@@ -10,7 +10,7 @@
 //! - `--backend gpu`: the runs advance in **lockstep**: every live run steps to its next
 //!   guidance tick, then the ticks of all of them are evaluated together, [`LOCKSTEP_BATCH`]
 //!   problems per GPU submission (the service's fleet case inside one process), through the
-//!   same session code (`Session::begin_tick`, the evaluator, `Session::commit`).
+//!   service's session host (`SessionHost::begin`, one backend call, `SessionHost::finish`).
 //!
 //! Rates are over the runs that did not fail; a failed run (a command the controller refused,
 //! a non-finite state, a session or tick the guidance refused) is counted in `failed_runs` and
@@ -19,7 +19,6 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -28,15 +27,15 @@ use super::closed_loop::{ClosedLoop, FailureKind, SimConfig, Transport, run};
 use super::record::{Summary, percentile};
 use super::runner::run_parallel;
 use super::scenario::ScenarioKind;
+use crate::control::ControlGains;
 use crate::error::{ParamError, SimError};
-use crate::guidance::backend::{BackendKind, EvalJob, Evaluator};
+use crate::guidance::backend::{BackendKind, Evaluator};
 use crate::guidance::samples::SamplePreset;
-use crate::guidance::session::{PendingTick, Session};
-use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode, OwnedProblem};
-use crate::service::client::{ClientError, open_session};
-use crate::service::validate::RequestError;
-use crate::service::validate::{resolved_samples, tick_response};
-use crate::service::wire::ResolvedSamplesDto;
+use crate::guidance::{GuidanceParams, Mode};
+use crate::service::client::ClientError;
+use crate::service::dispatch::evaluate;
+use crate::service::host::{HostedSession, SessionHost};
+use crate::service::wire::{ResolvedSamplesDto, TickResponse};
 
 /// Most ticks in one GPU submission of the lockstep runner (the batch tables of 64 `dense`
 /// ticks stay well inside a 128 MiB storage binding).
@@ -59,6 +58,9 @@ pub struct MonteCarloConfig {
     pub threads: usize,
     /// Guidance parameters (`--params` overrides applied).
     pub params: GuidanceParams,
+    /// The controller's h, gravity and gains (`--params` overrides applied), which the
+    /// guidance assumes too.
+    pub gains: ControlGains,
     /// Scenario.
     pub scenario: ScenarioKind,
 }
@@ -73,6 +75,7 @@ impl Default for MonteCarloConfig {
             seed: 0,
             threads: 0,
             params: GuidanceParams::default(),
+            gains: ControlGains::default(),
             scenario: ScenarioKind::PaperMc,
         }
     }
@@ -85,14 +88,8 @@ impl MonteCarloConfig {
         let mut c = SimConfig::new(self.scenario, self.seed + i as u64, mode.into());
         c.record_every = 0;
         c.samples = self.samples.spec();
-        c.guidance = GuidanceParams {
-            h: c.guidance.h,
-            gravity: c.guidance.gravity,
-            k1: c.guidance.k1,
-            k2: c.guidance.k2,
-            k3: c.guidance.k3,
-            ..self.params.clone()
-        };
+        c.guidance = self.params.clone();
+        c.control.gains = self.gains.clone();
         c.backend = BackendKind::Cpu;
         c.transport = Transport::InProcess;
         c
@@ -274,6 +271,8 @@ pub struct Table {
     pub horizon_s: f64,
     /// Guidance parameters flown.
     pub params: GuidanceParams,
+    /// The controller's h, gravity and gains flown (the guidance assumed the same).
+    pub gains: ControlGains,
     /// Who answered the ticks: `cpu`, `gpu`, or `mixed` (a GPU that fell back to the CPU).
     pub backend: String,
     /// Wall-clock time of the whole Monte Carlo \[s\].
@@ -304,6 +303,7 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
         return Err(ParamError::invalid("modes", "lists a mode twice").into());
     }
     cfg.params.validate()?;
+    cfg.gains.validate()?;
     let started = Instant::now();
     let total = cfg.runs * cfg.modes.len();
     let collided_runs = std::sync::atomic::AtomicUsize::new(0);
@@ -348,9 +348,10 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
             runs: cfg.runs,
             scenario: cfg.scenario.name().to_owned(),
             seed: cfg.seed,
-            samples: resolved_samples(&spec),
+            samples: ResolvedSamplesDto::from(&spec),
             horizon_s: cfg.params.horizon,
             params: cfg.params.clone(),
+            gains: cfg.gains.clone(),
             backend: answered_by(&runs),
             wall_s: started.elapsed().as_secs_f64(),
             modes,
@@ -371,17 +372,16 @@ fn answered_by(runs: &[RunRecord]) -> String {
     .to_owned()
 }
 
-/// One run of the lockstep runner: its loop, its session and its guidance scratch.
+/// One run of the lockstep runner: its loop and its session (None when the session could not
+/// open: the run failed at once).
 struct Lane {
     cl: ClosedLoop,
-    /// None when the session could not open (the run failed at once).
-    session: Option<Session>,
-    /// The run's guidance scratch between ticks.
-    guidance: Option<Guidance>,
+    session: Option<HostedSession>,
 }
 
 /// Every run advanced together; each round's ticks evaluated in batches of [`LOCKSTEP_BATCH`]
-/// by one evaluator (the GPU for `gpu`).
+/// by one evaluator (the GPU for `gpu`), every session step through the service's session host
+/// (as the in-process transport and the HTTP handlers run them).
 fn lockstep(
     cfg: &MonteCarloConfig,
     note: &(dyn Fn(bool, usize) + Sync),
@@ -389,44 +389,23 @@ fn lockstep(
     use rayon::prelude::*;
     let mut evaluator =
         Evaluator::new(cfg.backend).map_err(|e| SimError::Backend(e.to_string()))?;
-    let mut tables: BTreeMap<&'static str, Arc<GuidanceTables>> = BTreeMap::new();
+    let host = SessionHost::new();
     let mut lanes = Vec::with_capacity(cfg.runs * cfg.modes.len());
     for &mode in &cfg.modes {
         for i in 0..cfg.runs {
-            let sc = cfg.sim_config(mode, i);
-            let cl = ClosedLoop::new(&sc)?;
+            let mut cl = ClosedLoop::new(&cfg.sim_config(mode, i))?;
             let req = cl
                 .session_request()
                 .expect("the Monte Carlo flies guided modes");
-            let opened = req
-                .prepare()
-                .map_err(ClientError::from)
-                .and_then(|prepared| {
-                    let t = match tables.get(mode.name()) {
-                        Some(t) => Arc::clone(t),
-                        None => {
-                            let t = prepared.tables()?;
-                            tables.insert(mode.name(), Arc::clone(&t));
-                            t
-                        }
-                    };
-                    Ok(open_session(&prepared, t)?.0)
-                });
-            let mut cl = cl;
-            let session = match opened {
-                Ok(s) => Some(s),
+            let session = match host.open(&req) {
+                Ok((s, _)) => Some(s),
                 Err(e) => {
                     // As `run` records a session that cannot open: the run fails, the rest go on.
-                    cl.fail(FailureKind::Guidance, e.to_string());
+                    cl.fail(FailureKind::Guidance, ClientError::from(e).to_string());
                     None
                 }
             };
-            let guidance = session.as_ref().map(Session::job_guidance);
-            lanes.push(Lane {
-                cl,
-                session,
-                guidance,
-            });
+            lanes.push(Lane { cl, session });
         }
     }
     let mut finished = 0;
@@ -452,65 +431,42 @@ fn lockstep(
             break;
         }
         for group in due.chunks(LOCKSTEP_BATCH) {
-            // Validate and begin every tick of the group (a refused tick fails its run, with
-            // the message the in-process transport gives).
+            // Begin every tick of the group (a refused tick fails its run, with the message the
+            // in-process transport gives).
             let started = Instant::now();
-            let mut begun: Vec<(usize, f64, OwnedProblem, PendingTick)> = Vec::new();
+            let mut items = Vec::with_capacity(group.len());
+            let mut begun = Vec::with_capacity(group.len());
             for &i in group {
                 let l = &mut lanes[i];
-                let session = l.session.as_ref().expect("a ticking run has a session");
-                let req = l.cl.tick_request();
-                let tick = req.prepare().map_err(ClientError::from).and_then(|tick| {
-                    session
-                        .begin_tick(&tick.input())
-                        .map_err(|e| ClientError::from(RequestError::from(e)))
-                });
-                match tick {
-                    Ok((problem, pending)) => begun.push((i, req.t, problem, pending)),
-                    Err(e) => l.cl.fail(FailureKind::Guidance, e.to_string()),
+                let session = l.session.as_mut().expect("a ticking run has a session");
+                match host.begin(session, &l.cl.tick_request()) {
+                    Ok((item, pending)) => {
+                        items.push(item);
+                        begun.push((i, pending));
+                    }
+                    Err(e) => {
+                        l.cl.fail(FailureKind::Guidance, ClientError::from(e).to_string())
+                    }
                 }
             }
-            if begun.is_empty() {
+            if items.is_empty() {
                 continue;
             }
-            // One backend call for the group.
-            let (solutions, used) = {
-                let mut scratch: Vec<(usize, Guidance)> = begun
-                    .iter()
-                    .map(|(i, ..)| {
-                        let g = lanes[*i]
-                            .guidance
-                            .take()
-                            .expect("a ticking run has scratch");
-                        (*i, g)
-                    })
-                    .collect();
-                let mut jobs: Vec<EvalJob> = scratch
-                    .iter_mut()
-                    .zip(&begun)
-                    .map(|((_, g), (_, _, problem, _))| EvalJob {
-                        guidance: g,
-                        problem: problem.problem(),
-                        exhaustive: false,
-                    })
-                    .collect();
-                let answer = evaluator.solve_batch(&mut jobs);
-                drop(jobs);
-                for (i, g) in scratch {
-                    lanes[i].guidance = Some(g);
-                }
-                answer
-            };
-            assert_eq!(solutions.len(), begun.len(), "one solution per tick");
+            // One backend call for the group, then every tick committed.
+            let answers = evaluate(&mut evaluator, items);
+            let answered: Vec<(usize, TickResponse)> = begun
+                .into_iter()
+                .zip(answers)
+                .map(|((i, pending), answer)| {
+                    let session = lanes[i]
+                        .session
+                        .as_mut()
+                        .expect("a ticking run has a session");
+                    (i, host.finish(session, pending, answer))
+                })
+                .collect();
             // Each run's tick time is its batch's latency (validation, the one backend call,
             // the commits): what a run waits for in lockstep.
-            let mut answered = Vec::with_capacity(begun.len());
-            for ((i, t, _, pending), solution) in begun.into_iter().zip(solutions) {
-                let l = &mut lanes[i];
-                let session = l.session.as_mut().expect("a ticking run has a session");
-                let out = session.commit(pending, solution, used.clone(), None);
-                answered.push((i, tick_response(&out, t)));
-            }
             let us = started.elapsed().as_secs_f64() * 1e6;
             for (i, resp) in answered {
                 lanes[i].cl.apply_tick(&resp, us);

@@ -176,8 +176,8 @@ fn general_h_three_tracks_with_a_smoother_reference() {
     // stay much closer to F (measured 0.74…4.42 N against −4.4…9.4 N for h = 2), and the same
     // tracking bounds hold (measured attitude 1.5e-4 rad).
     let mut c = track();
-    c.control.h = 3;
-    c.guidance.h = 3;
+    // One h for the controller and the guidance's filters (`control.gains`).
+    c.control.gains.h = 3;
     c.control.observer = DifferentiatorGains::uniform(&[6.0, 5.0, 3.0, 1.5], 1.0);
     let s = run(&c).unwrap().summary;
     assert_tracks(&s, "h = 3");

@@ -162,8 +162,8 @@ fn initial_commands_put_the_attitude_loop_on_its_sliding_set() {
         omega_b: Vector3::new(0.2, -0.1, 0.3),
     };
     let thrust0 = 11.0;
-    let reference = initial_reference(params.h, &x0, v.mass(), params.gravity, thrust0);
-    let filters = ReferenceFilters::new(params.h, 0.15, 0.2, 1e-3).unwrap();
+    let reference = initial_reference(params.gains.h, &x0, v.mass(), params.gains.gravity, thrust0);
+    let filters = ReferenceFilters::new(params.gains.h, 0.15, 0.2, 1e-3).unwrap();
     let mut c = Controller::new(params, v, 1e-3, 0.0, &x0, &reference).unwrap();
     let signals = ReferenceSignals::from_state(&filters, &reference, x0.v_r, reference.heading[0]);
     let out = c.command(0.0, &x0, &signals).unwrap();
@@ -269,7 +269,7 @@ fn attitude_law_drives_s_at_the_switching_rate_away_from_the_sliding_set() {
     let x1 = plant.step_wrench(t, &x, 9.81, &out0.torque_b, d);
     let out1 = law.torque(&x1.d_br(), &x1.omega_b, &euler_command(t + d));
     let s_dot = (out1.s - out0.s) / d;
-    let expect = -Vector3::from(p.k1).component_mul(&out0.s.map(f64::signum));
+    let expect = -Vector3::from(p.gains.k1).component_mul(&out0.s.map(f64::signum));
     assert_relative_eq!(s_dot, expect, epsilon = 1e-3);
 }
 
@@ -284,12 +284,18 @@ fn force_command_derivatives_match_finite_differences_along_the_loop() {
     let p = ControlParams::default();
     let dt = 1e-5;
     let mut x = PlantState::at_rest(Vector3::zeros(), 0.0);
-    let reference = initial_reference(p.h, &x, v.mass(), p.gravity, v.mass() * p.gravity);
+    let reference = initial_reference(
+        p.gains.h,
+        &x,
+        v.mass(),
+        p.gains.gravity,
+        v.mass() * p.gains.gravity,
+    );
     x.v_r = Vector3::new(0.5, -0.3, 0.2);
-    let filters = ReferenceFilters::new(p.h, 0.15, 0.2, dt).unwrap();
+    let filters = ReferenceFilters::new(p.gains.h, 0.15, 0.2, dt).unwrap();
     let plant = Plant::new(
         v.clone(),
-        p.gravity,
+        p.gains.gravity,
         Arc::new(ccoguide::model::disturbance::NoDisturbance),
         false,
     );

@@ -14,6 +14,7 @@
 use crate::common;
 
 use ccoguide::compute::GpuSampler;
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{heading_order, headings, velocity_ball};
 use ccoguide::guidance::thrust::pair_margins;
@@ -159,7 +160,14 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
     let mut problems = 0;
     let mut with_feasible_pairs = 0;
     for mode in Mode::ALL {
-        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            mode,
+            GuidanceParams::default(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
         let mut rng = common::rng(4000 + mode as u64);
         for case in 0..300 {
             // The large cases come last, so that the buffers also grow between ticks.
@@ -243,7 +251,14 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     let vehicles = [Vehicle::quad_x(), Vehicle::new(&narrow).unwrap()];
     for (vi, vehicle) in vehicles.iter().enumerate() {
         for mode in Mode::ALL {
-            let mut g = Guidance::new(mode, params.clone(), vehicle, 0.05).unwrap();
+            let mut g = Guidance::new(
+                mode,
+                params.clone(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap();
             for (name, edit) in [
                 ("touching", &touching as &dyn Fn(&mut RandomProblem)),
                 ("surrounded", &surrounded),
@@ -272,7 +287,14 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     }
     // Sample sets at the edges: a single velocity, a single heading.
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        params.clone(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let reference = ccoguide::math::filter::ReferenceState::initial(
         2,
         Vector3::zeros(),
@@ -313,8 +335,14 @@ fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
             c.record_every = 0;
             c.record_ticks = true;
             let out = run(&c).unwrap();
-            let mut g =
-                Guidance::new(mode, c.guidance.clone(), &c.vehicle, c.samples.time_step).unwrap();
+            let mut g = Guidance::new(
+                mode,
+                c.guidance.clone(),
+                &c.control.gains,
+                &c.vehicle,
+                c.samples.time_step,
+            )
+            .unwrap();
             for (i, rec) in out.ticks.iter().enumerate() {
                 let p = rec.problem();
                 let cpu = g.solve(&p, true);
@@ -355,7 +383,16 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     for i in 0..24 {
         let mode = Mode::ALL[i % 3];
         let vehicle = &vehicles[(i / 3) % 2];
-        guidance.push(Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap());
+        guidance.push(
+            Guidance::new(
+                mode,
+                GuidanceParams::default(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap(),
+        );
         let nv = common::uniform(&mut rng, 64.0, 4_097.0) as usize;
         let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
         let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
@@ -425,7 +462,14 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     use ccoguide::compute::GpuError;
     use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
     let vehicle = Vehicle::new(&common::multirotor(10)).unwrap();
-    let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let mut rng = common::rng(1010);
     let p = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
     match g.solve_gpu(&problem(&p), &mut gpu) {
@@ -440,7 +484,14 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     assert_eq!(s.counts, cpu.counts);
     // The evaluator stays usable for a quad on the GPU.
     let quad = Vehicle::quad_x();
-    let mut gq = Guidance::new(Mode::Robust, GuidanceParams::default(), &quad, 0.05).unwrap();
+    let mut gq = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &quad,
+        0.05,
+    )
+    .unwrap();
     let (_, used) = eval.solve(&mut gq, &problem(&p), true);
     assert_eq!(used.backend, Backend::Gpu);
 }
@@ -492,7 +543,14 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
         ),
     }
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let mut rng = common::rng(2024);
     let p = random_problem_with(&mut rng, Mode::Robust, 200, 16, 2);
     assert!(g.solve_gpu(&problem(&p), &mut gpu).is_ok());
@@ -516,7 +574,14 @@ fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
         let mut c = cfg.sim_config(Mode::Robust, seed);
         c.record_ticks = true;
         let out = ccoguide::sim::closed_loop::run(&c).unwrap();
-        let mut g = Guidance::new(Mode::Robust, c.guidance.clone(), &c.vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            Mode::Robust,
+            c.guidance.clone(),
+            &c.control.gains,
+            &c.vehicle,
+            0.05,
+        )
+        .unwrap();
         let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
             let p = rec.problem();
             let cpu = g.solve(&p, true);

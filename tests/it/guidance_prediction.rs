@@ -4,6 +4,7 @@
 use crate::common;
 
 use approx::assert_relative_eq;
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::GuidanceParams;
 use ccoguide::guidance::prediction::{GridTables, Prediction};
 use ccoguide::guidance::thrust::{ThrustTables, heading_step, velocity_step};
@@ -52,11 +53,12 @@ fn prediction_equals_an_independent_integration_of_the_filters() {
     // every row including the input-driven one (snap, ψ̈). Tolerance 1e-8 relative to the row's
     // scale: RK4 error (h/τ)^4 ~ 2e-11 per unit time constant, accumulated over 5 s.
     for (seed, h) in [(1, 2), (2, 3)] {
-        let params = GuidanceParams {
+        let params = GuidanceParams::default();
+        let gains = ControlGains {
             h,
-            ..GuidanceParams::default()
+            ..ControlGains::default()
         };
-        let grid = GridTables::new(&params, 0.05).unwrap();
+        let grid = GridTables::new(&params, &gains, 0.05).unwrap();
         let y = random_state(seed, h);
         let mut pred = Prediction::default();
         pred.compute(&grid, &y);
@@ -119,12 +121,12 @@ fn predicted_body_rates_equal_finite_differences_of_the_predicted_attitude() {
     // truncation ε²·|d³D| ≲ 1e-8, roundoff 1e-16/ε = 1e-11.
     let params = GuidanceParams::default();
     let vehicle = Vehicle::quad_x();
-    let grid = GridTables::new(&params, 0.05).unwrap();
+    let grid = GridTables::new(&params, &ControlGains::default(), 0.05).unwrap();
     let mut y = random_state(7, 2);
     y.position[2] *= 0.5;
     let mut pred = Prediction::default();
     pred.compute(&grid, &y);
-    let tables = ThrustTables::new(&vehicle, &params);
+    let tables = ThrustTables::new(&vehicle, &params, &ControlGains::default());
     let v = Vector3::new(1.5, 0.5, -0.3);
     let psi_star = 0.8;
     let steps: Vec<_> = (0..=grid.steps())
@@ -142,7 +144,7 @@ fn predicted_body_rates_equal_finite_differences_of_the_predicted_attitude() {
         for (j, r) in y.position.iter().enumerate() {
             a += r * tr.phi[2 * n + j];
         }
-        a += v * tr.gamma[2] + Vector3::new(0.0, 0.0, params.gravity);
+        a += v * tr.gamma[2] + Vector3::new(0.0, 0.0, ControlGains::default().gravity);
         let nn = a.normalize();
         let th = head.transition(d);
         let psi = th.phi[0] * y.heading[0] + th.phi[1] * y.heading[1] + th.gamma[0] * psi_star;
@@ -170,8 +172,10 @@ fn predicted_body_rates_equal_finite_differences_of_the_predicted_attitude() {
         assert_relative_eq!(omega_dot, fd_dot, epsilon = 1e-5);
         assert_relative_eq!(
             steps[k].thrust / vehicle.mass(),
-            (pred.accel[k].free + pred.accel[k].gain * v + Vector3::new(0.0, 0.0, params.gravity))
-                .norm(),
+            (pred.accel[k].free
+                + pred.accel[k].gain * v
+                + Vector3::new(0.0, 0.0, ControlGains::default().gravity))
+            .norm(),
             epsilon = 1e-12
         );
     }

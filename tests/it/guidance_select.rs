@@ -5,6 +5,7 @@ use crate::common;
 
 use common::{RandomProblem, problem, random_problem};
 
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{SamplePreset, headings, velocity_ball};
 use ccoguide::guidance::thrust::{VelocitySteps, pair_feasible};
@@ -99,7 +100,14 @@ fn selection_equals_a_plain_sequential_algorithm_1_in_every_mode() {
     let vehicle = Vehicle::quad_x();
     let mut outcomes = [0usize; 3];
     for mode in Mode::ALL {
-        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            mode,
+            GuidanceParams::default(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
         let mut rng = common::rng(100 + mode as u64);
         for case in 0..300 {
             let p = random_problem(&mut rng, mode);
@@ -136,7 +144,14 @@ fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
     let vehicle = Vehicle::quad_x();
     let mut outcomes = [0usize; 3];
     for mode in Mode::ALL {
-        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            mode,
+            GuidanceParams::default(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
         let mut rng = common::rng(900 + mode as u64);
         for case in 0..40 {
             let nv = common::uniform(&mut rng, 6_300.0, 12_000.0) as usize;
@@ -172,8 +187,22 @@ fn sound_grid_never_misses_a_membership_that_a_50x_finer_grid_finds() {
     let mut rng = common::rng(7);
     let (mut total, mut extra, mut fine_members) = (0usize, 0usize, 0usize);
     for mode in Mode::ALL {
-        let mut coarse = Guidance::new(mode, GuidanceParams::paper(), &vehicle, 0.05).unwrap();
-        let mut fine = Guidance::new(mode, GuidanceParams::paper(), &vehicle, 0.001).unwrap();
+        let mut coarse = Guidance::new(
+            mode,
+            GuidanceParams::paper(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
+        let mut fine = Guidance::new(
+            mode,
+            GuidanceParams::paper(),
+            &ControlGains::default(),
+            &vehicle,
+            0.001,
+        )
+        .unwrap();
         for _ in 0..60 {
             let p = random_problem(&mut rng, mode);
             coarse.solve(&problem(&p), false);
@@ -216,7 +245,14 @@ fn solve(
     previous: Option<Target>,
 ) -> (Solution, Vec<Vector3<f64>>) {
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(mode, params.clone(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        mode,
+        params.clone(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     // The paper's sample sets as sessions and solve requests build them: 800 uniform + the
     // bridge from the hold target toward v_pref and ψ̌.
     let goal = Vector3::new(20.0, 20.0, 10.0);
@@ -414,7 +450,14 @@ fn impossible_thrust_limits_give_no_feasible_sample_and_hold() {
     p.rotor_max = ccoguide::model::vehicle::PerRotor::All(2.6);
     let vehicle = Vehicle::new(&p).unwrap();
     let params = GuidanceParams::default();
-    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        params.clone(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     assert!(g.thrust_tables().impossible());
     let reference =
         ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.0, 0.0, 0.0), 0.3, 0.0);

@@ -7,7 +7,7 @@ use crate::common;
 
 use std::sync::Arc;
 
-use ccoguide::control::{ControlParams, initial_reference};
+use ccoguide::control::{ControlGains, ControlParams, initial_reference};
 use ccoguide::guidance::preferred::unwrap_near;
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Target};
 use ccoguide::model::disturbance::SumOfSines;
@@ -56,7 +56,14 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
     let vehicle = Vehicle::quad_x();
     // The paper's horizon (5 s): the longest flight the promise covers.
     let params = GuidanceParams::paper();
-    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        params.clone(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let mut rng = common::rng(2024);
     let (mut feasible, mut infeasible, mut infeasible_but_flew_in_f) = (0, 0, 0);
     for case in 0..300 {
@@ -75,11 +82,11 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
         };
         let p = ControlParams::default();
         let reference = initial_reference(
-            p.h,
+            p.gains.h,
             &x0,
             vehicle.mass(),
-            p.gravity,
-            vehicle.mass() * p.gravity,
+            p.gains.gravity,
+            vehicle.mass() * p.gains.gravity,
         );
         let v = v0 + common::unit_vector(&mut rng) * common::uniform(&mut rng, 0.0, 0.3);
         let psi = unwrap_near(
@@ -145,7 +152,14 @@ fn the_column_form_decides_every_heading_as_the_per_pair_test() {
     let mut scratch = ColumnScratch::default();
     let mut checked = [0usize; 2];
     for vehicle in &vehicles {
-        let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            Mode::Robust,
+            GuidanceParams::default(),
+            &ControlGains::default(),
+            vehicle,
+            0.05,
+        )
+        .unwrap();
         for _ in 0..20 {
             let p = common::random_problem_with(&mut rng, Mode::Robust, 64, 24, 0);
             g.solve(&common::problem(&p), false);

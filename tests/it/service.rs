@@ -8,10 +8,11 @@ use crate::common;
 
 use std::time::Duration;
 
-use ccoguide::guidance::backend::BackendKind;
+use ccoguide::guidance::backend::{BackendKind, Evaluator};
+use ccoguide::service::app::{layered, routes};
 use ccoguide::service::server::Loopback;
 use ccoguide::service::wire::{SolveResponse, TickResponse};
-use ccoguide::service::{ServiceConfig, app};
+use ccoguide::service::{AppState, ServiceConfig, app};
 use common::{rng, uniform};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -224,14 +225,27 @@ fn a_batch_answers_in_order_with_per_element_errors() {
     assert_eq!((empty.status, empty.body.as_str()), (200, "[]"));
 }
 
+async fn panicking() -> &'static str {
+    panic!("a handler that panics")
+}
+
 #[test]
 fn every_error_status_has_its_json_body() {
-    let s = server(ServiceConfig {
+    // A route that panics, added before the service's layers (as an embedding program adds
+    // its own): the production router has no test hooks.
+    let state = AppState::new(ServiceConfig {
         body_limit: 64 * 1024,
         max_sessions: 1,
-        test_routes: true,
         ..cpu_config()
-    });
+    })
+    .unwrap();
+    let s = Loopback::start_with(state, |st| {
+        layered(
+            routes(&st).route("/v1/debug/panic", axum::routing::get(panicking)),
+            st,
+        )
+    })
+    .unwrap();
     let a = agent();
     let u = |p: &str| format!("{}{p}", s.url());
     // 400: not JSON, a field out of range (named), an unknown field.
@@ -589,7 +603,7 @@ fn info_and_metrics_report_the_service() {
 #[test]
 fn the_openapi_document_is_in_sync() {
     // The served document equals docs/openapi.json (regenerate with
-    // UPDATE_OPENAPI=1 cargo test --release --test service the_openapi), and every route of
+    // UPDATE_OPENAPI=1 cargo test --release --test it the_openapi), and every route of
     // the router is in it.
     let doc = ccoguide::service::openapi::document();
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/openapi.json");
@@ -625,11 +639,15 @@ fn the_openapi_document_is_in_sync() {
 fn with_the_gpu_failing_every_request_is_answered_on_the_cpu() {
     let config = ServiceConfig {
         backend: BackendKind::Gpu,
-        inject_gpu_failures: true,
         ..cpu_config()
     };
-    let s = match Loopback::start(config) {
-        Ok(s) => s,
+    let evaluator = Evaluator::new(BackendKind::Gpu).map(|mut e| {
+        e.inject_gpu_failures();
+        e
+    });
+    let s = match evaluator.map(|e| Loopback::start_with(AppState::with_evaluator(config, e), app))
+    {
+        Ok(s) => s.unwrap(),
         Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
             panic!("CI requires a GPU adapter: {e}")
         }
