@@ -16,6 +16,9 @@
 //! memory sampled every S seconds: of this process (server and clients together, the clients'
 //! latency records included), or with `--url` and `--rss-pid` of the separate server alone.
 //!
+//! With `CCOGUIDE_TOKEN_FILE` set, every request carries its bearer token (and the in-process
+//! service requires it), as `sim --service` does.
+//!
 //! Traffic goes to loopback only; every loop is bounded by its count or its duration.
 
 use std::sync::Arc;
@@ -77,12 +80,21 @@ fn agent() -> ureq::Agent {
         .into()
 }
 
+/// The `Authorization` header of `CCOGUIDE_TOKEN_FILE`'s token, when set.
+fn authorization() -> Option<&'static str> {
+    static AUTH: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    AUTH.get_or_init(|| {
+        ccoguide::service::auth::client_authorization().unwrap_or_else(|e| panic!("{e}"))
+    })
+    .as_deref()
+}
+
 fn post(a: &ureq::Agent, url: &str, body: &str) -> (u16, String) {
-    match a
-        .post(url)
-        .header("content-type", "application/json")
-        .send(body)
-    {
+    let mut req = a.post(url).header("content-type", "application/json");
+    if let Some(auth) = authorization() {
+        req = req.header("authorization", auth);
+    }
+    match req.send(body) {
         Ok(mut r) => {
             let s = r.status().as_u16();
             let text = r.body_mut().read_to_string().unwrap_or_default();
@@ -220,6 +232,8 @@ fn main() {
                 },
                 max_sessions: 4096,
                 log_requests: false,
+                token: ccoguide::service::auth::BearerToken::from_env()
+                    .unwrap_or_else(|e| panic!("{e}")),
                 ..ServiceConfig::default()
             })
             .expect("the service starts"),
@@ -281,7 +295,11 @@ fn main() {
     for r in &all {
         *statuses.entry(r.0.to_string()).or_insert(0u64) += 1;
     }
-    let metrics = ureq::get(format!("{base}/metrics"))
+    let mut metrics_req = ureq::get(format!("{base}/metrics"));
+    if let Some(auth) = authorization() {
+        metrics_req = metrics_req.header("authorization", auth);
+    }
+    let metrics = metrics_req
         .call()
         .ok()
         .and_then(|mut r| r.body_mut().read_to_string().ok())

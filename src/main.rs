@@ -94,7 +94,8 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         record_every: u32,
         /// Guidance parameter overrides: a JSON object (the solve request's `params`, e.g.
-        /// '{"horizon": 3.5}') or a file holding one.
+        /// '{"horizon": 3.5}') or a file holding one. `h`, `gravity`, `k1`–`k3` set the
+        /// simulated controller's, which the guidance assumes too (one value for both).
         #[arg(long)]
         params: Option<String>,
     },

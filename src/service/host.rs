@@ -21,7 +21,7 @@ use std::time::Duration;
 use super::convert::tick_response;
 use super::dispatch::{EvalItem, EvalResult};
 use super::error::RequestError;
-use super::validate::PreparedSession;
+use super::validate::{GuidanceSpec, PreparedSession};
 use super::wire::{
     CreateSessionRequest, DesiredDto, ReferenceDto, ResolvedSamplesDto, SessionCreated,
     SessionTickRequest, SessionView, SolveRequest, StateDto, TargetDto, TickResponse,
@@ -203,21 +203,23 @@ impl SessionHost {
         Self::default()
     }
 
-    /// The guidance tables of (mode, parameters, gains, vehicle, grid step), built once and
-    /// shared.
+    /// The guidance tables of `spec` with grid step `time_step` \[s\], built once and shared.
     pub fn tables(
         &self,
-        mode: Mode,
-        params: &GuidanceParams,
-        gains: &ControlGains,
-        vehicle: &Vehicle,
+        spec: &GuidanceSpec,
         time_step: f64,
     ) -> Result<Arc<GuidanceTables>, RequestError> {
-        let key = TablesKey::new(mode, params, gains, vehicle, time_step);
+        let GuidanceSpec {
+            mode,
+            params,
+            gains,
+            vehicle,
+        } = spec;
+        let key = TablesKey::new(*mode, params, gains, vehicle, time_step);
         if let Some(t) = self.tables.lock().expect("tables lock").get(&key) {
             return Ok(Arc::clone(t));
         }
-        let tables = GuidanceTables::new(mode, params.clone(), gains, vehicle, time_step)?;
+        let tables = GuidanceTables::new(*mode, params.clone(), gains, vehicle, time_step)?;
         let mut map = self.tables.lock().expect("tables lock");
         if map.len() >= TABLES_CACHED {
             map.clear();
@@ -233,13 +235,7 @@ impl SessionHost {
         req: &CreateSessionRequest,
     ) -> Result<(HostedSession, SessionCreated), RequestError> {
         let prepared = req.prepare()?;
-        let tables = self.tables(
-            prepared.mode,
-            &prepared.params,
-            &prepared.gains,
-            &prepared.vehicle,
-            prepared.samples.time_step,
-        )?;
+        let tables = self.tables(&prepared.guidance, prepared.samples.time_step)?;
         let session = Session::from_tables(
             tables,
             &prepared.samples,
@@ -252,7 +248,7 @@ impl SessionHost {
         )?;
         let created = SessionCreated {
             id: String::new(),
-            mode: prepared.mode,
+            mode: prepared.guidance.mode,
             t: prepared.t0,
             samples: ResolvedSamplesDto::from(&prepared.samples),
             ttl_s: 0.0,
@@ -278,7 +274,7 @@ impl SessionHost {
         s: &mut HostedSession,
         req: &SessionTickRequest,
     ) -> Result<(EvalItem, PendingWireTick), RequestError> {
-        let tick = req.prepare(s.prepared.params.v_max)?;
+        let tick = req.prepare(s.prepared.guidance.params.v_max)?;
         let (problem, pending) = s.session.begin_tick(&tick.input())?;
         let guidance = s.scratch.take().unwrap_or_else(|| s.session.job_guidance());
         Ok((
@@ -318,13 +314,7 @@ impl SessionHost {
     /// tables from the cache.
     pub fn solve_job(&self, req: &SolveRequest) -> Result<SolveJob, RequestError> {
         let prepared = req.prepare()?;
-        let tables = self.tables(
-            prepared.mode,
-            &prepared.params,
-            &prepared.gains,
-            &prepared.vehicle,
-            prepared.samples.time_step,
-        )?;
+        let tables = self.tables(&prepared.guidance, prepared.samples.time_step)?;
         let headings = if prepared.diagnostics {
             prepared.problem.heading_samples.clone()
         } else {

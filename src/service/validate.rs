@@ -325,9 +325,9 @@ fn obstacle_count(n: usize) -> Result<(), RequestError> {
     Ok(())
 }
 
-/// A validated solve request, ready to solve.
-#[derive(Debug)]
-pub struct Prepared {
+/// What a request's guidance tables are built from (`GuidanceTables::new`).
+#[derive(Clone, Debug)]
+pub struct GuidanceSpec {
     /// Mode.
     pub mode: Mode,
     /// Parameters after the overrides.
@@ -336,6 +336,13 @@ pub struct Prepared {
     pub gains: ControlGains,
     /// Vehicle.
     pub vehicle: Vehicle,
+}
+
+/// A validated solve request, ready to solve.
+#[derive(Debug)]
+pub struct Prepared {
+    /// Mode, parameters, gains, vehicle.
+    pub guidance: GuidanceSpec,
     /// The tick's problem (uniform, local and bridge samples; v_pref is added by the solver).
     pub problem: OwnedProblem,
     /// The resolved sample sets.
@@ -398,10 +405,12 @@ impl SolveRequest {
         let (velocity_samples, heading_samples) =
             samples.tick_samples(0, speed_limit, &hold, &v_pref, desired_heading);
         Ok(Prepared {
-            mode: self.mode,
-            params,
-            gains,
-            vehicle,
+            guidance: GuidanceSpec {
+                mode: self.mode,
+                params,
+                gains,
+                vehicle,
+            },
             problem: OwnedProblem {
                 reference,
                 goal_r,
@@ -453,14 +462,8 @@ pub fn plant_state(field: &str, s: &StateDto, v_max: f64) -> Result<PlantState, 
 /// A validated session request.
 #[derive(Clone, Debug)]
 pub struct PreparedSession {
-    /// Mode.
-    pub mode: Mode,
-    /// Parameters after the overrides.
-    pub params: GuidanceParams,
-    /// The gains of the caller's controller after the overrides.
-    pub gains: ControlGains,
-    /// Vehicle.
-    pub vehicle: Vehicle,
+    /// Mode, parameters, gains, vehicle.
+    pub guidance: GuidanceSpec,
     /// The resolved sample sets.
     pub samples: SampleSpec,
     /// Obstacle differentiators.
@@ -504,10 +507,12 @@ impl CreateSessionRequest {
         )?;
         let tracking = self.tracking.clone().unwrap_or_default();
         Ok(PreparedSession {
-            mode: self.mode,
-            params,
-            gains,
-            vehicle,
+            guidance: GuidanceSpec {
+                mode: self.mode,
+                params,
+                gains,
+                vehicle,
+            },
             samples,
             tracking,
             control_dt,

@@ -149,3 +149,32 @@ pub fn multirotor(n: usize) -> VehicleParams {
         radius: 0.6,
     }
 }
+
+/// `ccoguide serve ARGS` started as a child process (stderr piped when `capture_log`, else
+/// dropped), and the address it printed once bound (`{"listening": ADDR}`).
+pub fn spawn_serve(args: &[&str], capture_log: bool) -> (std::process::Child, String) {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ccoguide"))
+        .arg("serve")
+        .args(args)
+        .env_remove("CCOGUIDE_TOKEN_FILE")
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(if capture_log {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        })
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.as_mut().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line:?}"));
+    let addr = v["listening"].as_str().unwrap().to_owned();
+    (child, addr)
+}

@@ -514,6 +514,74 @@ trait Tap: Sized {
 impl Tap for Value {}
 
 #[test]
+fn implausible_states_and_obstacles_are_refused_naming_the_field() {
+    // Given a live session, a tick whose state or obstacle is finite but no measurement of a
+    // multirotor (1e300 m/s, 2e6 m, 2e3 rad/s, a quaternion off by 1e-2) is answered 400
+    // naming the field, and the session answers the next good tick; an f32-rounded quaternion
+    // (norm off by ~1e-7) is accepted. The solve request's reference rows and obstacles alike.
+    let s = server(cpu_config());
+    let a = agent();
+    let base = s.url();
+    let id = create(&a, &base, 11);
+    let url = format!("{base}/v1/sessions/{id}/tick");
+    let bad: [(&str, Value, &str); 6] = [
+        (
+            "/state/velocity",
+            json!([1e300, 0.0, 0.0]),
+            "state.velocity",
+        ),
+        ("/state/position", json!([2e6, 0.0, 0.0]), "state.position"),
+        (
+            "/state/angular_velocity",
+            json!([0.0, 0.0, 2e3]),
+            "state.angular_velocity",
+        ),
+        (
+            "/state/attitude",
+            json!([1.01, 0.0, 0.0, 0.0]),
+            "state.attitude",
+        ),
+        (
+            "/obstacles/0/velocity",
+            json!([0.0, 1e300, 0.0]),
+            "obstacles[0].velocity",
+        ),
+        (
+            "/obstacles/0/position",
+            json!([0.0, 0.0, -5e6]),
+            "obstacles[0].position",
+        ),
+    ];
+    let mut k = 0;
+    for (pointer, value, field) in bad {
+        let mut t = tick_request(k, &["a"]);
+        *t.pointer_mut(pointer).unwrap() = value;
+        let r = post(&a, &url, &t.to_string());
+        assert_eq!(r.status, 400, "{pointer}: {}", r.body);
+        let msg = r.json()["error"]["message"].as_str().unwrap().to_owned();
+        assert!(msg.starts_with(field), "{pointer}: {msg}");
+        let mut good = tick_request(k, &["a"]);
+        if k % 2 == 1 {
+            // A float32 unit quaternion: norm 1 ± 1e-7.
+            *good.pointer_mut("/state/attitude").unwrap() =
+                json!([0.999_999_9f32 as f64, 0.0, 0.0, 0.0]);
+        }
+        assert_eq!(post(&a, &url, &good.to_string()).status, 200);
+        k += 1;
+    }
+    let mut solve: Value = serde_json::from_str(GOOD).unwrap();
+    solve["reference"]["position"][1] = json!([1e300, 0.0, 0.0]);
+    let r = post(&a, &format!("{base}/v1/solve"), &solve.to_string());
+    assert_eq!(r.status, 400, "{}", r.body);
+    assert!(r.body.contains("reference.position[1]"), "{}", r.body);
+    let mut solve: Value = serde_json::from_str(GOOD).unwrap();
+    solve["obstacles"][0]["accel_bound"] = json!(1e9);
+    let r = post(&a, &format!("{base}/v1/solve"), &solve.to_string());
+    assert_eq!(r.status, 400, "{}", r.body);
+    assert!(r.body.contains("obstacles[0].accel_bound"), "{}", r.body);
+}
+
+#[test]
 fn an_obstacle_missing_from_a_tick_is_forgotten() {
     // Given obstacles a and b for 30 ticks, then a alone, then both again: after the tick
     // without b the session tracks only a, and b comes back with a new differentiator (its
@@ -684,7 +752,7 @@ fn junk(
             b,
         )
     };
-    match r.random_range(0..12) {
+    match r.random_range(0..13) {
         // Truncated JSON.
         0 => {
             let cut = r.random_range(0..good.len());
@@ -868,6 +936,44 @@ fn junk(
                 c.to_string().into_bytes(),
             )
         }
+        // Finite but implausible magnitudes (guidance::plausible) in a tick's state and
+        // obstacles, or in a solve's reference rows, obstacles and goal.
+        11 => {
+            let huge = [1e300, -1e300, 2e6, -1e7, 5e3, f64::MAX];
+            let x = json!(huge[r.random_range(0..huge.len())]);
+            if r.random_bool(0.5) {
+                let mut t = tick_request(r.random_range(0..5), &["a", "b"]);
+                let at = [
+                    "/state/position/0",
+                    "/state/velocity/1",
+                    "/state/angular_velocity/2",
+                    "/state/attitude/0",
+                    "/obstacles/0/position/2",
+                    "/obstacles/1/velocity/0",
+                    "/obstacles/0/radius",
+                ];
+                *t.pointer_mut(at[r.random_range(0..at.len())]).unwrap() = x;
+                (
+                    "POST".into(),
+                    format!("/v1/sessions/{session}/tick"),
+                    json_ct,
+                    t.to_string().into_bytes(),
+                )
+            } else {
+                let mut v: Value = serde_json::from_str(good).unwrap();
+                let at = [
+                    "/reference/position/0/0",
+                    "/reference/position/1/1",
+                    "/reference/position/3/2",
+                    "/reference/heading/1",
+                    "/obstacles/0/velocity/0",
+                    "/obstacles/0/accel_bound",
+                    "/desired/position/0",
+                ];
+                *v.pointer_mut(at[r.random_range(0..at.len())]).unwrap() = x;
+                post_solve(v.to_string().into_bytes())
+            }
+        }
         // A solve with a field replaced by a random value.
         _ => {
             let mut v: Value = serde_json::from_str(good).unwrap();
@@ -926,8 +1032,8 @@ fn random_value(r: &mut ChaCha8Rng, depth: u32) -> Value {
 #[test]
 fn five_thousand_malformed_bodies_never_give_a_5xx() {
     // Given 5 000 seeded malformed or random requests (truncated JSON, wrong types, non-finite
-    // literals, 10 000-deep nesting, huge arrays, wrong content types, unicode junk in ids,
-    // random routes), none is answered 5xx, every error is the JSON error shape, every 200 of
+    // literals, implausible magnitudes, 10 000-deep nesting, huge arrays, wrong content types,
+    // unicode junk in ids, random routes), none is answered 5xx, every error is the JSON error shape, every 200 of
     // a solve is a finite answer, and a good request afterwards answers as before.
     use tower::ServiceExt;
     let rt = tokio::runtime::Builder::new_multi_thread()
