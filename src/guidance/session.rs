@@ -24,15 +24,14 @@ use nalgebra::Vector3;
 use super::backend::Used;
 use super::cco::Obstacle;
 use super::obstacles::ObstacleTracker;
-use super::params::{GuidanceParams, Mode, ObstacleTracking};
+use super::params::{Mode, ObstacleTracking};
 use super::plausible;
 use super::samples::SampleSpec;
 use super::solver::{Guidance, GuidanceTables, OwnedProblem, Solution, Target};
-use crate::control::{ControlGains, initial_reference};
+use crate::control::initial_reference;
 use crate::error::ParamError;
 use crate::math::filter::{ChainFilter, ChainKind, ReferenceState};
 use crate::model::plant::PlantState;
-use crate::model::vehicle::Vehicle;
 
 /// An obstacle observation at a tick.
 #[derive(Clone, Debug, PartialEq)]
@@ -122,43 +121,13 @@ pub struct Session {
 }
 
 impl Session {
-    /// Starts a session at time `t0` \[s\] for a vehicle in state `x0`, hovering (initial thrust
-    /// m g; the filters start by (46), (48), (38) and the corrected (42)), heading for `goal_r`
-    /// \[m\] with desired heading `desired_heading` \[rad\]. Obstacle differentiators are integrated
-    /// every `control_dt` \[s\] between ticks.
-    #[allow(
-        clippy::too_many_arguments,
-        reason = "a session is defined by all of these"
-    )]
-    pub fn new(
-        mode: Mode,
-        params: GuidanceParams,
-        gains: &ControlGains,
-        vehicle: &Vehicle,
-        samples: &SampleSpec,
-        tracking: ObstacleTracking,
-        control_dt: f64,
-        t0: f64,
-        x0: &PlantState,
-        goal_r: Vector3<f64>,
-        desired_heading: f64,
-    ) -> Result<Self, ParamError> {
-        let tables = GuidanceTables::new(mode, params, gains, vehicle, samples.time_step)?;
-        Self::from_tables(
-            tables,
-            samples,
-            tracking,
-            control_dt,
-            t0,
-            x0,
-            goal_r,
-            desired_heading,
-        )
-    }
-
-    /// [`Self::new`] over shared guidance tables (built once per vehicle and parameters). Every
-    /// parameter a tick could trip on is checked here: the control step, the samples, the
-    /// tracker parameters, the start state and goal.
+    /// Starts a session over shared guidance tables (`GuidanceTables::new`, built once per
+    /// mode, parameters, controller gains, vehicle and grid step) at time `t0` \[s\] for a
+    /// vehicle in state `x0`, hovering (initial thrust m g; the filters start by (46), (48),
+    /// (38) and the corrected (42)), heading for `goal_r` \[m\] with desired heading
+    /// `desired_heading` \[rad\]. Obstacle differentiators are integrated every `control_dt`
+    /// \[s\] between ticks. Every parameter a tick could trip on is checked here: the control
+    /// step, the samples, the tracker parameters, the start state and goal.
     #[allow(
         clippy::too_many_arguments,
         reason = "a session is defined by all of these"
