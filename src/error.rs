@@ -122,6 +122,9 @@ pub enum SimError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The run's MCAP recording could not be written.
+    #[error("{0}")]
+    Recording(String),
     /// Rendering a plot failed.
     #[error("cannot draw {path}: {reason}")]
     Plot {

@@ -15,7 +15,8 @@
 //!   sessions);
 //! - [`compute`]: data layouts and WGSL kernels of the GPU sampler;
 //! - [`service`]: the JSON interface (solve request/response and their validation);
-//! - [`sim`]: scenarios, the closed loop, its records and plots.
+//! - [`sim`]: scenarios, the closed loop, its records and plots;
+//! - [`viz`]: runs and live sessions as Foxglove scenes (MCAP files, the WebSocket).
 //!
 //! Units are SI throughout; frames are explicit in names (`_r` reference frame, `_b` body frame,
 //! `d_br` for D^{b/r}).
@@ -30,3 +31,4 @@ pub mod math;
 pub mod model;
 pub mod service;
 pub mod sim;
+pub mod viz;

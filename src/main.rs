@@ -98,6 +98,14 @@ enum Command {
         /// simulated controller's, which the guidance assumes too (one value for both).
         #[arg(long)]
         params: Option<String>,
+        /// The run as an MCAP file for Foxglove (default: run.mcap in --out; `none`: none).
+        #[arg(long)]
+        mcap: Option<String>,
+        /// Which ticks carry the velocity sample cloud in the recording: every, none, or every
+        /// N-th (default 5: 10 Hz; those ticks evaluate every pair, the same choice as the
+        /// early exit).
+        #[arg(long, default_value = "5")]
+        mcap_cloud: ccoguide::sim::closed_loop::CloudEvery,
     },
     /// The paper's Table 2: N runs of paper-mc per guidance mode, in parallel (or in lockstep
     /// GPU batches with --backend gpu); writes table.json, table.md, runs.csv and the plots.
@@ -133,6 +141,10 @@ enum Command {
         /// Guidance parameter overrides (a JSON object or a file), as for `sim`.
         #[arg(long)]
         params: Option<String>,
+        /// Which runs are written as MCAP files for Foxglove (mcap/<mode>-seed<S>.mcap in
+        /// --out): the runs that collided or failed, all, or none.
+        #[arg(long, value_enum, default_value = "collided")]
+        mcap: ccoguide::sim::montecarlo::McapRuns,
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]
         out: PathBuf,
@@ -208,6 +220,11 @@ enum Command {
         /// Make /metrics need the token too.
         #[arg(long, requires = "token_file")]
         protect_metrics: bool,
+        /// Stream every session to Foxglove over the SDK's WebSocket server on this address
+        /// (default when given without one: 127.0.0.1:8765; port 0: any free port). Each
+        /// session's ticks appear under /sessions/{id}/… Off by default.
+        #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        foxglove: Option<std::net::SocketAddr>,
     },
     /// Estimate ε^r, ε^v and the ΔW̄ half-widths by simulating the closed loop (robust guidance
     /// to random goals and headings, with and without obstacles, under random disturbances
@@ -360,6 +377,8 @@ fn execute(command: Command) -> Result<(), String> {
             duration,
             record_every,
             params,
+            mcap,
+            mcap_cloud,
         } => {
             let mut config = SimConfig::new(scenario, seed, mode);
             (config.guidance, config.control.gains) = load_params(params.as_deref())?;
@@ -375,6 +394,20 @@ fn execute(command: Command) -> Result<(), String> {
             if let Some(d) = duration {
                 config.scenario.duration = d;
             }
+            config.mcap = match mcap.as_deref() {
+                Some("none") => None,
+                Some(path) => Some(PathBuf::from(path)),
+                None => Some(out.join("run.mcap")),
+            };
+            config.mcap_cloud = mcap_cloud;
+            if let Some(path) = &config.mcap {
+                // A recording that cannot be written is refused before the run starts.
+                if path.parent() == Some(out.as_path()) {
+                    std::fs::create_dir_all(&out)
+                        .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+                }
+                ccoguide::viz::RunRecording::check_writable(path).map_err(|e| e.to_string())?;
+            }
             info!(
                 scenario = scenario.name(),
                 seed,
@@ -382,6 +415,9 @@ fn execute(command: Command) -> Result<(), String> {
                 "simulating"
             );
             let result = run(&config).map_err(|e| e.to_string())?;
+            if let Some(Ok(r)) = &result.recorded {
+                info!(file = %r.path.display(), bytes = r.bytes, write_s = r.write_s, "recorded the run for Foxglove (open it with docs/foxglove/layout.json)");
+            }
             let files = write_run(&out, &result).map_err(|e| e.to_string())?;
             for f in &files {
                 info!(file = %f.display(), "wrote");
@@ -403,6 +439,7 @@ fn execute(command: Command) -> Result<(), String> {
             seed,
             threads,
             params,
+            mcap,
             out,
         } => {
             let (params, gains) = load_params(params.as_deref())?;
@@ -415,6 +452,8 @@ fn execute(command: Command) -> Result<(), String> {
                 threads,
                 params,
                 gains,
+                mcap,
+                mcap_dir: Some(out.join("mcap")),
                 ..MonteCarloConfig::default()
             };
             let total = (cfg.runs * cfg.modes.len()) as u64;
@@ -462,6 +501,7 @@ fn execute(command: Command) -> Result<(), String> {
             min_body_rate,
             token_file,
             protect_metrics,
+            foxglove,
         } => {
             let token = match &token_file {
                 Some(path) => Some(BearerToken::from_file(path).map_err(|e| e.to_string())?),
@@ -484,10 +524,15 @@ fn execute(command: Command) -> Result<(), String> {
                 },
                 token,
                 protect_metrics,
+                foxglove,
                 ..ServiceConfig::default()
             };
-            ccoguide::service::server::serve(addr, config, |bound| {
-                println!("{}", serde_json::json!({ "listening": bound.to_string() }));
+            ccoguide::service::server::serve(addr, config, |bound, live| {
+                let mut line = serde_json::json!({ "listening": bound.to_string() });
+                if let Some(live) = live {
+                    line["foxglove"] = serde_json::json!(format!("ws://{live}"));
+                }
+                println!("{line}");
             })
             .map_err(|e| e.to_string())
         }

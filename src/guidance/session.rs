@@ -210,6 +210,19 @@ impl Session {
         self.recorded.is_some()
     }
 
+    /// Keeps `problem` as the last committed tick's (with [`Self::record_problems`] on).
+    pub fn keep_problem(&mut self, problem: OwnedProblem) {
+        if let Some(rec) = &mut self.recorded {
+            rec.push(problem);
+        }
+    }
+
+    /// The vehicle's radius ρ_b \[m\].
+    #[must_use]
+    pub fn vehicle_radius(&self) -> f64 {
+        self.guidance.tables().vehicle_radius()
+    }
+
     /// The recorded problems (emptied).
     pub fn take_recorded(&mut self) -> Vec<OwnedProblem> {
         self.recorded

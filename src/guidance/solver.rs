@@ -263,6 +263,12 @@ impl GuidanceTables {
         &self.gains
     }
 
+    /// The vehicle's radius ρ_b \[m\].
+    #[must_use]
+    pub fn vehicle_radius(&self) -> f64 {
+        self.rho_b
+    }
+
     /// The vehicle's mass m \[kg\].
     #[must_use]
     pub fn mass(&self) -> f64 {

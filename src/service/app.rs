@@ -42,6 +42,7 @@ use super::wire::{
 use crate::guidance::backend::{BackendKind, Evaluator};
 use crate::guidance::prediction::MAX_GRID_STEPS;
 use crate::guidance::samples::MAX_BRIDGE;
+use crate::viz::live::LiveView;
 
 /// Work in a handler (obstacle differentiator steps, samples drawn) above which it runs under
 /// `block_in_place`, so that the async worker's other connections move to another thread.
@@ -92,6 +93,9 @@ pub struct ServiceConfig {
     pub token: Option<BearerToken>,
     /// Whether `/metrics` needs the token too.
     pub protect_metrics: bool,
+    /// Stream every session to Foxglove over a WebSocket server on this address
+    /// ([`crate::viz::live`]); None: no live view.
+    pub foxglove: Option<std::net::SocketAddr>,
     /// Log each request at info (else at debug: the loopback service of `sim`).
     pub log_requests: bool,
 }
@@ -108,6 +112,7 @@ impl Default for ServiceConfig {
             limits: Limits::default(),
             token: None,
             protect_metrics: false,
+            foxglove: None,
             log_requests: true,
         }
     }
@@ -124,6 +129,8 @@ pub struct Inner {
     pub sessions: SessionStore,
     /// The session host (tables cache, session steps).
     pub host: SessionHost,
+    /// The live Foxglove view (`config.foxglove`).
+    pub live: Option<LiveView>,
     /// Metrics.
     pub metrics: Arc<Metrics>,
 }
@@ -133,17 +140,24 @@ pub struct Inner {
 pub struct AppState(pub Arc<Inner>);
 
 impl AppState {
-    /// Opens the evaluator of `config.backend` (`gpu` fails without an adapter) and starts
-    /// its worker.
-    pub fn new(config: ServiceConfig) -> Result<Self, crate::compute::GpuError> {
+    /// Opens the evaluator of `config.backend` (`gpu` fails without an adapter), starts its
+    /// worker, and the live view when `config.foxglove` asks for it.
+    pub fn new(config: ServiceConfig) -> Result<Self, super::server::ServeError> {
         let evaluator = Evaluator::new(config.backend)?;
-        Ok(Self::with_evaluator(config, evaluator))
+        Self::with_evaluator(config, evaluator)
     }
 
     /// The service over an evaluator the caller opened (`config.backend` is then not used):
-    /// how an embedding program, or a test, hands the service its own.
-    #[must_use]
-    pub fn with_evaluator(config: ServiceConfig, evaluator: Evaluator) -> Self {
+    /// how an embedding program, or a test, hands the service its own. Fails only when the
+    /// live view cannot bind its address.
+    pub fn with_evaluator(
+        config: ServiceConfig,
+        evaluator: Evaluator,
+    ) -> Result<Self, super::server::ServeError> {
+        let live = match config.foxglove {
+            Some(addr) => Some(LiveView::start_blocking(addr)?),
+            None => None,
+        };
         let metrics = Arc::new(Metrics::default());
         let dispatcher = Dispatcher::start(evaluator, config.dispatch, Arc::clone(&metrics));
         let sessions = SessionStore::new(
@@ -157,15 +171,20 @@ impl AppState {
             queue = config.dispatch.queue_capacity,
             max_batch = config.dispatch.max_batch,
             authentication = config.token.is_some(),
+            foxglove = live
+                .as_ref()
+                .map(|l| l.addr().to_string())
+                .unwrap_or_default(),
             "guidance service ready"
         );
-        Self(Arc::new(Inner {
+        Ok(Self(Arc::new(Inner {
             config,
             dispatcher,
             sessions,
             host: SessionHost::new(),
+            live,
             metrics,
-        }))
+        })))
     }
 }
 
@@ -490,8 +509,13 @@ async fn create_session(
     JsonBody(req): JsonBody<CreateSessionRequest>,
 ) -> Result<Response, ApiError> {
     let s = &state.0;
-    let (hosted, created) = s.host.open(&req)?;
-    let id = s.sessions.insert(hosted)?;
+    let (mut hosted, created) = s.host.open(&req)?;
+    let id = s.sessions.insert(|id| {
+        if let Some(live) = &s.live {
+            hosted.watch(live.session(id));
+        }
+        hosted
+    })?;
     Ok(json(
         StatusCode::CREATED,
         &SessionCreated {

@@ -146,23 +146,31 @@ pub fn solve_response(
         adapter: used.adapter.clone(),
         elapsed_us: sol.elapsed_us,
         diagnostics: if diagnostics {
-            sol.evaluation.as_ref().map(|e| Diagnostics {
-                velocity_samples: e.velocity_samples.iter().map(v3).collect(),
-                in_cco: e.in_cco.clone(),
-                t_col: e.t_col.clone(),
-                first_feasible_heading: e.first_feasible_heading.clone(),
-                heading_samples: heading_samples.to_vec(),
-                preferred_velocity: v3(&sol.preferred_velocity),
-            })
+            diagnostics_of(sol, heading_samples)
         } else {
             None
         },
     }
 }
 
-/// The answer of a session tick at time `t` \[s\].
+/// The per-sample results of an exhaustively evaluated solution (None without them).
 #[must_use]
-pub fn tick_response(out: &TickOutput, t: f64) -> TickResponse {
+pub fn diagnostics_of(sol: &Solution, heading_samples: &[f64]) -> Option<Diagnostics> {
+    sol.evaluation.as_ref().map(|e| Diagnostics {
+        velocity_samples: e.velocity_samples.iter().map(v3).collect(),
+        in_cco: e.in_cco.clone(),
+        t_col: e.t_col.clone(),
+        first_feasible_heading: e.first_feasible_heading.clone(),
+        heading_samples: heading_samples.to_vec(),
+        preferred_velocity: v3(&sol.preferred_velocity),
+        chosen: sol.chosen.map(|(v, h)| [v, h]),
+    })
+}
+
+/// The answer of a session tick at time `t` \[s\], with the per-sample results of its
+/// `heading_samples` when it was evaluated exhaustively.
+#[must_use]
+pub fn tick_response(out: &TickOutput, t: f64, heading_samples: &[f64]) -> TickResponse {
     let sol = &out.solution;
     TickResponse {
         target_velocity: v3(&sol.target.velocity_r),
@@ -175,9 +183,11 @@ pub fn tick_response(out: &TickOutput, t: f64) -> TickResponse {
             heading: out.reference.heading.clone(),
         },
         obstacles: out.obstacles.iter().map(TrackedObstacleDto::from).collect(),
+        preferred_velocity: v3(&sol.preferred_velocity),
         counts: sol.counts.into(),
         backend: out.used.backend,
         adapter: out.used.adapter.clone(),
         elapsed_us: sol.elapsed_us,
+        diagnostics: diagnostics_of(sol, heading_samples),
     }
 }

@@ -28,10 +28,12 @@ use super::wire::{
     TrackedObstacleDto,
 };
 use crate::control::ControlGains;
-use crate::guidance::session::{PendingTick, Session};
+use crate::guidance::session::{PendingTick, Session, TickOutput};
 use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode};
 use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
+use crate::viz::live::SessionScene;
+use crate::viz::scene::{ObstacleView, SampleCloud, TickFrame};
 
 /// What a set of guidance tables depends on: the mode, and every number of the guidance
 /// parameters, the controller gains, the vehicle and the grid step. Numbers are kept as their
@@ -104,6 +106,8 @@ pub struct HostedSession {
     prepared: PreparedSession,
     state: PlantState,
     scratch: Option<Guidance>,
+    /// Its live Foxglove channels (`serve --foxglove`), closed with the session.
+    scene: Option<SessionScene>,
 }
 
 impl HostedSession {
@@ -117,6 +121,12 @@ impl HostedSession {
     #[must_use]
     pub fn prepared(&self) -> &PreparedSession {
         &self.prepared
+    }
+
+    /// Publishes every tick to `scene` from now on (a live Foxglove session; its channels
+    /// close when the session is dropped).
+    pub fn watch(&mut self, scene: SessionScene) {
+        self.scene = Some(scene);
     }
 
     /// Records every tick's problem from now on (to replay them on another backend).
@@ -172,6 +182,9 @@ pub struct PendingWireTick {
     pending: PendingTick,
     t: f64,
     state: PlantState,
+    diagnostics: bool,
+    /// The obstacles' ids, in the tick's order.
+    ids: Vec<String>,
 }
 
 /// A validated solve request as an evaluator job, with what its response needs.
@@ -261,6 +274,7 @@ impl SessionHost {
                 prepared,
                 state,
                 scratch: None,
+                scene: None,
             },
             created,
         ))
@@ -277,16 +291,20 @@ impl SessionHost {
         let tick = req.prepare(s.prepared.guidance.params.v_max)?;
         let (problem, pending) = s.session.begin_tick(&tick.input())?;
         let guidance = s.scratch.take().unwrap_or_else(|| s.session.job_guidance());
+        // The per-sample results (and a live session's cloud) when the tick asks for them.
+        let exhaustive = tick.diagnostics;
         Ok((
             EvalItem {
                 guidance,
                 problem,
-                exhaustive: false,
+                exhaustive,
             },
             PendingWireTick {
                 pending,
                 t: tick.t,
                 state: tick.state,
+                diagnostics: tick.diagnostics,
+                ids: tick.obstacles.into_iter().map(|o| o.id).collect(),
             },
         ))
     }
@@ -303,11 +321,25 @@ impl SessionHost {
             used,
             item,
         } = answer;
-        s.scratch = Some(item.guidance);
-        let keep = s.session.records_problems().then_some(item.problem);
-        let out = s.session.commit(tick.pending, solution, used, keep);
+        let out = s.session.commit(tick.pending, solution, used, None);
         s.state = tick.state;
-        tick_response(&out, tick.t)
+        let headings: &[f64] = if tick.diagnostics {
+            &item.problem.heading_samples
+        } else {
+            &[]
+        };
+        let mut resp = tick_response(&out, tick.t, headings);
+        if !tick.diagnostics {
+            resp.diagnostics = None;
+        }
+        if let Some(scene) = &mut s.scene {
+            publish(scene, &s.session, &s.state, &tick.ids, &item, &out);
+        }
+        s.scratch = Some(item.guidance);
+        if s.session.records_problems() {
+            s.session.keep_problem(item.problem);
+        }
+        resp
     }
 
     /// A validated solve request (`POST /v1/solve`, `ccoguide solve`) as an evaluator job, its
@@ -332,4 +364,70 @@ impl SessionHost {
             backend: prepared.backend,
         })
     }
+}
+
+/// Publishes a committed tick to a live session's scene (when a client watches it): the same
+/// messages as a run's file, without what only a simulator knows (rotor commands).
+fn publish(
+    scene: &mut SessionScene,
+    session: &Session,
+    state: &PlantState,
+    ids: &[String],
+    item: &EvalItem,
+    out: &TickOutput,
+) {
+    if !scene.watched() {
+        return;
+    }
+    let sol = &out.solution;
+    let rho_b = session.vehicle_radius();
+    let obstacles: Vec<ObstacleView> = ids
+        .iter()
+        .zip(&item.problem.obstacles)
+        .map(|(id, o)| ObstacleView {
+            id: id.clone(),
+            position_r: o.position_r,
+            radius: o.radius,
+        })
+        .collect();
+    let min_clearance_m = item
+        .problem
+        .obstacles
+        .iter()
+        .map(|o| (state.r_r - o.position_r).norm() - rho_b - o.radius)
+        .min_by(f64::total_cmp);
+    let cloud = sol.evaluation.as_ref().map(|e| {
+        SampleCloud::classify(
+            e.velocity_samples.clone(),
+            &e.in_cco,
+            &e.first_feasible_heading,
+            sol.chosen.map(|c| c.0),
+        )
+    });
+    scene.tick(&TickFrame {
+        t: session.time(),
+        position_r: state.r_r,
+        velocity_r: state.v_r,
+        attitude_rb: state.q_rb,
+        vehicle_radius: rho_b,
+        goal_r: session.goal(),
+        obstacles: &obstacles,
+        target_velocity_r: sol.target.velocity_r,
+        target_heading: sol.target.heading,
+        preferred_velocity_r: sol.preferred_velocity,
+        reference_r: out.reference.position[0],
+        outcome: sol.outcome,
+        time_to_collision: sol.time_to_collision,
+        tick_latency_us: sol.elapsed_us,
+        backend: out.used.backend,
+        rotor_thrust_n: &[],
+        rotor_range_n: None,
+        min_clearance_m,
+        cloud: cloud.as_ref(),
+        counts: (
+            sol.counts.velocity_samples,
+            sol.counts.outside_cco,
+            sol.counts.feasible_pairs,
+        ),
+    });
 }

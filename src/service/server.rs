@@ -25,6 +25,7 @@ use tracing::{debug, info, warn};
 use super::app::{AppState, ServiceConfig, app};
 use super::limits::Limits;
 use super::metrics::Metrics;
+use crate::viz::live::LiveView;
 
 /// Why the server could not start or stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -35,6 +36,9 @@ pub enum ServeError {
     /// Binding or serving failed.
     #[error("{0}")]
     Io(#[from] std::io::Error),
+    /// The live Foxglove view could not start.
+    #[error("{0}")]
+    Live(#[from] crate::viz::live::LiveError),
 }
 
 /// Drops expired sessions every second while the server runs.
@@ -140,12 +144,12 @@ fn warn_if_open(addr: &SocketAddr, config: &ServiceConfig) {
 }
 
 /// `ccoguide serve`: binds `addr`, calls `on_bound` with the bound address (port 0 picks a
-/// free one), serves until SIGINT or SIGTERM, then waits for the requests in flight and stops
-/// the evaluator.
+/// free one) and the live view's, serves until SIGINT or SIGTERM, then waits for the requests
+/// in flight and stops the evaluator.
 pub fn serve(
     addr: SocketAddr,
     config: ServiceConfig,
-    on_bound: impl FnOnce(SocketAddr),
+    on_bound: impl FnOnce(SocketAddr, Option<SocketAddr>),
 ) -> Result<(), ServeError> {
     warn_if_open(&addr, &config);
     let limits = config.limits;
@@ -158,7 +162,7 @@ pub fn serve(
         let listener = TcpListener::bind(addr).await?;
         let bound = listener.local_addr()?;
         info!(addr = %bound, "listening");
-        on_bound(bound);
+        on_bound(bound, state.0.live.as_ref().map(LiveView::addr));
         spawn_sweeper(&state);
         let metrics = Arc::clone(&state.0.metrics);
         accept_loop(

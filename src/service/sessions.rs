@@ -88,8 +88,9 @@ impl SessionStore {
         self.slots.lock().expect("session table lock").len()
     }
 
-    /// Adds a session; 503 when the table is full (after dropping expired ones).
-    pub fn insert(&self, entry: HostedSession) -> Result<String, ApiError> {
+    /// Adds the session `make` builds for its new id; 503 when the table is full (after
+    /// dropping expired ones).
+    pub fn insert(&self, make: impl FnOnce(&str) -> HostedSession) -> Result<String, ApiError> {
         let mut slots = self.slots.lock().expect("session table lock");
         if slots.len() >= self.cap {
             self.expire(&mut slots);
@@ -111,6 +112,7 @@ impl SessionStore {
                 break id;
             }
         };
+        let entry = make(&id);
         slots.insert(
             id.clone(),
             Arc::new(Slot {

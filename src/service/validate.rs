@@ -537,6 +537,8 @@ pub struct PreparedTick {
     pub obstacles: Vec<ObservedObstacle>,
     /// The state reported.
     pub state: PlantState,
+    /// Whether every pair is evaluated (per-sample results in the answer).
+    pub diagnostics: bool,
 }
 
 impl PreparedTick {
@@ -603,6 +605,7 @@ impl SessionTickRequest {
             desired_heading,
             obstacles,
             state,
+            diagnostics: self.diagnostics,
         })
     }
 }

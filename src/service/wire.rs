@@ -244,6 +244,9 @@ pub struct Diagnostics {
     pub heading_samples: Vec<f64>,
     /// v_pref [m/s].
     pub preferred_velocity: [f64; 3],
+    /// The chosen (velocity sample, heading sample), indices into the lists above; null when
+    /// no pair was feasible (the hold fallback).
+    pub chosen: Option<[usize; 2]>,
 }
 
 /// Sample counts of a tick.
@@ -426,6 +429,10 @@ pub struct SessionTickRequest {
     /// Every obstacle seen now (an id missing here is forgotten).
     #[serde(default)]
     pub obstacles: Vec<SessionObstacleDto>,
+    /// Whether to evaluate every pair and return the per-sample results (the same choice as
+    /// without; live Foxglove sessions then show the sample cloud).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub diagnostics: bool,
 }
 
 /// An obstacle's tracking state after a tick.
@@ -466,6 +473,8 @@ pub struct TickResponse {
     pub reference: TickReferenceDto,
     /// Tracking state of every obstacle of the tick.
     pub obstacles: Vec<TrackedObstacleDto>,
+    /// v_pref of (76) at the tick [m/s].
+    pub preferred_velocity: [f64; 3],
     /// Sample counts.
     pub counts: CountsDto,
     /// Evaluator that answered.
@@ -475,6 +484,9 @@ pub struct TickResponse {
     pub adapter: Option<String>,
     /// Solve time \[µs\].
     pub elapsed_us: f64,
+    /// Per-sample results with `"diagnostics": true` (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
 }
 
 /// `GET /v1/sessions/{id}`.

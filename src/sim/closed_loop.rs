@@ -13,6 +13,7 @@
 //! Collisions are checked at every control step: an entry into ‖r − r_i‖ ≤ ρ_b + ρ_i counts
 //! once; its depth is the largest penetration before it ends.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -45,6 +46,9 @@ use crate::service::wire::{
     CreateSessionRequest, DesiredDto, DesiredUpdateDto, SamplesDto, SessionObstacleDto,
     SessionTickRequest, StateDto, TickResponse, VehicleSpec,
 };
+use crate::viz::recording::Recorded;
+use crate::viz::scene::ObstacleView;
+use crate::viz::{RunRecording, SampleCloud, TickFrame};
 
 /// What chooses the filter inputs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -145,6 +149,38 @@ pub struct SimConfig {
     /// In [`SimMode::Direct`], this target held from t = 0 instead of v_pref and ψ̌(t) (a step
     /// response: how the thrust test's promise is checked in flight).
     pub direct_target: Option<crate::guidance::Target>,
+    /// Write the run as an MCAP file for Foxglove here (None: no recording).
+    pub mcap: Option<PathBuf>,
+    /// Which ticks carry the sample cloud in the recording (and are evaluated exhaustively
+    /// for it: the same choice as the early exit).
+    pub mcap_cloud: CloudEvery,
+}
+
+/// Which ticks of a recorded run carry the velocity sample cloud (`sim --mcap-cloud`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CloudEvery {
+    /// None (every tick takes the early exit).
+    Never,
+    /// Every n-th tick (1: every tick), from the first.
+    Nth(u64),
+}
+
+impl std::str::FromStr for CloudEvery {
+    type Err = String;
+
+    /// `every`, `none` or a tick count N ≥ 1.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "every" => Ok(Self::Nth(1)),
+            "none" => Ok(Self::Never),
+            n => match n.parse::<u64>() {
+                Ok(n) if n >= 1 => Ok(Self::Nth(n)),
+                _ => Err(format!(
+                    "{n:?}: expected every, none or a tick count N >= 1"
+                )),
+            },
+        }
+    }
 }
 
 impl SimConfig {
@@ -173,6 +209,8 @@ impl SimConfig {
             record_ticks: false,
             initial_state: None,
             direct_target: None,
+            mcap: None,
+            mcap_cloud: CloudEvery::Never,
         }
     }
 }
@@ -196,6 +234,26 @@ pub struct RunOutput {
     pub collision_distance: Vec<f64>,
     /// Every tick's problem when `record_ticks` was set.
     pub ticks: Vec<OwnedProblem>,
+    /// The recording written (`SimConfig::mcap`), or why it could not be finished.
+    pub recorded: Option<Result<Recorded, String>>,
+    /// The sample cloud of the tick of closest approach, among the ticks that carried one:
+    /// (time \[s\], clearance \[m\], cloud, v_pref [m/s], target [m/s]).
+    pub closest_cloud: Option<ClosestCloud>,
+}
+
+/// The sample cloud of one tick, kept for the figure of the closest approach.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClosestCloud {
+    /// The tick's time \[s\].
+    pub t: f64,
+    /// The smallest clearance to an obstacle at that tick \[m\].
+    pub clearance_m: f64,
+    /// The classified samples.
+    pub cloud: SampleCloud,
+    /// v_pref [m/s].
+    pub preferred_velocity_r: Vector3<f64>,
+    /// The target chosen [m/s].
+    pub target_velocity_r: Vector3<f64>,
 }
 
 /// The guidance stage of [`run`]: how a loop's ticks reach the session API.
@@ -333,6 +391,13 @@ pub struct ClosedLoop {
     done: bool,
     started: Instant,
     ticks: Vec<OwnedProblem>,
+    recording: Option<RunRecording>,
+    mcap_cloud: CloudEvery,
+    /// Ticks answered so far.
+    tick_count: u64,
+    /// Lowest and highest rotor command since the last tick \[N\].
+    rotor_since_tick: Option<[f64; 2]>,
+    closest_cloud: Option<ClosestCloud>,
 }
 
 /// Distance to the goal that counts as reached \[m\] (`time_to_goal_s`).
@@ -436,6 +501,16 @@ impl ClosedLoop {
             done: false,
             started: Instant::now(),
             ticks: Vec::new(),
+            recording: match &config.mcap {
+                Some(path) => Some(
+                    RunRecording::create(path).map_err(|e| SimError::Recording(e.to_string()))?,
+                ),
+                None => None,
+            },
+            mcap_cloud: config.mcap_cloud,
+            tick_count: 0,
+            rotor_since_tick: None,
+            closest_cloud: None,
             gp,
             gains: config.control.gains.clone(),
             vehicle,
@@ -505,6 +580,90 @@ impl ClosedLoop {
                     radius: o.radius,
                 })
                 .collect(),
+            diagnostics: self.cloud_due(),
+        }
+    }
+
+    /// Whether this tick carries the sample cloud (a recording with `mcap_cloud`).
+    fn cloud_due(&self) -> bool {
+        match self.mcap_cloud {
+            CloudEvery::Nth(n) => self.recording.is_some() && self.tick_count.is_multiple_of(n),
+            CloudEvery::Never => false,
+        }
+    }
+
+    /// Records the tick answered by `out` (at the current control step, before it runs).
+    fn record_tick(&mut self, out: &TickResponse, elapsed_us: f64) {
+        let t = self.time();
+        let obstacles: Vec<ObstacleView> = self
+            .sc
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, o)| ObstacleView {
+                id: format!("o{i}"),
+                position_r: o.position(t),
+                radius: o.radius,
+            })
+            .collect();
+        let clearance = obstacles
+            .iter()
+            .map(|o| (self.x.r_r - o.position_r).norm() - self.vehicle.radius() - o.radius)
+            .min_by(f64::total_cmp);
+        let cloud = out.diagnostics.as_ref().map(|d| {
+            SampleCloud::classify(
+                d.velocity_samples
+                    .iter()
+                    .map(|v| Vector3::from(*v))
+                    .collect(),
+                &d.in_cco,
+                &d.first_feasible_heading,
+                d.chosen.map(|c| c[0]),
+            )
+        });
+        let rotor = self.controller.rotor_commands().to_vec();
+        let frame = TickFrame {
+            t,
+            position_r: self.x.r_r,
+            velocity_r: self.x.v_r,
+            attitude_rb: self.x.q_rb,
+            vehicle_radius: self.vehicle.radius(),
+            goal_r: self.sc.goal_r,
+            obstacles: &obstacles,
+            target_velocity_r: Vector3::from(out.target_velocity),
+            target_heading: out.target_heading,
+            preferred_velocity_r: Vector3::from(out.preferred_velocity),
+            reference_r: Vector3::from(out.reference.position[0]),
+            outcome: out.outcome,
+            time_to_collision: out.time_to_collision,
+            tick_latency_us: elapsed_us,
+            backend: out.backend,
+            rotor_thrust_n: if self.k == 0 { &[] } else { &rotor },
+            rotor_range_n: self.rotor_since_tick.take(),
+            min_clearance_m: clearance,
+            cloud: cloud.as_ref(),
+            counts: (
+                out.counts.velocity_samples,
+                out.counts.outside_cco,
+                out.counts.feasible_pairs,
+            ),
+        };
+        if let Some(rec) = &mut self.recording {
+            rec.tick(&frame);
+        }
+        if let (Some(cloud), Some(c)) = (cloud, clearance)
+            && self
+                .closest_cloud
+                .as_ref()
+                .is_none_or(|b| c < b.clearance_m)
+        {
+            self.closest_cloud = Some(ClosestCloud {
+                t,
+                clearance_m: c,
+                cloud,
+                preferred_velocity_r: Vector3::from(out.preferred_velocity),
+                target_velocity_r: Vector3::from(out.target_velocity),
+            });
         }
     }
 
@@ -542,6 +701,10 @@ impl ClosedLoop {
             Outcome::NoFeasibleSample => self.acc.outcomes[2] += 1,
         }
         self.tick_us.push(elapsed_us);
+        if self.recording.is_some() || out.diagnostics.is_some() {
+            self.record_tick(out, elapsed_us);
+        }
+        self.tick_count += 1;
         self.ticked = true;
     }
 
@@ -638,9 +801,13 @@ impl ClosedLoop {
             acc.thrust_violations += 1;
         }
         for &f in rotor {
-            let r = acc.rotor_range.get_or_insert([f, f]);
-            r[0] = r[0].min(f);
-            r[1] = r[1].max(f);
+            for r in [
+                acc.rotor_range.get_or_insert([f, f]),
+                self.rotor_since_tick.get_or_insert([f, f]),
+            ] {
+                r[0] = r[0].min(f);
+                r[1] = r[1].max(f);
+            }
         }
         acc.max_position_error = acc.max_position_error.max(out.position.r_err.norm());
         acc.max_velocity_error = acc.max_velocity_error.max(out.position.v_err.norm());
@@ -675,6 +842,9 @@ impl ClosedLoop {
                     self.inside[i] = true;
                     acc.collisions += 1;
                     self.depth[i] = 0.0;
+                    if let Some(rec) = &mut self.recording {
+                        rec.collision(t, &format!("o{i}"), clearance);
+                    }
                 }
                 self.depth[i] = self.depth[i].max(-clearance);
             } else if self.inside[i] {
@@ -780,6 +950,11 @@ impl ClosedLoop {
             wall_s: self.started.elapsed().as_secs_f64(),
         };
         RunOutput {
+            recorded: self
+                .recording
+                .take()
+                .map(|r| r.close().map_err(|e| e.to_string())),
+            closest_cloud: self.closest_cloud.take(),
             ticks: self.ticks,
             summary,
             series: self.series,
@@ -848,5 +1023,9 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
     if let Stage::InProcess(c) = &mut stage {
         cl.set_recorded_ticks(c.take_recorded());
     }
-    Ok(cl.finish())
+    let out = cl.finish();
+    if let Some(Err(e)) = &out.recorded {
+        return Err(SimError::Recording(e.clone()));
+    }
+    Ok(out)
 }

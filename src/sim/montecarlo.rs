@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::closed_loop::{ClosedLoop, FailureKind, SimConfig, Transport, run};
+use super::closed_loop::{ClosedLoop, FailureKind, RunOutput, SimConfig, Transport, run};
 use super::record::{Summary, percentile};
 use super::runner::run_parallel;
 use super::scenario::ScenarioKind;
@@ -63,6 +63,55 @@ pub struct MonteCarloConfig {
     pub gains: ControlGains,
     /// Scenario.
     pub scenario: ScenarioKind,
+    /// Which runs are kept as MCAP files (in `mcap_dir`).
+    pub mcap: McapRuns,
+    /// Where the MCAP files go (None: no recordings).
+    pub mcap_dir: Option<PathBuf>,
+}
+
+/// Which runs of a Monte Carlo are written as MCAP files for Foxglove (`--mcap`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum McapRuns {
+    /// The runs that collided or failed.
+    #[default]
+    Collided,
+    /// Every run.
+    All,
+    /// None.
+    None,
+}
+
+impl McapRuns {
+    /// Whether a run with this summary is kept.
+    #[must_use]
+    pub fn keeps(self, s: &Summary) -> bool {
+        match self {
+            Self::Collided => s.collisions > 0 || s.failed.is_some(),
+            Self::All => true,
+            Self::None => false,
+        }
+    }
+}
+
+/// Keeps or removes a run's recording (written as `….mcap.part` while it flies): renamed to
+/// `<mode>-seed<S>.mcap` when `runs` keeps the run, else removed. A recording that failed is
+/// recorded in the run's `failed` instead.
+fn settle_recording(out: &mut RunOutput, runs: McapRuns) {
+    let Some(recorded) = out.recorded.take() else {
+        return;
+    };
+    match recorded {
+        Ok(r) if runs.keeps(&out.summary) => {
+            let kept = r.path.with_extension("");
+            if let Err(e) = std::fs::rename(&r.path, &kept) {
+                tracing::warn!("cannot keep {}: {e}", kept.display());
+            }
+        }
+        Ok(r) => {
+            let _ = std::fs::remove_file(&r.path);
+        }
+        Err(e) => tracing::warn!("run seed {} {}: {e}", out.summary.seed, out.summary.mode),
+    }
 }
 
 impl Default for MonteCarloConfig {
@@ -77,6 +126,8 @@ impl Default for MonteCarloConfig {
             params: GuidanceParams::default(),
             gains: ControlGains::default(),
             scenario: ScenarioKind::PaperMc,
+            mcap: McapRuns::Collided,
+            mcap_dir: None,
         }
     }
 }
@@ -92,6 +143,9 @@ impl MonteCarloConfig {
         c.control.gains = self.gains.clone();
         c.backend = BackendKind::Cpu;
         c.transport = Transport::InProcess;
+        if let (Some(dir), false) = (&self.mcap_dir, self.mcap == McapRuns::None) {
+            c.mcap = Some(dir.join(format!("{}-seed{}.mcap.part", mode.name(), c.seed)));
+        }
         c
     }
 }
@@ -304,6 +358,12 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
     }
     cfg.params.validate()?;
     cfg.gains.validate()?;
+    if let (Some(dir), false) = (&cfg.mcap_dir, cfg.mcap == McapRuns::None) {
+        std::fs::create_dir_all(dir).map_err(|source| SimError::Io {
+            path: dir.display().to_string(),
+            source,
+        })?;
+    }
     let started = Instant::now();
     let total = cfg.runs * cfg.modes.len();
     let collided_runs = std::sync::atomic::AtomicUsize::new(0);
@@ -319,7 +379,12 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
             let results = run_parallel(
                 total,
                 cfg.threads,
-                |j| run(&cfg.sim_config(cfg.modes[j / cfg.runs], j % cfg.runs)),
+                |j| {
+                    run(&cfg.sim_config(cfg.modes[j / cfg.runs], j % cfg.runs)).map(|mut out| {
+                        settle_recording(&mut out, cfg.mcap);
+                        out
+                    })
+                },
                 |r, n| {
                     let collided = r.as_ref().is_ok_and(|out| {
                         out.summary.collisions > 0 && out.summary.failed.is_none()
@@ -473,7 +538,14 @@ fn lockstep(
             }
         }
     }
-    Ok(lanes.into_iter().map(|l| l.cl.finish().summary).collect())
+    Ok(lanes
+        .into_iter()
+        .map(|l| {
+            let mut out = l.cl.finish();
+            settle_recording(&mut out, cfg.mcap);
+            out.summary
+        })
+        .collect())
 }
 
 /// Writes `table.json`, `table.md`, `runs.csv` and the plots into `dir`; the files written.

@@ -1,4 +1,5 @@
-//! Writes a run's outputs: `summary.json`, `timeseries.csv` and the PNG plots.
+//! Writes a run's outputs: `summary.json`, `timeseries.csv`, the PNG plots (with the sample
+//! cloud of the closest approach when the run recorded one); `run.mcap` is written by the run.
 
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -33,6 +34,12 @@ pub fn write_run(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> 
     written.push(csv_path);
 
     written.extend(plots::draw_all(dir, run)?);
+    if let Some(c) = &run.closest_cloud {
+        written.push(super::cloud_plot::draw(dir, c)?);
+    }
+    if let Some(Ok(r)) = &run.recorded {
+        written.push(r.path.clone());
+    }
     Ok(written)
 }
 

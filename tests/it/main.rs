@@ -22,3 +22,4 @@ mod model_vehicle;
 mod montecarlo;
 mod service;
 mod shaders;
+mod viz;

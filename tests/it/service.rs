@@ -713,7 +713,8 @@ fn with_the_gpu_failing_every_request_is_answered_on_the_cpu() {
         e.inject_gpu_failures();
         e
     });
-    let s = match evaluator.map(|e| Loopback::start_with(AppState::with_evaluator(config, e), app))
+    let s = match evaluator
+        .map(|e| Loopback::start_with(AppState::with_evaluator(config, e).unwrap(), app))
     {
         Ok(s) => s.unwrap(),
         Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
