@@ -562,13 +562,7 @@ fn a_live_session_is_advertised_streamed_and_unadvertised() {
                 Instant::now() < deadline,
                 "not unadvertised: {ours:?} vs {gone:?}"
             );
-            let msg = tokio::time::timeout(Duration::from_secs(10), ws.next())
-                .await
-                .expect("a message")
-                .unwrap()
-                .unwrap();
-            if let Message::Text(text) = msg {
-                let v: Value = serde_json::from_str(&text).unwrap();
+            if let Some(v) = next_json(&mut ws).await {
                 if v["op"] == "unadvertise" {
                     gone.extend(
                         v["channelIds"]
@@ -583,17 +577,28 @@ fn a_live_session_is_advertised_streamed_and_unadvertised() {
     });
 }
 
-/// Connects a Foxglove WebSocket client (foxglove.sdk.v1) and waits for the advertisement of
-/// session `id`'s channels: the client and those channels' ids by topic.
-async fn connect_and_await_session(
-    ws_url: &str,
-    id: &str,
-) -> (
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>,
-    BTreeMap<String, u64>,
-) {
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// The next message of `ws` (within 10 s): its JSON when it is a text (JSON) message, None
+/// for a binary one.
+async fn next_json(ws: &mut Ws) -> Option<Value> {
     use futures_util::StreamExt;
     use tokio_tungstenite::tungstenite::Message;
+    let msg = tokio::time::timeout(Duration::from_secs(10), ws.next())
+        .await
+        .expect("a message")
+        .unwrap()
+        .unwrap();
+    match msg {
+        Message::Text(text) => Some(serde_json::from_str(&text).unwrap()),
+        _ => None,
+    }
+}
+
+/// Connects a Foxglove WebSocket client (foxglove.sdk.v1) and waits for the advertisement of
+/// session `id`'s channels: the client and those channels' ids by topic.
+async fn connect_and_await_session(ws_url: &str, id: &str) -> (Ws, BTreeMap<String, u64>) {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     let mut req = ws_url.into_client_request().unwrap();
     req.headers_mut()
@@ -608,13 +613,7 @@ async fn connect_and_await_session(
     let deadline = Instant::now() + Duration::from_secs(20);
     while !channels.contains_key(&format!("{prefix}telemetry")) {
         assert!(Instant::now() < deadline, "no advertisement for {prefix}");
-        let msg = tokio::time::timeout(Duration::from_secs(10), ws.next())
-            .await
-            .expect("a message")
-            .unwrap()
-            .unwrap();
-        if let Message::Text(text) = msg {
-            let v: Value = serde_json::from_str(&text).unwrap();
+        if let Some(v) = next_json(&mut ws).await {
             if v["op"] == "advertise" {
                 for c in v["channels"].as_array().unwrap() {
                     let topic = c["topic"].as_str().unwrap();
