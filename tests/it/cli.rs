@@ -1,7 +1,8 @@
 //! The `ccoguide` binary: `sim` writes its outputs, `vehicle` round-trips, bad input gives one
 //! clear line and a failing exit code.
 
-use std::path::PathBuf;
+use crate::common::tmp;
+
 use std::process::Command;
 
 fn bin() -> Command {
@@ -17,13 +18,6 @@ fn run_ok(cmd: &mut Command) -> std::process::Output {
         String::from_utf8_lossy(&out.stderr)
     );
     out
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 #[test]

@@ -21,3 +21,4 @@ mod model_vehicle;
 mod montecarlo;
 mod service;
 mod shaders;
+mod sim_plots;
