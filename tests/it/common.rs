@@ -1,4 +1,5 @@
-//! Shared seeded generators for the tests (one strategy module, as nalgebra's tests do).
+//! Shared seeded generators for the tests (one strategy module, as nalgebra's tests do), and
+//! the one rule of the GPU tests: [`gpu_available`].
 
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{headings, velocity_ball};
@@ -8,6 +9,75 @@ use ccoguide::model::vehicle::{Inertia, PerRotor, Rotor, VehicleParams, allocati
 use nalgebra::{DMatrix, DVector, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// The variable that lets the suite pass on a machine without a GPU adapter: `1`, and only `1`.
+pub const ALLOW_NO_GPU: &str = "CCOGUIDE_ALLOW_NO_GPU";
+
+/// How to get an adapter on a machine without a GPU (Mesa's software Vulkan driver, lavapipe).
+pub const GPU_INSTALL: &str = "sudo apt-get install mesa-vulkan-drivers libvulkan1";
+
+/// The adapter the GPU tests open (the sampler's choice, `compute::adapters`), looked up once:
+/// its description, or why there is none.
+fn adapter() -> &'static Result<String, String> {
+    static ADAPTER: std::sync::OnceLock<Result<String, String>> = std::sync::OnceLock::new();
+    ADAPTER.get_or_init(|| {
+        let (list, chosen) = ccoguide::compute::adapters();
+        match chosen {
+            Some(i) => Ok(format!("{:?}", list[i])),
+            None if list.is_empty() => Err("no GPU adapter found".to_owned()),
+            None => Err(format!(
+                "none of the adapters found is taken ({} found: {:?}; CCOGUIDE_ADAPTER = {:?})",
+                list.len(),
+                list.iter().map(|a| a.name.as_str()).collect::<Vec<_>>(),
+                std::env::var("CCOGUIDE_ADAPTER").ok()
+            )),
+        }
+    })
+}
+
+/// Whether `CCOGUIDE_ALLOW_NO_GPU=1` waives the GPU tests.
+pub fn no_gpu_allowed() -> bool {
+    std::env::var(ALLOW_NO_GPU).is_ok_and(|v| v == "1")
+}
+
+/// Whether the GPU test `what` runs. With an adapter: true. Without one the test fails, with
+/// the install command — unless `CCOGUIDE_ALLOW_NO_GPU=1` waives it: then it returns false
+/// (the test returns at once) and says so on the terminal, where the harness does not hide it.
+/// A test that gets true opens the GPU itself and fails on any error (only a missing adapter
+/// is waived).
+pub fn gpu_available(what: &str) -> bool {
+    match adapter() {
+        Ok(_) => true,
+        Err(why) if no_gpu_allowed() => {
+            // The harness names each test's thread after the test.
+            let test = std::thread::current().name().unwrap_or("?").to_owned();
+            loud(&format!(
+                "*** GPU TEST NOT RUN: {test} ({what}): {why} ({ALLOW_NO_GPU}=1) ***"
+            ));
+            false
+        }
+        Err(why) => panic!("{}", no_gpu_message(what, why)),
+    }
+}
+
+/// The failure of a GPU test without an adapter.
+pub fn no_gpu_message(what: &str, why: &str) -> String {
+    format!(
+        "{what} needs a GPU adapter: {why}. Install one (on Debian/Ubuntu without a GPU: `{GPU_INSTALL}`), or set {ALLOW_NO_GPU}=1 to pass without the GPU tests"
+    )
+}
+
+/// The adapter the GPU tests open (its description), or why there is none.
+pub fn gpu_adapter() -> Result<&'static str, &'static str> {
+    adapter().as_deref().map_err(String::as_str)
+}
+
+/// Writes `msg` straight to stderr: the test harness captures `eprintln!` (and shows it only
+/// for failing tests), not writes to the stream itself.
+pub fn loud(msg: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "\n{msg}\n");
+}
 
 /// An empty scratch directory `name` under the target's test directory.
 pub fn tmp(name: &str) -> std::path::PathBuf {

@@ -8,8 +8,8 @@
 //!   up to ~30 N (the yaw row scales torque by 1/(4c) ≈ 10), whose f32 roundings and the
 //!   divisions of the attitude derivatives stay below 1e-4 N.
 //!
-//! Without an adapter the tests fail under CI (`CI` set and not empty), with the install hint, and say
-//! loudly that they did not run otherwise.
+//! Without an adapter the tests fail with the install command, unless `CCOGUIDE_ALLOW_NO_GPU=1`
+//! waives them (`common::gpu_available`).
 
 use crate::common;
 
@@ -25,21 +25,14 @@ use nalgebra::Vector3;
 const TOL_CCO: f64 = 1e-3;
 const TOL_THRUST: f64 = 1e-3;
 
-/// The GPU sampler, or None (with a loud message) where no adapter exists outside CI.
+/// The GPU sampler, or None where `CCOGUIDE_ALLOW_NO_GPU=1` waives a missing adapter.
 fn gpu() -> Option<GpuSampler> {
-    match GpuSampler::new() {
-        Ok(g) => {
-            eprintln!("GPU adapter: {:?}", g.adapter());
-            Some(g)
-        }
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter for the equivalence tests: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU EQUIVALENCE TESTS NOT RUN: {e} ***\n");
-            None
-        }
+    if !common::gpu_available("the CPU/GPU equivalence") {
+        return None;
     }
+    let g = GpuSampler::new().expect("the GPU sampler opens on the adapter found");
+    eprintln!("GPU adapter: {:?}", g.adapter());
+    Some(g)
 }
 
 /// Disagreements between the two evaluations of one problem.

@@ -9,6 +9,7 @@ mod closed_loop;
 mod closed_loop_guidance;
 mod control;
 mod cpu_gpu_equivalence;
+mod gpu_adapter;
 mod guidance_obstacles;
 mod guidance_prediction;
 mod guidance_select;

@@ -109,16 +109,10 @@ fn gpu_lockstep_gives_the_cpu_table() {
     // Given the same runs advanced in lockstep with every round's ticks in GPU batches, the
     // table and every run equal the CPU runner's (the sampler decides as the CPU does; an f32
     // boundary case would show here as a differing run).
-    let gpu = match montecarlo(&config(0, BackendKind::Gpu), &|_, _, _| {}) {
-        Ok(mc) => mc,
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter for the lockstep test: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU LOCKSTEP TEST NOT RUN: {e} ***\n");
-            return;
-        }
-    };
+    if !crate::common::gpu_available("the GPU lockstep Monte Carlo") {
+        return;
+    }
+    let gpu = montecarlo(&config(0, BackendKind::Gpu), &|_, _, _| {}).unwrap();
     let cpu = montecarlo(&config(0, BackendKind::Cpu), &|_, _, _| {}).unwrap();
     // Every tick was answered on the GPU.
     assert!(

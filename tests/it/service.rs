@@ -93,6 +93,31 @@ fn get(a: &ureq::Agent, url: &str) -> Answer {
     answer(a.get(url).call().unwrap())
 }
 
+/// Waits for `event` (polled every 10 ms) up to a minute, a bound no loaded machine reaches;
+/// the instant it was seen. Tests wait on events, not on sleeps that a busy machine outlasts.
+fn wait_for(what: &str, mut event: impl FnMut() -> bool) -> std::time::Instant {
+    let start = std::time::Instant::now();
+    loop {
+        if event() {
+            return std::time::Instant::now();
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "waited a minute for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Whether the service at `base` has a job in its evaluator's queue (a batching window holds
+/// it there).
+fn a_job_is_queued(base: &str) -> bool {
+    get(&agent(), &format!("{base}/metrics"))
+        .body
+        .lines()
+        .any(|l| l == "ccoguide_queue_depth 1")
+}
+
 /// A seeded random solve request (modes, presets, obstacles, diagnostics, held targets).
 fn random_request(r: &mut ChaCha8Rng) -> Value {
     let mode = ["robust", "robust-no-thrust", "original-cco"][r.random_range(0..3)];
@@ -295,51 +320,46 @@ fn every_error_status_has_its_json_body() {
 
 #[test]
 fn a_full_queue_answers_503_at_once() {
-    // Given a queue of one job and eight clients sending slow solves at once, some are
-    // refused with 503 + Retry-After (fast), the others answered; none waits unboundedly.
+    // Given a queue of one job and a batching window of 3 s (the worker waits that long after
+    // a first job for more), a solve sent first waits the window out in the queue; seven sent
+    // while it waits are refused with 503 + Retry-After, every one before that solve is
+    // answered: a refusal waits for nothing. Ordered by events (the queued job seen in the
+    // metrics, the answers' arrival), not by timings a loaded machine could stretch: a refusal
+    // evaluates nothing, and the window gives it 3 s.
     let s = server(ServiceConfig {
         dispatch: ccoguide::service::dispatch::DispatchConfig {
             queue_capacity: 1,
-            max_batch: 1,
-            batch_window: Duration::ZERO,
+            max_batch: 64,
+            batch_window: Duration::from_secs(3),
         },
         ..cpu_config()
     });
-    let slow = GOOD.replace(
-        "\"obstacles\"",
-        "\"samples\": {\"velocity\": 16384, \"heading\": 64}, \"diagnostics\": true, \"obstacles\"",
-    );
-    let url = format!("{}/v1/solve", s.url());
-    let answers: Vec<(u16, Option<String>, Duration)> = std::thread::scope(|sc| {
-        let hs: Vec<_> = (0..8)
-            .map(|_| {
-                sc.spawn(|| {
-                    let t = std::time::Instant::now();
-                    let a = post(&agent(), &url, &slow);
-                    (a.status, a.retry_after, t.elapsed())
-                })
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    let base = s.url();
+    let url = format!("{base}/v1/solve");
+    let post_at = || {
+        let a = post(&agent(), &url, GOOD);
+        (a, std::time::Instant::now())
+    };
+    let ((held, held_at), refused) = std::thread::scope(|sc| {
+        let held = sc.spawn(post_at);
+        wait_for("the first solve to be queued", || a_job_is_queued(&base));
+        let others: Vec<_> = (0..7).map(|_| sc.spawn(post_at)).collect();
+        let refused: Vec<_> = others.into_iter().map(|h| h.join().unwrap()).collect();
+        (held.join().unwrap(), refused)
     });
-    let refused: Vec<_> = answers.iter().filter(|a| a.0 == 503).collect();
-    assert!(!refused.is_empty(), "{answers:?}");
-    // At once: every refusal came back faster than the fastest answered solve.
-    let fastest_ok = answers
-        .iter()
-        .filter(|a| a.0 == 200)
-        .map(|a| a.2)
-        .min()
-        .unwrap();
-    assert!(refused.iter().all(|a| a.2 < fastest_ok), "{answers:?}");
+    assert_eq!(held.status, 200, "{}", held.body);
+    for (a, at) in &refused {
+        assert_eq!((a.status, a.error_code().as_str()), (503, "overloaded"));
+        assert!(a.retry_after.is_some());
+        assert!(
+            *at < held_at,
+            "a refusal came after the queued solve's answer: it waited ({:?} later)",
+            at.duration_since(held_at)
+        );
+    }
+    let metrics = get(&agent(), &format!("{base}/metrics")).body;
     assert!(
-        answers.iter().all(|a| a.0 == 200 || a.0 == 503),
-        "{answers:?}"
-    );
-    assert!(refused.iter().all(|a| a.1.is_some()));
-    let metrics = get(&agent(), &format!("{}/metrics", s.url())).body;
-    assert!(
-        metrics.contains("ccoguide_rejections_total{reason=\"queue_full\"}"),
+        metrics.contains("ccoguide_rejections_total{reason=\"queue_full\"} 7"),
         "{metrics}"
     );
 }
@@ -541,18 +561,42 @@ fn an_obstacle_missing_from_a_tick_is_forgotten() {
 
 #[test]
 fn idle_sessions_expire() {
+    // Given a TTL of 1 s, a session is live when looked up at once, is dropped by the sweeper
+    // once idle for longer (never earlier: checked against the client's clock, which can only
+    // overstate the idle time), then answers 404 and counts as expired. Waits on the event
+    // (`/v1/info`'s live count, which does not touch the session), not on a sleep.
+    let ttl = Duration::from_secs(1);
     let s = server(ServiceConfig {
-        session_ttl: Duration::from_millis(300),
+        session_ttl: ttl,
         ..cpu_config()
     });
     let a = agent();
     let base = s.url();
+    let created = std::time::Instant::now();
     let id = create(&a, &base, 1);
-    assert_eq!(get(&a, &format!("{base}/v1/sessions/{id}")).status, 200);
-    std::thread::sleep(Duration::from_millis(1500));
-    assert_eq!(get(&a, &format!("{base}/v1/sessions/{id}")).status, 404);
-    let info = get(&a, &format!("{base}/v1/info")).json();
-    assert_eq!(info["sessions"]["live"], 0);
+    let session = format!("{base}/v1/sessions/{id}");
+    let looked = std::time::Instant::now();
+    let first = get(&a, &session);
+    // Only a machine that stalled this thread for a whole TTL sees it gone already.
+    if first.status == 404 {
+        assert!(
+            created.elapsed() > ttl,
+            "expired before its TTL: {}",
+            first.body
+        );
+    } else {
+        assert_eq!(first.status, 200, "{}", first.body);
+    }
+    let last_use = if first.status == 200 { looked } else { created };
+    let gone = wait_for("the sweeper to drop the session", || {
+        get(&a, &format!("{base}/v1/info")).json()["sessions"]["live"] == 0
+    });
+    assert!(
+        gone.duration_since(last_use) > ttl,
+        "dropped {:?} after its last use, within the TTL",
+        gone.duration_since(last_use)
+    );
+    assert_eq!(get(&a, &session).status, 404);
     let metrics = get(&a, &format!("{base}/metrics")).body;
     assert!(
         metrics.contains("ccoguide_sessions_expired_total 1"),
@@ -628,16 +672,10 @@ fn with_the_gpu_failing_every_request_is_answered_on_the_cpu() {
         inject_gpu_failures: true,
         ..cpu_config()
     };
-    let s = match Loopback::start(config) {
-        Ok(s) => s,
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU FALLBACK TEST NOT RUN: {e} ***\n");
-            return;
-        }
-    };
+    if !common::gpu_available("the service's GPU fallback") {
+        return;
+    }
+    let s = server(config);
     let a = agent();
     let base = s.url();
     for _ in 0..3 {
@@ -999,7 +1037,9 @@ fn five_thousand_malformed_bodies_never_give_a_5xx() {
 #[test]
 fn sigterm_lets_the_request_in_flight_finish_then_exits_0() {
     use std::io::BufRead;
-    // A batching window of one second keeps a solve in flight that long.
+    // A batching window of three seconds keeps a solve in flight (queued) that long; the signal
+    // goes once the metrics show it queued, and must come before its answer (events, not a
+    // sleep that a loaded machine could outlast either way).
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_ccoguide"))
         .args([
             "serve",
@@ -1008,7 +1048,7 @@ fn sigterm_lets_the_request_in_flight_finish_then_exits_0() {
             "--backend",
             "cpu",
             "--batch-window-us",
-            "1000000",
+            "3000000",
         ])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::null())
@@ -1022,23 +1062,26 @@ fn sigterm_lets_the_request_in_flight_finish_then_exits_0() {
         .as_str()
         .unwrap()
         .to_owned();
-    let url = format!("http://{addr}/v1/solve");
+    let base = format!("http://{addr}");
+    let url = format!("{base}/v1/solve");
     let inflight = std::thread::spawn(move || {
-        let t = std::time::Instant::now();
-        (post(&agent(), &url, GOOD), t.elapsed())
+        let a = post(&agent(), &url, GOOD);
+        (a, std::time::Instant::now())
     });
-    std::thread::sleep(Duration::from_millis(300));
+    wait_for("the solve to be queued", || a_job_is_queued(&base));
+    let signalled = std::time::Instant::now(); // the signal goes after this
     let kill = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
         .unwrap();
     assert!(kill.success());
-    let (ans, took) = inflight.join().unwrap();
+    let (ans, answered) = inflight.join().unwrap();
     assert_eq!(ans.status, 200, "{}", ans.body);
     assert!(ans.json()["outcome"].is_string(), "{}", ans.body);
     assert!(
-        took >= Duration::from_secs(1),
-        "the request ended before the signal ({took:?})"
+        signalled < answered,
+        "the request ended before the signal ({:?} before)",
+        signalled.duration_since(answered)
     );
     let status = child.wait().unwrap();
     assert!(status.success(), "exit status {status}");
