@@ -291,7 +291,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
 }
 
 #[test]
-fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
+fn slow_shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
     // Given CPU-backend paper-mc runs (seeds 0–2, robust and original-cco), every guidance tick
     // solved again on the GPU picks the same pair, except at ticks where a decisive sample lies
     // within the tolerances above (counted and printed).
@@ -492,7 +492,7 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
 }
 
 #[test]
-fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
+fn slow_dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
     // Given the robust `dense` runs of paper-mc seeds 4 and 8 with τ = 5 s, whose CPU and GPU
     // Monte Carlo runs ended differently (README, *Monte Carlo*): replaying the CPU run's ticks
     // on the GPU, the first tick whose selections differ has every per-sample disagreement

@@ -1,6 +1,11 @@
 //! The integration tests, one binary (each file under `tests/` would link the whole crate again):
 //! one module per area, mirroring `src/`. Select a module with `cargo test --release --test it
 //! -- service::`.
+//!
+//! Tests that take over 10 s each (end-to-end Monte Carlo and GPU replays) are named `slow_…`:
+//! `cargo test --release -- --skip ::slow_` runs the quick part, `cargo test --release --test it
+//! -- ::slow_` the slow one. GPU tests ask `common::gpu_available` first: without an adapter
+//! they fail unless `CCOGUIDE_ALLOW_NO_GPU=1` (README, *Tests and CI*).
 
 mod common;
 

@@ -46,7 +46,7 @@ fn untimed_runs(mc: &MonteCarlo) -> Vec<serde_json::Value> {
 }
 
 #[test]
-fn the_table_does_not_depend_on_the_thread_count() {
+fn slow_the_table_does_not_depend_on_the_thread_count() {
     // Given the same master seed, 1 and 2 worker threads give the same table and runs (every
     // field but the timings), byte for byte once serialized.
     let calls = std::sync::Mutex::new(Vec::new());
@@ -105,7 +105,7 @@ fn the_table_does_not_depend_on_the_thread_count() {
 }
 
 #[test]
-fn gpu_lockstep_gives_the_cpu_table() {
+fn slow_gpu_lockstep_gives_the_cpu_table() {
     // Given the same runs advanced in lockstep with every round's ticks in GPU batches, the
     // table and every run equal the CPU runner's (the sampler decides as the CPU does; an f32
     // boundary case would show here as a differing run).
