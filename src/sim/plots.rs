@@ -20,24 +20,9 @@ use crate::error::SimError;
 const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// Points kept per series after min/max decimation (keeps the envelope of switching signals).
 const MAX_POINTS: usize = 3000;
-const COMPONENT_COLORS: [RGBColor; 3] = [
-    RGBColor(0, 90, 200),
-    RGBColor(220, 60, 30),
-    RGBColor(240, 160, 0),
-];
-const ROTOR_COLORS: [RGBColor; 8] = [
-    RGBColor(0, 90, 200),
-    RGBColor(220, 60, 30),
-    RGBColor(240, 160, 0),
-    RGBColor(120, 40, 150),
-    RGBColor(60, 160, 60),
-    RGBColor(0, 170, 200),
-    RGBColor(160, 30, 80),
-    RGBColor(90, 90, 90),
-];
-
-/// The obstacle palette: matplotlib's `tab10` without its grey (grey is the mesh's colour).
-const OBSTACLE_COLORS: [RGBColor; 9] = [
+/// The palette of every figure's series: matplotlib's `tab10` without its grey (grey is the
+/// mesh's colour).
+const PALETTE: [RGBColor; 9] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -49,13 +34,18 @@ const OBSTACLE_COLORS: [RGBColor; 9] = [
     RGBColor(23, 190, 207),
 ];
 
+/// Series `i` of a figure (components x, y, z; rotors 1, 2, …), cycling through [`PALETTE`].
+fn series_color(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
 /// The colour of obstacle `index` (0-based, the order of the scenario's obstacles and of the
 /// `clearance_*` columns) in every figure: the trajectory, Fig. 6a and any later one. Nine
 /// distinct colours, none of them black (the vehicle) or grey (the mesh); past nine they repeat
 /// (obstacle 10 has obstacle 1's colour).
 #[must_use]
 pub fn obstacle_color(index: usize) -> RGBColor {
-    OBSTACLE_COLORS[index % OBSTACLE_COLORS.len()]
+    series_color(index)
 }
 
 /// A chart of a figure as it lies in the PNG: the plotting area's edges in pixels (inclusive:
@@ -416,7 +406,7 @@ fn components(
         .map(|i| {
             let mut lines = vec![line(
                 names[i],
-                COMPONENT_COLORS[i],
+                series_color(i),
                 false,
                 series(rows, |r| measured(r)[i] * scale),
             )];
@@ -511,12 +501,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
             &[Panel {
                 y_label: "|v| [m/s]".into(),
                 lines: vec![
-                    line(
-                        "|v|",
-                        COMPONENT_COLORS[0],
-                        false,
-                        series(rows, |r| r.v.norm()),
-                    ),
+                    line("|v|", series_color(0), false, series(rows, |r| r.v.norm())),
                     line("v_max", BLACK, true, constant(rows, run.v_max)),
                 ],
                 y_cap: None,
@@ -530,7 +515,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
         .map(|i| {
             line(
                 format!("f{}", i + 1),
-                ROTOR_COLORS[i % ROTOR_COLORS.len()],
+                series_color(i),
                 false,
                 series(rows, |r| r.rotor[i]),
             )
@@ -628,7 +613,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                 y_label: "|s| [1/s]".into(),
                 lines: vec![line(
                     "|s|",
-                    COMPONENT_COLORS[0],
+                    series_color(0),
                     false,
                     series(rows, |r| r.sliding_norm),
                 )],
@@ -647,7 +632,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                     y_label: "|r − r_cmd| [m]".into(),
                     lines: vec![line(
                         "|r − r_cmd|",
-                        COMPONENT_COLORS[0],
+                        series_color(0),
                         false,
                         series(rows, |r| (r.r - r.r_cmd).norm()),
                     )],
@@ -657,7 +642,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                     y_label: "|v − v_cmd| [m/s]".into(),
                     lines: vec![line(
                         "|v − v_cmd|",
-                        COMPONENT_COLORS[1],
+                        series_color(1),
                         false,
                         series(rows, |r| (r.v - r.v_cmd).norm()),
                     )],
@@ -667,7 +652,7 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
                     y_label: "attitude error [mrad]".into(),
                     lines: vec![line(
                         "rotation angle of D·D_cmd^T",
-                        COMPONENT_COLORS[2],
+                        series_color(2),
                         false,
                         series(rows, |r| r.attitude_error * 1e3),
                     )],
