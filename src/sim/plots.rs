@@ -259,11 +259,21 @@ pub(super) fn draw_err(path: &Path) -> impl Fn(String) -> SimError {
 }
 
 /// Draws a figure of stacked panels sharing the time axis.
-fn figure(dir: &Path, file: &str, title: &str, panels: &[Panel]) -> Result<Figure, SimError> {
+fn figure_with_frames(
+    dir: &Path,
+    file: &str,
+    title: &str,
+    panels: &[Panel],
+) -> Result<Figure, SimError> {
     ensure_font();
     let path = dir.join(file);
     let charts = draw_figure(&path, title, panels)?;
     Ok(Figure { path, charts })
+}
+
+/// [`figure_with_frames`], for its file.
+fn figure(dir: &Path, file: &str, title: &str, panels: &[Panel]) -> Result<PathBuf, SimError> {
+    figure_with_frames(dir, file, title, panels).map(|f| f.path)
 }
 
 /// ", cut above 25 m" when some line of `panel` rises above its cap (for the title).
@@ -477,7 +487,7 @@ pub fn obstacle_distance(dir: &Path, run: &RunOutput) -> Result<Option<Figure>, 
         tag(run),
         cut_note(&panel, "m")
     );
-    figure(dir, "fig6a_obstacle_distance.png", &title, &[panel]).map(Some)
+    figure_with_frames(dir, "fig6a_obstacle_distance.png", &title, &[panel]).map(Some)
 }
 
 /// Draws every figure into `dir`; returns the files.
@@ -493,22 +503,19 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
         out.push(f.path);
     }
 
-    out.push(
-        figure(
-            dir,
-            "fig6b_speed.png",
-            &format!("Fig. 6b: speed and its bound, {tag}"),
-            &[Panel {
-                y_label: "|v| [m/s]".into(),
-                lines: vec![
-                    line("|v|", series_color(0), false, series(rows, |r| r.v.norm())),
-                    line("v_max", BLACK, true, constant(rows, run.v_max)),
-                ],
-                y_cap: None,
-            }],
-        )?
-        .path,
-    );
+    out.push(figure(
+        dir,
+        "fig6b_speed.png",
+        &format!("Fig. 6b: speed and its bound, {tag}"),
+        &[Panel {
+            y_label: "|v| [m/s]".into(),
+            lines: vec![
+                line("|v|", series_color(0), false, series(rows, |r| r.v.norm())),
+                line("v_max", BLACK, true, constant(rows, run.v_max)),
+            ],
+            y_cap: None,
+        }],
+    )?);
 
     let n_r = rows[0].rotor.len();
     let mut rotor_lines: Vec<Line> = (0..n_r)
@@ -526,158 +533,134 @@ pub fn draw_all(dir: &Path, run: &RunOutput) -> Result<Vec<PathBuf>, SimError> {
     let hi_max = hi.iter().copied().fold(f64::MIN, f64::max);
     rotor_lines.push(line("f_min", BLACK, true, constant(rows, lo_min)));
     rotor_lines.push(line("f_max", BLACK, true, constant(rows, hi_max)));
-    out.push(
-        figure(
-            dir,
-            "fig6c_rotor_thrusts.png",
-            &format!("Fig. 6c: rotor thrust commands and F, {tag}"),
-            &[Panel {
-                y_label: "rotor thrust [N]".into(),
-                lines: rotor_lines,
-                y_cap: None,
-            }],
-        )?
-        .path,
-    );
+    out.push(figure(
+        dir,
+        "fig6c_rotor_thrusts.png",
+        &format!("Fig. 6c: rotor thrust commands and F, {tag}"),
+        &[Panel {
+            y_label: "rotor thrust [N]".into(),
+            lines: rotor_lines,
+            y_cap: None,
+        }],
+    )?);
 
-    out.push(
-        figure(
-            dir,
-            "fig7a_position.png",
-            &format!("Fig. 7a: position r (solid) and its command (dashed), {tag}"),
-            &components(
-                rows,
-                ["x", "y", "z"],
-                "m",
-                1.0,
-                |r| v3(&r.r),
-                Some(("command", &|r: &Row| v3(&r.r_cmd))),
-            ),
-        )?
-        .path,
-    );
-    out.push(
-        figure(
-            dir,
-            "fig7b_attitude.png",
-            &format!("Fig. 7b: attitude (solid) and command (dashed), 1-2-3 Euler angles, {tag}"),
-            &components(
-                rows,
-                ["φ", "θ", "ψ"],
-                "deg",
-                180.0 / std::f64::consts::PI,
-                |r| v3(&r.euler),
-                Some(("command", &|r: &Row| v3(&r.euler_cmd))),
-            ),
-        )?
-        .path,
-    );
-    out.push(
-        figure(
-            dir,
-            "fig7c_force.png",
-            &format!("Fig. 7c: control force command f_c, {tag}"),
-            &components(
-                rows,
-                ["f_c,x", "f_c,y", "f_c,z"],
-                "N",
-                1.0,
-                |r| v3(&r.force_cmd),
-                None,
-            ),
-        )?
-        .path,
-    );
-    out.push(
-        figure(
-            dir,
-            "fig7d_torque.png",
-            &format!("Fig. 7d: control torque command τ_b (body frame), {tag}"),
-            &components(
-                rows,
-                ["τ_x", "τ_y", "τ_z"],
-                "N·m",
-                1.0,
-                |r| v3(&r.torque_cmd_b),
-                None,
-            ),
-        )?
-        .path,
-    );
-    out.push(
-        figure(
-            dir,
-            "fig8_sliding.png",
-            &format!("Fig. 8: norm of the attitude sliding variable s, {tag}"),
-            &[Panel {
-                y_label: "|s| [1/s]".into(),
+    out.push(figure(
+        dir,
+        "fig7a_position.png",
+        &format!("Fig. 7a: position r (solid) and its command (dashed), {tag}"),
+        &components(
+            rows,
+            ["x", "y", "z"],
+            "m",
+            1.0,
+            |r| v3(&r.r),
+            Some(("command", &|r: &Row| v3(&r.r_cmd))),
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig7b_attitude.png",
+        &format!("Fig. 7b: attitude (solid) and command (dashed), 1-2-3 Euler angles, {tag}"),
+        &components(
+            rows,
+            ["φ", "θ", "ψ"],
+            "deg",
+            180.0 / std::f64::consts::PI,
+            |r| v3(&r.euler),
+            Some(("command", &|r: &Row| v3(&r.euler_cmd))),
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig7c_force.png",
+        &format!("Fig. 7c: control force command f_c, {tag}"),
+        &components(
+            rows,
+            ["f_c,x", "f_c,y", "f_c,z"],
+            "N",
+            1.0,
+            |r| v3(&r.force_cmd),
+            None,
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig7d_torque.png",
+        &format!("Fig. 7d: control torque command τ_b (body frame), {tag}"),
+        &components(
+            rows,
+            ["τ_x", "τ_y", "τ_z"],
+            "N·m",
+            1.0,
+            |r| v3(&r.torque_cmd_b),
+            None,
+        ),
+    )?);
+    out.push(figure(
+        dir,
+        "fig8_sliding.png",
+        &format!("Fig. 8: norm of the attitude sliding variable s, {tag}"),
+        &[Panel {
+            y_label: "|s| [1/s]".into(),
+            lines: vec![line(
+                "|s|",
+                series_color(0),
+                false,
+                series(rows, |r| r.sliding_norm),
+            )],
+            y_cap: None,
+        }],
+    )?);
+    out.push(figure(
+        dir,
+        "tracking_errors.png",
+        &format!("Tracking errors, {tag}"),
+        &[
+            Panel {
+                y_label: "|r − r_cmd| [m]".into(),
                 lines: vec![line(
-                    "|s|",
+                    "|r − r_cmd|",
                     series_color(0),
                     false,
-                    series(rows, |r| r.sliding_norm),
+                    series(rows, |r| (r.r - r.r_cmd).norm()),
                 )],
                 y_cap: None,
-            }],
-        )?
-        .path,
-    );
-    out.push(
-        figure(
-            dir,
-            "tracking_errors.png",
-            &format!("Tracking errors, {tag}"),
-            &[
-                Panel {
-                    y_label: "|r − r_cmd| [m]".into(),
-                    lines: vec![line(
-                        "|r − r_cmd|",
-                        series_color(0),
-                        false,
-                        series(rows, |r| (r.r - r.r_cmd).norm()),
-                    )],
-                    y_cap: None,
-                },
-                Panel {
-                    y_label: "|v − v_cmd| [m/s]".into(),
-                    lines: vec![line(
-                        "|v − v_cmd|",
-                        series_color(1),
-                        false,
-                        series(rows, |r| (r.v - r.v_cmd).norm()),
-                    )],
-                    y_cap: None,
-                },
-                Panel {
-                    y_label: "attitude error [mrad]".into(),
-                    lines: vec![line(
-                        "rotation angle of D·D_cmd^T",
-                        series_color(2),
-                        false,
-                        series(rows, |r| r.attitude_error * 1e3),
-                    )],
-                    y_cap: None,
-                },
-            ],
-        )?
-        .path,
-    );
-    out.push(
-        figure(
-            dir,
-            "disturbance_estimate.png",
-            &format!("Disturbance force f_d (dashed) and its observer estimate (solid), {tag}"),
-            &components(
-                rows,
-                ["f_d,x", "f_d,y", "f_d,z"],
-                "N",
-                1.0,
-                |r| v3(&r.fd_hat),
-                Some(("true", &|r: &Row| v3(&r.fd))),
-            ),
-        )?
-        .path,
-    );
+            },
+            Panel {
+                y_label: "|v − v_cmd| [m/s]".into(),
+                lines: vec![line(
+                    "|v − v_cmd|",
+                    series_color(1),
+                    false,
+                    series(rows, |r| (r.v - r.v_cmd).norm()),
+                )],
+                y_cap: None,
+            },
+            Panel {
+                y_label: "attitude error [mrad]".into(),
+                lines: vec![line(
+                    "rotation angle of D·D_cmd^T",
+                    series_color(2),
+                    false,
+                    series(rows, |r| r.attitude_error * 1e3),
+                )],
+                y_cap: None,
+            },
+        ],
+    )?);
+    out.push(figure(
+        dir,
+        "disturbance_estimate.png",
+        &format!("Disturbance force f_d (dashed) and its observer estimate (solid), {tag}"),
+        &components(
+            rows,
+            ["f_d,x", "f_d,y", "f_d,z"],
+            "N",
+            1.0,
+            |r| v3(&r.fd_hat),
+            Some(("true", &|r: &Row| v3(&r.fd))),
+        ),
+    )?);
     Ok(out)
 }
 
