@@ -14,6 +14,7 @@ mod closed_loop;
 mod closed_loop_guidance;
 mod control;
 mod cpu_gpu_equivalence;
+mod deploy;
 mod gpu_adapter;
 mod guidance_obstacles;
 mod guidance_prediction;
