@@ -6,11 +6,13 @@
 //!   [`scene::SceneChannels`]), the same for files and live sessions;
 //! - [`recording`]: a run as an MCAP file (its own `foxglove::Context`, LZ4 chunks, log time =
 //!   simulation time);
-//! - [`live`]: the WebSocket server and one channel set per live session.
+//! - [`live`]: the WebSocket server and one channel set per live session;
+//! - [`palette`]: the colours shared with the PNG figures (obstacle *i* looks the same in both).
 //!
 //! Below `sim` and `service`, above `guidance`: both use it, it uses neither.
 
 pub mod live;
+pub mod palette;
 pub mod recording;
 pub mod scene;
 

@@ -45,10 +45,17 @@ pub const TRAJECTORY_STEP: f64 = 0.1;
 
 /// Colours (RGBA in [0, 1]), documented in the README.
 pub mod colors {
-    /// An obstacle.
-    pub const OBSTACLE: [f64; 4] = [1.0, 0.55, 0.1, 0.9];
-    /// An obstacle's collision ball (ρ_b + ρ_i).
-    pub const COLLISION_BALL: [f64; 4] = [1.0, 0.2, 0.2, 0.15];
+    /// Obstacle `index` (0-based, in the tick's order): its colour in the PNG figures,
+    /// [`crate::viz::palette::obstacle`], nearly opaque.
+    #[must_use]
+    pub fn obstacle(index: usize) -> [f64; 4] {
+        crate::viz::palette::rgba(crate::viz::palette::obstacle(index), 0.9)
+    }
+    /// Obstacle `index`'s collision ball (ρ_b + ρ_i): its colour, translucent.
+    #[must_use]
+    pub fn collision_ball(index: usize) -> [f64; 4] {
+        crate::viz::palette::rgba(crate::viz::palette::obstacle(index), 0.15)
+    }
     /// The vehicle's ball (ρ_b).
     pub const VEHICLE: [f64; 4] = [0.2, 0.5, 1.0, 0.4];
     /// The goal.
@@ -518,14 +525,15 @@ impl SceneChannels {
         let mut entities: Vec<SceneEntity> = f
             .obstacles
             .iter()
-            .map(|o| {
+            .enumerate()
+            .map(|(i, o)| {
                 let mut e = entity(t, WORLD_FRAME, &format!("obstacle/{}", o.id));
                 e.spheres
-                    .push(sphere(&o.position_r, o.radius, colors::OBSTACLE));
+                    .push(sphere(&o.position_r, o.radius, colors::obstacle(i)));
                 e.spheres.push(sphere(
                     &o.position_r,
                     o.radius + f.vehicle_radius,
-                    colors::COLLISION_BALL,
+                    colors::collision_ball(i),
                 ));
                 e
             })

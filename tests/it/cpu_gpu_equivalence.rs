@@ -8,8 +8,8 @@
 //!   up to ~30 N (the yaw row scales torque by 1/(4c) ≈ 10), whose f32 roundings and the
 //!   divisions of the attitude derivatives stay below 1e-4 N.
 //!
-//! Without an adapter the tests fail under CI (`CI` set and not empty), with the install hint, and say
-//! loudly that they did not run otherwise.
+//! Without an adapter the tests fail with the install command, unless `CCOGUIDE_ALLOW_NO_GPU=1`
+//! waives them (`common::gpu_available`).
 
 use crate::common;
 
@@ -26,21 +26,14 @@ use nalgebra::Vector3;
 const TOL_CCO: f64 = 1e-3;
 const TOL_THRUST: f64 = 1e-3;
 
-/// The GPU sampler, or None (with a loud message) where no adapter exists outside CI.
+/// The GPU sampler, or None where `CCOGUIDE_ALLOW_NO_GPU=1` waives a missing adapter.
 fn gpu() -> Option<GpuSampler> {
-    match GpuSampler::new() {
-        Ok(g) => {
-            eprintln!("GPU adapter: {:?}", g.adapter());
-            Some(g)
-        }
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter for the equivalence tests: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU EQUIVALENCE TESTS NOT RUN: {e} ***\n");
-            None
-        }
+    if !common::gpu_available("the CPU/GPU equivalence") {
+        return None;
     }
+    let g = GpuSampler::new().expect("the GPU sampler opens on the adapter found");
+    eprintln!("GPU adapter: {:?}", g.adapter());
+    Some(g)
 }
 
 /// Disagreements between the two evaluations of one problem.
@@ -320,7 +313,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
 }
 
 #[test]
-fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
+fn slow_shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
     // Given CPU-backend paper-mc runs (seeds 0–2, robust and original-cco), every guidance tick
     // solved again on the GPU picks the same pair, except at ticks where a decisive sample lies
     // within the tolerances above (counted and printed).
@@ -557,7 +550,7 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
 }
 
 #[test]
-fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
+fn slow_dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
     // Given the robust `dense` runs of paper-mc seeds 4 and 8 with τ = 5 s, whose CPU and GPU
     // Monte Carlo runs ended differently (README, *Monte Carlo*): replaying the CPU run's ticks
     // on the GPU, the first tick whose selections differ has every per-sample disagreement
