@@ -37,6 +37,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use ccoguide::compute::GpuSampler;
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::backend::SyntheticTick;
 use ccoguide::guidance::solver::select;
 use ccoguide::guidance::{
@@ -132,8 +133,14 @@ fn sampler(c: &mut Criterion) {
             let tick = SyntheticTick::new(nv, nh, n_obs);
             let p = tick.problem();
             let id = format!("{nv}x{nh}/{n_obs}obs");
-            let mut g =
-                Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05).unwrap();
+            let mut g = Guidance::new(
+                Mode::Robust,
+                GuidanceParams::paper(),
+                &ControlGains::default(),
+                &vehicle,
+                0.05,
+            )
+            .unwrap();
             let all = g.solve(&p, true);
             let early = g.solve(&p, false);
             eprintln!(
@@ -177,7 +184,16 @@ fn sampler(c: &mut Criterion) {
     // Eight paper-size ticks in one call.
     let ticks: Vec<SyntheticTick> = (0..8).map(|_| SyntheticTick::new(801, 50, 5)).collect();
     let mut guidance: Vec<Guidance> = (0..8)
-        .map(|_| Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05).unwrap())
+        .map(|_| {
+            Guidance::new(
+                Mode::Robust,
+                GuidanceParams::paper(),
+                &ControlGains::default(),
+                &vehicle,
+                0.05,
+            )
+            .unwrap()
+        })
         .collect();
     group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
         b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &ticks)).len()))

@@ -672,7 +672,13 @@ pub fn measure_crossover(gpu: &mut GpuSampler) -> Crossover {
     for &(nv, nh) in &CROSSOVER_SIZES {
         let tick = SyntheticTick::new(nv, nh, 5);
         let p = tick.problem();
-        let Ok(mut g) = Guidance::new(Mode::Robust, GuidanceParams::paper(), &vehicle, 0.05) else {
+        let Ok(mut g) = Guidance::new(
+            Mode::Robust,
+            GuidanceParams::paper(),
+            &crate::control::ControlGains::default(),
+            &vehicle,
+            0.05,
+        ) else {
             break;
         };
         let median = |f: &mut dyn FnMut() -> bool| -> Option<f64> {

@@ -31,6 +31,7 @@ use super::thrust::{
     ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
     pair_feasible_counted, step_feasible_columns,
 };
+use crate::control::ControlGains;
 use crate::error::ParamError;
 use crate::math::filter::ReferenceState;
 use crate::model::vehicle::Vehicle;
@@ -252,6 +253,7 @@ pub struct Solution {
 pub struct GuidanceTables {
     pub(super) mode: Mode,
     pub(super) params: GuidanceParams,
+    pub(super) gains: ControlGains,
     pub(super) rho_b: f64,
     pub(super) mass: f64,
     pub(super) grid: GridTables,
@@ -259,17 +261,21 @@ pub struct GuidanceTables {
 }
 
 impl GuidanceTables {
-    /// The tables for `vehicle` in `mode` with `params` and grid step `time_step` \[s\].
+    /// The tables for `vehicle` in `mode` with `params`, the gains of the controller that flies
+    /// the targets (`gains`: the filters' order h, g and the K1, K2, K̄3 of the thrust test's
+    /// tightening) and grid step `time_step` \[s\].
     pub fn new(
         mode: Mode,
         params: GuidanceParams,
+        gains: &ControlGains,
         vehicle: &Vehicle,
         time_step: f64,
     ) -> Result<Arc<Self>, ParamError> {
-        let grid = GridTables::new(&params, time_step)?;
-        let thrust = ThrustTables::new(vehicle, &params);
+        let grid = GridTables::new(&params, gains, time_step)?;
+        let thrust = ThrustTables::new(vehicle, &params, gains);
         Ok(Arc::new(Self {
             mode,
+            gains: gains.clone(),
             rho_b: vehicle.radius(),
             mass: vehicle.mass(),
             grid,
@@ -288,6 +294,18 @@ impl GuidanceTables {
     #[must_use]
     pub fn params(&self) -> &GuidanceParams {
         &self.params
+    }
+
+    /// The controller gains the tables were built for.
+    #[must_use]
+    pub fn gains(&self) -> &ControlGains {
+        &self.gains
+    }
+
+    /// The vehicle's radius ρ_b \[m\].
+    #[must_use]
+    pub fn vehicle_radius(&self) -> f64 {
+        self.rho_b
     }
 
     /// The vehicle's mass m \[kg\].
@@ -334,15 +352,17 @@ fn next_heading_generation() -> u64 {
 }
 
 impl Guidance {
-    /// A guidance for `vehicle` in `mode` with `params` and grid step `time_step` \[s\].
+    /// A guidance for `vehicle` in `mode` with `params`, the controller's `gains` and grid step
+    /// `time_step` \[s\] (see [`GuidanceTables::new`]).
     pub fn new(
         mode: Mode,
         params: GuidanceParams,
+        gains: &ControlGains,
         vehicle: &Vehicle,
         time_step: f64,
     ) -> Result<Self, ParamError> {
         Ok(Self::from_tables(GuidanceTables::new(
-            mode, params, vehicle, time_step,
+            mode, params, gains, vehicle, time_step,
         )?))
     }
 

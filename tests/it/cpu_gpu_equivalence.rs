@@ -8,12 +8,13 @@
 //!   up to ~30 N (the yaw row scales torque by 1/(4c) ≈ 10), whose f32 roundings and the
 //!   divisions of the attitude derivatives stay below 1e-4 N.
 //!
-//! Without an adapter the tests fail under CI (`CI` set and not empty), with the install hint, and say
-//! loudly that they did not run otherwise.
+//! Without an adapter the tests fail with the install command, unless `CCOGUIDE_ALLOW_NO_GPU=1`
+//! waives them (`common::gpu_available`).
 
 use crate::common;
 
 use ccoguide::compute::GpuSampler;
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{heading_order, headings, velocity_ball};
 use ccoguide::guidance::thrust::pair_margins;
@@ -25,21 +26,14 @@ use nalgebra::Vector3;
 const TOL_CCO: f64 = 1e-3;
 const TOL_THRUST: f64 = 1e-3;
 
-/// The GPU sampler, or None (with a loud message) where no adapter exists outside CI.
+/// The GPU sampler, or None where `CCOGUIDE_ALLOW_NO_GPU=1` waives a missing adapter.
 fn gpu() -> Option<GpuSampler> {
-    match GpuSampler::new() {
-        Ok(g) => {
-            eprintln!("GPU adapter: {:?}", g.adapter());
-            Some(g)
-        }
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter for the equivalence tests: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU EQUIVALENCE TESTS NOT RUN: {e} ***\n");
-            None
-        }
+    if !common::gpu_available("the CPU/GPU equivalence") {
+        return None;
     }
+    let g = GpuSampler::new().expect("the GPU sampler opens on the adapter found");
+    eprintln!("GPU adapter: {:?}", g.adapter());
+    Some(g)
 }
 
 /// Disagreements between the two evaluations of one problem.
@@ -159,7 +153,14 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
     let mut problems = 0;
     let mut with_feasible_pairs = 0;
     for mode in Mode::ALL {
-        let mut g = Guidance::new(mode, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            mode,
+            GuidanceParams::default(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
         let mut rng = common::rng(4000 + mode as u64);
         for case in 0..300 {
             // The large cases come last, so that the buffers also grow between ticks.
@@ -243,7 +244,14 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     let vehicles = [Vehicle::quad_x(), Vehicle::new(&narrow).unwrap()];
     for (vi, vehicle) in vehicles.iter().enumerate() {
         for mode in Mode::ALL {
-            let mut g = Guidance::new(mode, params.clone(), vehicle, 0.05).unwrap();
+            let mut g = Guidance::new(
+                mode,
+                params.clone(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap();
             for (name, edit) in [
                 ("touching", &touching as &dyn Fn(&mut RandomProblem)),
                 ("surrounded", &surrounded),
@@ -272,7 +280,14 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     }
     // Sample sets at the edges: a single velocity, a single heading.
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(Mode::Robust, params.clone(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        params.clone(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let reference = ccoguide::math::filter::ReferenceState::initial(
         2,
         Vector3::zeros(),
@@ -298,7 +313,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
 }
 
 #[test]
-fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
+fn slow_shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
     // Given CPU-backend paper-mc runs (seeds 0–2, robust and original-cco), every guidance tick
     // solved again on the GPU picks the same pair, except at ticks where a decisive sample lies
     // within the tolerances above (counted and printed).
@@ -313,8 +328,14 @@ fn shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
             c.record_every = 0;
             c.record_ticks = true;
             let out = run(&c).unwrap();
-            let mut g =
-                Guidance::new(mode, c.guidance.clone(), &c.vehicle, c.samples.time_step).unwrap();
+            let mut g = Guidance::new(
+                mode,
+                c.guidance.clone(),
+                &c.control.gains,
+                &c.vehicle,
+                c.samples.time_step,
+            )
+            .unwrap();
             for (i, rec) in out.ticks.iter().enumerate() {
                 let p = rec.problem();
                 let cpu = g.solve(&p, true);
@@ -355,7 +376,16 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     for i in 0..24 {
         let mode = Mode::ALL[i % 3];
         let vehicle = &vehicles[(i / 3) % 2];
-        guidance.push(Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap());
+        guidance.push(
+            Guidance::new(
+                mode,
+                GuidanceParams::default(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap(),
+        );
         let nv = common::uniform(&mut rng, 64.0, 4_097.0) as usize;
         let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
         let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
@@ -425,7 +455,14 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     use ccoguide::compute::GpuError;
     use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
     let vehicle = Vehicle::new(&common::multirotor(10)).unwrap();
-    let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let mut rng = common::rng(1010);
     let p = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
     match g.solve_gpu(&problem(&p), &mut gpu, true) {
@@ -440,7 +477,14 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     assert_eq!(s.counts, cpu.counts);
     // The evaluator stays usable for a quad on the GPU.
     let quad = Vehicle::quad_x();
-    let mut gq = Guidance::new(Mode::Robust, GuidanceParams::default(), &quad, 0.05).unwrap();
+    let mut gq = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &quad,
+        0.05,
+    )
+    .unwrap();
     let (_, used) = eval.solve(&mut gq, &problem(&p), true);
     assert_eq!(used.backend, Backend::Gpu);
 }
@@ -499,7 +543,14 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
         other => panic!("expected Unsupported, got {:?}", other.map(<[_]>::len)),
     }
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut g = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let mut rng = common::rng(2024);
     let p = random_problem_with(&mut rng, Mode::Robust, 200, 16, 2);
     assert!(g.solve_gpu(&problem(&p), &mut gpu, true).is_ok());
@@ -507,7 +558,7 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
 }
 
 #[test]
-fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
+fn slow_dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
     // Given the robust `dense` runs of paper-mc seeds 4 and 8 with τ = 5 s, whose CPU and GPU
     // Monte Carlo runs ended differently (README, *Monte Carlo*): replaying the CPU run's ticks
     // on the GPU, the first tick whose selections differ has every per-sample disagreement
@@ -524,7 +575,14 @@ fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
         let mut c = cfg.sim_config(Mode::Robust, seed);
         c.record_ticks = true;
         let out = ccoguide::sim::closed_loop::run(&c).unwrap();
-        let mut g = Guidance::new(Mode::Robust, c.guidance.clone(), &c.vehicle, 0.05).unwrap();
+        let mut g = Guidance::new(
+            Mode::Robust,
+            c.guidance.clone(),
+            &c.control.gains,
+            &c.vehicle,
+            0.05,
+        )
+        .unwrap();
         let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
             let p = rec.problem();
             let cpu = g.solve(&p, true);

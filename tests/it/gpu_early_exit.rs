@@ -13,6 +13,7 @@
 use crate::common;
 
 use ccoguide::compute::{GpuError, GpuSampler};
+use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::heading_order;
 use ccoguide::guidance::thrust::pair_margins;
@@ -27,18 +28,13 @@ use rand_chacha::ChaCha8Rng;
 const TOL_CCO: f64 = 1e-3;
 const TOL_THRUST: f64 = 1e-3;
 
-/// The GPU sampler, or None (with a loud message) where no adapter exists outside CI.
+/// The GPU sampler, or None where no adapter exists and `CCOGUIDE_ALLOW_NO_GPU=1` waives the
+/// GPU tests (`common::gpu_available`: without it they fail).
 fn gpu() -> Option<GpuSampler> {
-    match GpuSampler::new() {
-        Ok(g) => Some(g),
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter for the early-exit tests: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU EARLY-EXIT TESTS NOT RUN: {e} ***\n");
-            None
-        }
+    if !common::gpu_available("the GPU early-exit tests") {
+        return None;
     }
+    Some(GpuSampler::new().expect("the GPU sampler opens on the adapter found"))
 }
 
 /// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
@@ -207,7 +203,14 @@ fn the_early_exit_decides_as_the_exhaustive_kernels_and_the_cpu_on_random_proble
     let mut t = Tally::default();
     for mode in Mode::ALL {
         for (vi, vehicle) in vehicles.iter().enumerate() {
-            let mut g = Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap();
+            let mut g = Guidance::new(
+                mode,
+                GuidanceParams::default(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap();
             let mut rng = common::rng(7000 + 10 * mode as u64 + vi as u64);
             for case in 0..100 {
                 let nv = common::uniform(&mut rng, 64.0, 3_000.0) as usize;
@@ -299,7 +302,14 @@ fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
     let mut ties_resolved = 0;
     for (name, vehicle) in &vehicles {
         for mode in Mode::ALL {
-            let mut g = Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap();
+            let mut g = Guidance::new(
+                mode,
+                GuidanceParams::default(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap();
             for case in 0..12 {
                 let nv = common::uniform(&mut rng, 100.0, 2_000.0) as usize;
                 let nh = common::uniform(&mut rng, 4.0, 70.0) as usize;
@@ -368,7 +378,16 @@ fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
     for i in 0..30 {
         let mode = Mode::ALL[i % 3];
         let vehicle = &vehicles[(i / 3) % 3];
-        guidance.push(Guidance::new(mode, GuidanceParams::default(), vehicle, 0.05).unwrap());
+        guidance.push(
+            Guidance::new(
+                mode,
+                GuidanceParams::default(),
+                &ControlGains::default(),
+                vehicle,
+                0.05,
+            )
+            .unwrap(),
+        );
         let nv = common::uniform(&mut rng, 64.0, 4_000.0) as usize;
         let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
         problems.push(match i % 4 {
@@ -443,7 +462,14 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
         ..GuidanceParams::default()
     };
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(Mode::OriginalCco, params, &vehicle, 0.0005).unwrap();
+    let mut g = Guidance::new(
+        Mode::OriginalCco,
+        params,
+        &ControlGains::default(),
+        &vehicle,
+        0.0005,
+    )
+    .unwrap();
     assert_eq!(g.grid().delta.len(), 10_001);
     let mut rng = common::rng(99);
     let p = random_problem_with(&mut rng, Mode::OriginalCco, 1 << 18, 2, 0);
@@ -455,7 +481,14 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     let (s, used) = eval.solve(&mut g, &problem(&p), false);
     assert_eq!(used.backend, Backend::Cpu);
     assert_eq!(s.chosen, g.solve(&problem(&p), false).chosen);
-    let mut small = Guidance::new(Mode::Robust, GuidanceParams::default(), &vehicle, 0.05).unwrap();
+    let mut small = Guidance::new(
+        Mode::Robust,
+        GuidanceParams::default(),
+        &ControlGains::default(),
+        &vehicle,
+        0.05,
+    )
+    .unwrap();
     let q = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
     let (_, used) = eval.solve(&mut small, &problem(&q), false);
     assert_eq!(used.backend, Backend::Gpu);
