@@ -1,0 +1,152 @@
+#!/usr/bin/env bash
+# The GPU report of issue 12, as one command: the sampler bench (GPU against the CPU's early
+# exit, work next to time), the fleet load (64 `dense` sessions: GPU coalesced, GPU one
+# submission per tick, CPU) and a 20-run lockstep Monte Carlo on `dense` (GPU and CPU), then
+# one table with the adapter's name.
+#
+#   scripts/gpu-report.sh prepare   # here: build the three programs into .gpu-report/ (stripped)
+#   scripts/gpu-report.sh [run]     # there: run them (or build them first where cargo can)
+#
+# A machine without network (the `device` tool's) cannot fetch crates: build here with
+# `prepare`, then run `scripts/gpu-report.sh` there with `.gpu-report` carried. Outputs go to
+# $OUT (the device tool's folder) or out/gpu-report: report.md (the table), bench.txt,
+# fleet-*.json, mc-*/table.json, info.json.
+#
+# Environment: GPU_REPORT_BIN (the programs' folder, default .gpu-report), FLEET_S (seconds per
+# fleet run, default 20), MC_RUNS (runs per mode, default 20), BENCH_MEASURE_S (criterion
+# measurement time per case, default 3).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+bin=${GPU_REPORT_BIN:-.gpu-report}
+out=${OUT:-out/gpu-report}
+fleet_s=${FLEET_S:-20}
+mc_runs=${MC_RUNS:-20}
+measure_s=${BENCH_MEASURE_S:-3}
+
+prepare() {
+    cargo build --release --locked --bin ccoguide --example load
+    local bench
+    bench=$(cargo bench --locked --bench sampler --no-run --message-format=json 2>/dev/null |
+        sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1)
+    [ -x "$bench" ] || { echo "gpu-report: the sampler bench did not build" >&2; exit 1; }
+    mkdir -p "$bin"
+    cp target/release/ccoguide target/release/examples/load "$bin/"
+    cp "$bench" "$bin/sampler-bench"
+    strip "$bin"/ccoguide "$bin"/load "$bin"/sampler-bench 2>/dev/null || true
+    du -sh "$bin"
+}
+
+case "${1:-run}" in
+prepare)
+    prepare
+    exit 0
+    ;;
+run) ;;
+*)
+    echo "usage: scripts/gpu-report.sh [prepare|run]" >&2
+    exit 2
+    ;;
+esac
+
+if [ ! -x "$bin/ccoguide" ]; then
+    command -v cargo >/dev/null || {
+        echo "gpu-report: no programs in $bin and no cargo: run 'scripts/gpu-report.sh prepare' first" >&2
+        exit 1
+    }
+    prepare
+fi
+mkdir -p "$out"
+export NODEVICE_SELECT=1
+
+echo "== adapter" >&2
+"$bin/ccoguide" info >"$out/info.json"
+cat "$out/info.json" >&2
+
+echo "== sampler bench (criterion, ${measure_s} s per case)" >&2
+"$bin/sampler-bench" --bench --warm-up-time 1 --measurement-time "$measure_s" \
+    --output-format bencher 2>&1 | tee "$out/bench.txt" >&2
+
+fleet() { # name, then load's flags
+    local name=$1
+    shift
+    echo "== fleet $name" >&2
+    "$bin/load" --scenario sessions --samples dense --clients 64 --duration "$fleet_s" "$@" \
+        >"$out/fleet-$name.json"
+    cat "$out/fleet-$name.json" >&2
+}
+fleet gpu-coalesced --backend gpu
+fleet gpu-one-per-tick --backend gpu --max-batch 1
+fleet cpu --backend cpu
+
+for b in gpu cpu; do
+    echo "== Monte Carlo, $mc_runs runs per mode, dense, $b" >&2
+    "$bin/ccoguide" montecarlo --runs "$mc_runs" --samples dense --backend "$b" --mcap none \
+        --out "$out/mc-$b" >/dev/null
+done
+
+python3 - "$out" <<'EOF' | tee "$out/report.md"
+import json, re, sys
+out = sys.argv[1]
+info = json.load(open(f"{out}/info.json"))
+adapters, chosen = info.get("adapters", []), info.get("chosen")
+a = adapters[chosen] if isinstance(chosen, int) and chosen < len(adapters) else {}
+name = a.get("name", "no adapter")
+print(f"# GPU report: {name} ({a.get('device_type', '?')}, {a.get('driver_info', '?')})\n")
+print(f"`auto` answers on: {info.get('auto_backend')}; kernel shape: {json.dumps(info.get('shape'))}; "
+      f"crossover: {json.dumps(info.get('auto_crossover'))}\n")
+ns = {}
+for line in open(f"{out}/bench.txt"):
+    m = re.match(r"test (\S+)\s+\.\.\. bench:\s+([\d,]+) ns/iter", line)
+    if m:
+        ns[m.group(1)] = int(m.group(2).replace(",", ""))
+work = {}
+for line in open(f"{out}/bench.txt"):
+    m = re.match(r"(\S+): work: CPU early exit (\d+) pairs, (\d+) pair-steps", line)
+    if m:
+        work.setdefault(m.group(1), {})["cpu"] = int(m.group(3))
+    m = re.match(r"(\S+): work: GPU early exit (\d+) pairs, (\d+) pair-steps", line)
+    if m:
+        work.setdefault(m.group(1), {})["gpu"] = int(m.group(3))
+print("## Sampler bench (one tick end to end)\n")
+print("| size | CPU early exit [ms] | GPU [ms] | GPU exhaustive [ms] | GPU ÷ CPU | pair-steps GPU ÷ CPU |")
+print("| --- | --- | --- | --- | --- | --- |")
+for key in sorted({k.split("/", 2)[2] for k in ns if k.startswith("sampler/cpu_early_exit/")},
+                  key=lambda s: [int(x) for x in re.findall(r"\d+", s)]):
+    c = ns.get(f"sampler/cpu_early_exit/{key}")
+    g = ns.get(f"sampler/gpu/{key}")
+    ge = ns.get(f"sampler/gpu_exhaustive/{key}")
+    w = work.get(key, {})
+    f = lambda x: f"{x / 1e6:.3f}" if x else "—"
+    r = f"{g / c:.2f}" if c and g else "—"
+    wr = f"{w['gpu'] / w['cpu']:.2f}" if w.get("cpu") and w.get("gpu") is not None else "—"
+    print(f"| {key} | {f(c)} | {f(g)} | {f(ge)} | {r} | {wr} |")
+for k in sorted(ns):
+    if "batch_8" in k:
+        print(f"| {k.split('/', 1)[1]} | | {ns[k] / 1e6:.3f} | | | |")
+print("\n## Fleet: 64 `dense` sessions\n")
+print("| evaluator | ticks/s | p50 · p99 [ms] | ticks per call | GPU fallbacks |")
+print("| --- | --- | --- | --- | --- |")
+fleet = {}
+for n in ["gpu-coalesced", "gpu-one-per-tick", "cpu"]:
+    r = json.load(open(f"{out}/fleet-{n}.json"))
+    fleet[n] = r["throughput_per_s"]
+    mb = r.get("mean_batch")
+    print(f"| {n} | {r['throughput_per_s']:.0f} | {r['ok_p50_ms']:.1f} · {r['ok_p99_ms']:.1f} | "
+          f"{mb:.1f} | {r.get('gpu_fallbacks')} |" if mb is not None else
+          f"| {n} | {r['throughput_per_s']:.0f} | {r['ok_p50_ms']:.1f} · {r['ok_p99_ms']:.1f} | — | — |")
+print(f"\nGPU coalesced ÷ CPU: {fleet['gpu-coalesced'] / fleet['cpu']:.2f}; "
+      f"coalesced ÷ one per tick: {fleet['gpu-coalesced'] / fleet['gpu-one-per-tick']:.2f}\n")
+print("## Lockstep Monte Carlo on `dense`\n")
+print("| backend | runs per mode | wall [s] | answered by | CR per mode |")
+print("| --- | --- | --- | --- | --- |")
+walls = {}
+for b in ["gpu", "cpu"]:
+    t = json.load(open(f"{out}/mc-{b}/table.json"))
+    walls[b] = t["wall_s"]
+    modes = t["modes"]
+    items = modes.items() if isinstance(modes, dict) else [(m["mode"], m) for m in modes]
+    cr = ", ".join(f"{m} {s.get('collision_rate')}" for m, s in items)
+    print(f"| {b} | {t['runs']} | {t['wall_s']:.1f} | {t['backend']} | {cr} |")
+print(f"\nGPU ÷ CPU wall: {walls['gpu'] / walls['cpu']:.2f}")
+EOF
