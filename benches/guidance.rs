@@ -36,7 +36,7 @@ fn problem_at(t: f64) -> (ReferenceState, Vec<Obstacle>, Vector3<f64>) {
             position_r: o.position(t),
             velocity_r: o.velocity(t),
             radius: o.radius,
-            accel_bound: o.accel_amplitude.norm(),
+            accel_bound: o.max_acceleration(),
         })
         .collect();
     (reference, obstacles, sc.goal_r)

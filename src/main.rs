@@ -14,10 +14,12 @@ use ccoguide::service::ServiceConfig;
 use ccoguide::service::dispatch::DispatchConfig;
 use ccoguide::service::validate::{parse_request, solve_response};
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
-use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run, run_samples};
 use ccoguide::sim::montecarlo::{MonteCarloConfig, montecarlo, write as write_mc};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
+use ccoguide::sim::scenario_file::ScenarioSpec;
+use ccoguide::sim::suite::{Shard, merge, suite, write_suite};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -37,12 +39,10 @@ struct Cli {
 enum Command {
     /// Run one closed-loop simulation and write summary.json, timeseries.csv and PNG figures.
     ///
-    /// Scenarios (SPEC §4-§5):
-    ///   track     start hovering at the origin, goal (20, 20, 10) m, desired heading 0°, 50°,
-    ///             10°, −30° switching at t = 2, 5, 8 s, the paper's disturbances, 20 s, no
-    ///             obstacles.
-    ///   paper-mc  the same with 5 accelerating obstacles crossing the start-goal segment, drawn
-    ///             from --seed.
+    /// --scenario takes a built-in name (listed below; `ccoguide scenario NAME` prints one as a
+    /// file) or a scenario file (JSON; docs/scenario.schema.json). --seed draws the scenario's
+    /// obstacles and sensing noise, and the guidance's sample seed is derived from it (unless
+    /// --sample-seed fixes it), so `sim --seed S+i` replays run i of `montecarlo --seed S`.
     ///
     /// Modes: robust (the paper's method; the plant saturates the rotors and every command
     /// outside F is counted), robust-no-thrust and original-cco (the comparisons; rotors not
@@ -53,14 +53,17 @@ enum Command {
     /// service started inside this process on a loopback port; --service URL uses a running
     /// `ccoguide serve`; --in-process calls the same session code directly (no HTTP). The three
     /// give the same summary.json (timings aside).
-    #[command(verbatim_doc_comment)]
+    #[command(verbatim_doc_comment, after_help = scenarios_help())]
     Sim {
-        /// Scenario to run.
-        #[arg(long, value_enum, default_value = "paper-mc")]
-        scenario: ScenarioKind,
-        /// Seed of the scenario (paper-mc draws its obstacles from it).
+        /// Scenario: a built-in name or a scenario file.
+        #[arg(long, default_value = "paper-mc")]
+        scenario: String,
+        /// Seed of the scenario (its obstacles, its sensing noise, the sample seed).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Fix the guidance's sample seed instead of deriving it from --seed.
+        #[arg(long)]
+        sample_seed: Option<u64>,
         /// Guidance mode.
         #[arg(long, value_enum, default_value = "robust")]
         mode: SimMode,
@@ -80,10 +83,10 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/sim")]
         out: PathBuf,
-        /// Vehicle: a preset name or a JSON file with a full parameter object
-        /// (see `ccoguide vehicle`).
-        #[arg(long, default_value = "quad-x")]
-        vehicle: String,
+        /// Vehicle instead of the scenario's: a preset name or a JSON file with a full
+        /// parameter object (see `ccoguide vehicle`).
+        #[arg(long)]
+        vehicle: Option<String>,
         /// Override the scenario's duration \[s\].
         #[arg(long)]
         duration: Option<f64>,
@@ -91,17 +94,53 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         record_every: u32,
         /// Guidance parameter overrides: a JSON object (the solve request's `params`, e.g.
-        /// '{"horizon": 3.5}') or a file holding one.
+        /// '{"horizon": 3.5}') or a file holding one; over the scenario's bounds.
         #[arg(long)]
         params: Option<String>,
     },
-    /// The paper's Table 2: N runs of paper-mc per guidance mode, in parallel (or in lockstep
-    /// GPU batches with --backend gpu); writes table.json, table.md, runs.csv and the plots.
+    /// The paper's Table 2: N runs per guidance mode of a scenario (or of a suite of them), in
+    /// parallel (or in lockstep GPU batches with --backend gpu); writes table.json, table.md,
+    /// runs.csv and the plots.
     ///
-    /// Run i of every mode flies scenario seed S + i: `ccoguide sim --seed S+i --mode M
-    /// --samples P --in-process` replays it alone. Rates are over the runs that did not fail.
-    #[command(verbatim_doc_comment)]
+    /// Run i of every mode flies scenario seed S + i with its own sample seed derived from it:
+    /// `ccoguide sim --scenario X --seed S+i --mode M --samples P --in-process` replays it
+    /// alone. Rates are over the runs that did not fail (null when every run failed).
+    ///
+    /// --suite flies every built-in with obstacles (paper-mc, crowd, fast, head-on, noisy,
+    /// gusty, hexa); --scenarios a,b the ones named (built-ins or files). table.json then has a
+    /// level scenarios.<name> holding what a one-scenario table holds.
+    ///
+    /// Batch schedulers: --shard K/N flies the runs i with i mod N = K (every scenario and
+    /// mode) into OUT/shard-K-of-N; with --shards N instead, K comes from JOB_COMPLETION_INDEX
+    /// (Kubernetes Indexed Job) or SLURM_ARRAY_TASK_ID (Slurm array; number the tasks from 0).
+    /// `ccoguide montecarlo merge OUT/shard-* --out DIR` writes what the unsharded run writes
+    /// (docs/cluster/ has a Kubernetes manifest and an sbatch script).
+    ///
+    /// Which setting for which scenario (measured, README "Monte Carlo: the scenario suite"):
+    /// the defaults (τ = 2.5 s, `default` samples) serve paper-mc, crowd, fast, head-on, noisy
+    /// and hexa; SUITE_ADVICE_PLACEHOLDER
+    #[command(verbatim_doc_comment, after_help = scenarios_help(), args_conflicts_with_subcommands = true)]
     Montecarlo {
+        #[command(subcommand)]
+        merge: Option<MonteCarloCommand>,
+        /// Scenario: a built-in name or a scenario file.
+        #[arg(long, default_value = "paper-mc", conflicts_with_all = ["suite", "scenarios"])]
+        scenario: String,
+        /// Every built-in scenario with obstacles.
+        #[arg(long, conflicts_with = "scenarios")]
+        suite: bool,
+        /// These scenarios (names or files), comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        scenarios: Option<Vec<String>>,
+        /// Fly only shard K of N: the runs i with i mod N = K (outputs in OUT/shard-K-of-N).
+        #[arg(long, conflicts_with = "shards")]
+        shard: Option<Shard>,
+        /// Shard count N, the index K from JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID.
+        #[arg(long)]
+        shards: Option<usize>,
+        /// Fix every run's sample seed instead of deriving it from the run's scenario seed.
+        #[arg(long)]
+        sample_seed: Option<u64>,
         /// Runs per mode.
         #[arg(long, default_value_t = 100)]
         runs: usize,
@@ -126,12 +165,20 @@ enum Command {
         /// Worker threads of the CPU runner (0: every core).
         #[arg(long, default_value_t = 0)]
         threads: usize,
-        /// Guidance parameter overrides (a JSON object or a file), as for `sim`.
+        /// Guidance parameter overrides (a JSON object or a file), as for `sim`; over each
+        /// scenario's bounds.
         #[arg(long)]
         params: Option<String>,
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]
         out: PathBuf,
+    },
+    /// Print a built-in scenario as the file that `--scenario FILE` reads back (or a scenario
+    /// file with every default written out).
+    #[command(after_help = scenarios_help())]
+    Scenario {
+        /// Built-in name or file.
+        name: String,
     },
     /// Solve one guidance tick: reads a solve request (JSON) on stdin, writes the response.
     ///
@@ -211,6 +258,52 @@ enum Command {
     },
 }
 
+#[derive(Subcommand, Debug)]
+enum MonteCarloCommand {
+    /// Merge the outputs of shards 0 … N − 1 (`montecarlo --shard K/N`) into what the
+    /// unsharded run writes: table.json, table.md, runs.csv and the figures. Refuses shards of
+    /// different scenarios, seeds, runs, modes, sample sets, parameters or code versions,
+    /// naming the field.
+    Merge {
+        /// The shards' output directories (any order).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The built-in scenarios with what each tests (the `description` of its file), for --help.
+fn scenarios_help() -> String {
+    let mut s = String::from("Built-in scenarios (`ccoguide scenario NAME` prints one):\n");
+    for k in ScenarioKind::ALL {
+        s.push_str(&format!("  {:<9} {}\n", k.name(), k.spec().description));
+    }
+    s
+}
+
+/// A command's failure: bad input (exit 2, as `solve` does) or a run that could not be done
+/// (exit 1).
+enum Failure {
+    Input(String),
+    Run(String),
+}
+
+impl From<String> for Failure {
+    fn from(s: String) -> Self {
+        Self::Run(s)
+    }
+}
+
+fn input<E: std::fmt::Display>(e: E) -> Failure {
+    Failure::Input(e.to_string())
+}
+
+fn load_scenario(spec: &str) -> Result<ScenarioSpec, Failure> {
+    ScenarioSpec::load(spec).map_err(|e| Failure::Input(format!("scenario {spec}: {e}")))
+}
+
 fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
     if PRESETS.contains(&spec) {
         return Vehicle::preset(spec).map_err(|e| e.to_string());
@@ -225,11 +318,17 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
 }
 
 /// `--params`: a JSON object of guidance parameter overrides, inline or in a file, over the
-/// defaults (validated, the field named on error). The closed loop flies the Table 1
-/// controller, so its h, gravity and gains are not overridable here.
-fn load_params(spec: Option<&str>) -> Result<ccoguide::guidance::GuidanceParams, String> {
+/// scenario's bounds and the defaults (validated, the field named on error). The closed loop
+/// flies the Table 1 controller (K1 from the scenario's bounds), so its h, gravity and gains
+/// are not overridable here.
+fn load_params(
+    spec: Option<&str>,
+    scenario: &ScenarioSpec,
+) -> Result<ccoguide::guidance::GuidanceParams, String> {
     let Some(spec) = spec else {
-        return Ok(ccoguide::guidance::GuidanceParams::default());
+        return scenario
+            .guidance_params(None)
+            .map_err(|e| format!("scenario {}: {e}", scenario.name));
     };
     let text = if spec.trim_start().starts_with('{') {
         spec.to_owned()
@@ -246,7 +345,9 @@ fn load_params(spec: Option<&str>) -> Result<ccoguide::guidance::GuidanceParams,
             ));
         }
     }
-    ccoguide::service::validate::guidance_params(Some(&value)).map_err(|e| format!("--params: {e}"))
+    scenario
+        .guidance_params(Some(&value))
+        .map_err(|e| format!("--params: {e}"))
 }
 
 fn main() -> ExitCode {
@@ -263,7 +364,11 @@ fn main() -> ExitCode {
     }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(msg) => {
+        Err(Failure::Input(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(1)
         }
@@ -323,11 +428,25 @@ fn solve(backend: Option<BackendKind>) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn execute(command: Command) -> Result<(), String> {
+/// The progress bar of a Monte Carlo over `total` runs, and its callback.
+fn progress_bar(total: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} runs, {msg}, ETA {eta}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+fn execute(command: Command) -> Result<(), Failure> {
     match command {
         Command::Sim {
             scenario,
             seed,
+            sample_seed,
             mode,
             in_process,
             service,
@@ -339,27 +458,34 @@ fn execute(command: Command) -> Result<(), String> {
             record_every,
             params,
         } => {
-            let mut config = SimConfig::new(scenario, seed, mode);
-            config.guidance = load_params(params.as_deref())?;
+            let spec = load_scenario(&scenario)?;
+            let mut config = SimConfig::from_scenario(&spec, seed, mode)
+                .map_err(|e| Failure::Input(format!("scenario {scenario}: {e}")))?;
+            config.set_guidance_params(&load_params(params.as_deref(), &spec).map_err(input)?);
             config.backend = backend;
-            config.samples = samples.spec();
+            config.samples = run_samples(samples, seed, sample_seed);
             config.transport = match (in_process, service) {
                 (true, _) => Transport::InProcess,
                 (false, Some(url)) => Transport::Service(url),
                 (false, None) => Transport::Loopback,
             };
-            config.vehicle = load_vehicle(&vehicle)?;
+            if let Some(v) = &vehicle {
+                config.vehicle = load_vehicle(v).map_err(input)?;
+            }
             config.record_every = record_every as usize;
             if let Some(d) = duration {
                 config.scenario.duration = d;
             }
             info!(
-                scenario = scenario.name(),
+                scenario = spec.name,
                 seed,
                 duration_s = config.scenario.duration,
                 "simulating"
             );
-            let result = run(&config).map_err(|e| e.to_string())?;
+            let result = run(&config).map_err(|e| match e {
+                ccoguide::error::SimError::Param(p) => Failure::Input(p.to_string()),
+                other => Failure::Run(other.to_string()),
+            })?;
             let files = write_run(&out, &result).map_err(|e| e.to_string())?;
             for f in &files {
                 info!(file = %f.display(), "wrote");
@@ -374,6 +500,24 @@ fn execute(command: Command) -> Result<(), String> {
             Ok(())
         }
         Command::Montecarlo {
+            merge: Some(MonteCarloCommand::Merge { dirs, out }),
+            ..
+        } => {
+            let merged = merge(&dirs).map_err(input)?;
+            let files = merged.write(&out).map_err(|e| e.to_string())?;
+            for f in &files {
+                info!(file = %f.display(), "wrote");
+            }
+            Ok(())
+        }
+        Command::Montecarlo {
+            merge: None,
+            scenario,
+            suite: all,
+            scenarios,
+            shard,
+            shards,
+            sample_seed,
             runs,
             modes,
             samples,
@@ -383,26 +527,49 @@ fn execute(command: Command) -> Result<(), String> {
             params,
             out,
         } => {
-            let cfg = MonteCarloConfig {
-                runs,
-                modes,
-                samples,
-                backend,
-                seed,
-                threads,
-                params: load_params(params.as_deref())?,
-                ..MonteCarloConfig::default()
+            let is_suite = all || scenarios.is_some();
+            let names: Vec<String> = match (all, scenarios) {
+                (true, _) => ScenarioKind::ALL
+                    .into_iter()
+                    .filter(|k| k.spec().has_obstacles())
+                    .map(|k| k.name().to_owned())
+                    .collect(),
+                (false, Some(list)) => list,
+                (false, None) => vec![scenario],
             };
-            let total = (cfg.runs * cfg.modes.len()) as u64;
-            info!(runs, modes = cfg.modes.len(), samples = samples.name(), backend = ?backend, "Monte Carlo");
-            let bar = indicatif::ProgressBar::new(total);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:40}] {pos}/{len} runs, {msg}, ETA {eta}",
-                )
-                .expect("a valid template")
-                .progress_chars("=> "),
-            );
+            let shard = match (shard, shards) {
+                (Some(s), _) => Some(s),
+                (None, Some(n)) => {
+                    Some(Shard::from_env(n, |k| std::env::var(k).ok()).map_err(input)?)
+                }
+                (None, None) => None,
+            };
+            let mut cfgs = Vec::with_capacity(names.len());
+            for name in &names {
+                let spec = load_scenario(name)?;
+                cfgs.push(MonteCarloConfig {
+                    runs,
+                    modes: modes.clone(),
+                    samples,
+                    sample_seed,
+                    backend,
+                    seed,
+                    threads,
+                    params: load_params(params.as_deref(), &spec).map_err(input)?,
+                    scenario: spec,
+                    shard,
+                });
+            }
+            for c in &cfgs {
+                c.validate().map_err(input)?;
+            }
+            let out = shard.map_or(out.clone(), |s| s.dir(&out));
+            let total: usize = cfgs
+                .iter()
+                .map(|c| c.run_indices().len() * c.modes.len())
+                .sum();
+            info!(scenarios = ?names, runs, modes = modes.len(), samples = samples.name(), backend = ?backend, shard = ?shard.map(|s| s.to_string()), "Monte Carlo");
+            let bar = progress_bar(total);
             let progress = |done: usize, of: usize, collided: usize| {
                 bar.set_position(done as u64);
                 bar.set_message(format!("{collided} with a collision"));
@@ -411,16 +578,25 @@ fn execute(command: Command) -> Result<(), String> {
                     info!(done, of, collided, "runs");
                 }
             };
-            let mc = montecarlo(&cfg, &progress).map_err(|e| e.to_string())?;
-            bar.finish_and_clear();
-            let files = write_mc(&out, &mc).map_err(|e| e.to_string())?;
+            let (files, json) = if is_suite {
+                let s = suite(&cfgs, &progress).map_err(|e| e.to_string())?;
+                bar.finish_and_clear();
+                let json = serde_json::to_string_pretty(&s.table).expect("a table serializes");
+                (write_suite(&out, &s).map_err(|e| e.to_string())?, json)
+            } else {
+                let mc = montecarlo(&cfgs[0], &progress).map_err(|e| e.to_string())?;
+                bar.finish_and_clear();
+                let json = serde_json::to_string_pretty(&mc.table).expect("a table serializes");
+                (write_mc(&out, &mc).map_err(|e| e.to_string())?, json)
+            };
             for f in &files {
                 info!(file = %f.display(), "wrote");
             }
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&mc.table).expect("a table serializes")
-            );
+            println!("{json}");
+            Ok(())
+        }
+        Command::Scenario { name } => {
+            print!("{}", load_scenario(&name)?.to_file());
             Ok(())
         }
         Command::Solve { .. } => unreachable!("handled in main"),
@@ -449,7 +625,7 @@ fn execute(command: Command) -> Result<(), String> {
             ccoguide::service::server::serve(addr, config, |bound| {
                 println!("{}", serde_json::json!({ "listening": bound.to_string() }));
             })
-            .map_err(|e| e.to_string())
+            .map_err(|e| Failure::Run(e.to_string()))
         }
         Command::Info => {
             println!(

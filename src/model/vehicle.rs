@@ -2,8 +2,8 @@
 //!
 //! A vehicle is its mass, inertia tensor J_b, control allocation matrix Γ (eq. 8: rows f, τx,
 //! τy, τz; one column per rotor), rotor thrust limits F and its enclosing radius ρ_b. The
-//! preset `quad-x` builds Γ from the rotor geometry; a full parameter object can give Γ
-//! directly (SPEC §5). Everything is validated once, in [`Vehicle::new`].
+//! presets `quad-x` and `hex-x` build Γ from the rotor geometry; a full parameter object can
+//! give Γ directly (SPEC §5). Everything is validated once, in [`Vehicle::new`].
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -14,7 +14,7 @@ use crate::error::ParamError;
 pub const MAX_ROTORS: usize = 16;
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["quad-x"];
+pub const PRESETS: &[&str] = &["quad-x", "hex-x"];
 
 /// One rotor of a flat multirotor with rotors parallel to z_b.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -238,10 +238,55 @@ impl Vehicle {
         }
     }
 
+    /// The `hex-x` preset: a flat hexarotor of 1.5 kg, J_b = diag(0.024, 0.024, 0.045) kg·m²,
+    /// rotors on a 0.275 m arm at 30°, 90°, …, 330° from x_b (no rotor on the x axis: the
+    /// "X" layout) with yaw-torque signs +, −, +, −, +, −, c = 0.024 m, F = [1, 5] N per rotor
+    /// (thrust-to-weight 2.04, hover 2.45 N per rotor as on quad-x), ρ_b = 0.6 m. The
+    /// controller allocates with the pseudo-inverse Γ⁺ (44).
+    #[must_use]
+    pub fn hex_x() -> Self {
+        Self::new(&Self::hex_x_params()).expect("the hex-x preset is valid")
+    }
+
+    /// Parameters of the `hex-x` preset.
+    #[must_use]
+    pub fn hex_x_params() -> VehicleParams {
+        // (l cos θ, l sin θ) for θ = 30°, 90°, …, 330° with l = 0.275 m, written with exact
+        // symmetric values (x = ±l√3/2 or 0, y = ±l/2 or ±l) so that equal thrusts give
+        // exactly zero torque.
+        let (l, c30) = (0.275, 0.275 * 3f64.sqrt() / 2.0);
+        let rotors: Vec<Rotor> = [
+            (c30, l / 2.0, 1.0),
+            (0.0, l, -1.0),
+            (-c30, l / 2.0, 1.0),
+            (-c30, -l / 2.0, -1.0),
+            (0.0, -l, 1.0),
+            (c30, -l / 2.0, -1.0),
+        ]
+        .into_iter()
+        .map(|(x, y, s)| Rotor {
+            position_b: [x, y],
+            yaw_sign: s,
+        })
+        .collect();
+        let gamma = allocation_from_geometry(&rotors, 0.024);
+        VehicleParams {
+            mass: 1.5,
+            inertia: Inertia::Diagonal([0.024, 0.024, 0.045]),
+            allocation: (0..4)
+                .map(|i| gamma.row(i).iter().copied().collect())
+                .collect(),
+            rotor_min: PerRotor::All(1.0),
+            rotor_max: PerRotor::All(5.0),
+            radius: 0.6,
+        }
+    }
+
     /// A preset by name (see [`PRESETS`]).
     pub fn preset(name: &str) -> Result<Self, ParamError> {
         match name {
             "quad-x" => Ok(Self::quad_x()),
+            "hex-x" => Ok(Self::hex_x()),
             _ => Err(ParamError::invalid(
                 "vehicle",
                 format!("unknown preset {name:?}; presets: {}", PRESETS.join(", ")),

@@ -12,6 +12,10 @@
 //!
 //! Collisions are checked at every control step: an entry into ‖r − r_i‖ ≤ ρ_b + ρ_i counts
 //! once; its depth is the largest penetration before it ends.
+//!
+//! The guidance sees the obstacles through the scenario's sensing ([`super::sensing`]): the
+//! reports of a tick are drawn when the tick falls due, so [`ClosedLoop::tick_request`] asks
+//! nothing of the random streams and any transport sees the same ticks.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -21,6 +25,8 @@ use serde::{Deserialize, Serialize};
 
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
+use super::scenario_file::{ScenarioError, ScenarioSpec};
+use super::sensing::{Report, SensingSpec, Sensor};
 use crate::control::command::Tilt;
 use crate::control::{ControlParams, Controller, ReferenceSignals, initial_reference};
 use crate::error::{ParamError, SimError};
@@ -28,11 +34,11 @@ use crate::guidance::OwnedProblem;
 use crate::guidance::backend::{Backend, BackendKind};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
-use crate::guidance::samples::SampleSpec;
+use crate::guidance::samples::{SamplePreset, SampleSpec, tick_seed};
 use crate::guidance::{GuidanceParams, Mode, Outcome};
 use crate::math::filter::ReferenceFilters;
 use crate::math::so3::{Euler123, rotation_angle};
-use crate::model::disturbance::{Disturbance, Sinusoidal};
+use crate::model::disturbance::Disturbance;
 use crate::model::plant::{Plant, PlantState};
 use crate::model::vehicle::Vehicle;
 use crate::service::ServiceConfig;
@@ -120,6 +126,8 @@ pub struct SimConfig {
     pub tracking: ObstacleTracking,
     /// Disturbance acting on the plant.
     pub disturbance: Arc<dyn Disturbance>,
+    /// What the guidance sees of the obstacles (seeded from `seed`).
+    pub sensing: SensingSpec,
     /// Plant and controller rate \[Hz\].
     pub control_rate_hz: u32,
     /// Guidance rate \[Hz\]; must divide the control rate.
@@ -144,23 +152,58 @@ pub struct SimConfig {
     pub direct_target: Option<crate::guidance::Target>,
 }
 
+/// The sample seed of the run of scenario seed `scenario_seed` (issue 16: every run draws its
+/// own samples, so the runs of a Monte Carlo are independent in the sampler's randomness too):
+/// SplitMix64 of the scenario seed mixed with the constant `b"samples\0"`, so that it shares no
+/// draws with the scenario's own streams (ChaCha8 of the scenario seed). `sim --seed N` and run
+/// N − S of `montecarlo --seed S` derive the same.
+#[must_use]
+pub fn run_sample_seed(scenario_seed: u64) -> u64 {
+    tick_seed(scenario_seed, u64::from_be_bytes(*b"samples\0"))
+}
+
+/// The sample sets of `preset` for the run of scenario seed `scenario_seed`: seeded with
+/// `fixed` when the user fixes `samples.seed`, else with [`run_sample_seed`].
+#[must_use]
+pub fn run_samples(preset: SamplePreset, scenario_seed: u64, fixed: Option<u64>) -> SampleSpec {
+    SampleSpec {
+        seed: fixed.unwrap_or_else(|| run_sample_seed(scenario_seed)),
+        ..preset.spec()
+    }
+}
+
 impl SimConfig {
-    /// The SPEC defaults for scenario `kind` drawn from `seed`, flown in `mode` on vehicle
-    /// `quad-x`: the paper's disturbances, 1 kHz control, 50 Hz guidance, rotor saturation as
-    /// SPEC §3 says (robust only), every step recorded.
+    /// The built-in scenario `kind` drawn from `seed`, flown in `mode`: see
+    /// [`Self::from_scenario`].
+    ///
+    /// # Panics
+    /// Never: the built-ins are valid for every seed.
     #[must_use]
     pub fn new(kind: ScenarioKind, seed: u64, mode: SimMode) -> Self {
-        let control = ControlParams::default();
-        Self {
-            scenario: Scenario::new(kind, seed),
+        Self::from_scenario(&kind.spec(), seed, mode).expect("a built-in scenario instantiates")
+    }
+
+    /// Scenario `spec` drawn from `seed`, flown in `mode`: its vehicle, disturbance, bounds
+    /// (the controller's τ^max and K1, the guidance's f^max, ΔW̄, ε^r, ε^v) and sensing; 1 kHz
+    /// control, 50 Hz guidance, rotor saturation as SPEC §3 says (robust only), the `default`
+    /// samples seeded with [`run_sample_seed`], every step recorded.
+    pub fn from_scenario(
+        spec: &ScenarioSpec,
+        seed: u64,
+        mode: SimMode,
+    ) -> Result<Self, ScenarioError> {
+        let control = spec.control_params();
+        Ok(Self {
+            scenario: spec.instantiate(seed)?,
             seed,
             mode,
-            vehicle: Vehicle::quad_x(),
-            guidance: GuidanceParams::matching(&control),
+            vehicle: spec.vehicle()?,
+            guidance: spec.guidance_params(None)?,
             control,
-            samples: SampleSpec::default(),
+            samples: run_samples(SamplePreset::Default, seed, None),
             tracking: ObstacleTracking::default(),
-            disturbance: Arc::new(Sinusoidal::paper()),
+            disturbance: spec.disturbance(),
+            sensing: spec.sensing.clone(),
             control_rate_hz: 1000,
             guidance_rate_hz: 50,
             saturate_rotors: mode.guidance().is_some_and(Mode::saturates_rotors),
@@ -170,7 +213,21 @@ impl SimConfig {
             record_ticks: false,
             initial_state: None,
             direct_target: None,
-        }
+        })
+    }
+
+    /// Flies the guidance parameters `p`, keeping the fields that must match the controller
+    /// (h, gravity, K1–K3).
+    pub fn set_guidance_params(&mut self, p: &GuidanceParams) {
+        let g = &self.guidance;
+        self.guidance = GuidanceParams {
+            h: g.h,
+            gravity: g.gravity,
+            k1: g.k1,
+            k2: g.k2,
+            k3: g.k3,
+            ..p.clone()
+        };
     }
 }
 
@@ -328,6 +385,9 @@ pub struct ClosedLoop {
     done: bool,
     started: Instant,
     ticks: Vec<OwnedProblem>,
+    sensor: Sensor,
+    /// The obstacles as the current tick's reports give them.
+    reports: Vec<Report>,
 }
 
 /// Distance to the goal that counts as reached \[m\] (`time_to_goal_s`).
@@ -398,7 +458,7 @@ impl ClosedLoop {
         let n_obs = sc.obstacles.len();
         let steps_per_tick = u64::from(config.control_rate_hz / config.guidance_rate_hz);
         let n_steps = (sc.duration * rate).round() as u64;
-        Ok(Self {
+        let mut cl = Self {
             goal_dir: (sc.goal_r - sc.start_r).normalize(),
             seed: config.seed,
             mode: config.mode,
@@ -434,10 +494,21 @@ impl ClosedLoop {
             done: false,
             started: Instant::now(),
             ticks: Vec::new(),
+            sensor: Sensor::new(&config.sensing, config.seed),
+            reports: Vec::new(),
             gp,
             vehicle,
             sc,
-        })
+        };
+        cl.observe_if_due();
+        Ok(cl)
+    }
+
+    /// Draws the obstacle reports when a guidance tick falls due (see the module's header).
+    fn observe_if_due(&mut self) {
+        if self.needs_tick() {
+            self.reports = self.sensor.observe(self.time(), &self.sc.obstacles);
+        }
     }
 
     /// The session this run's guidance needs (`POST /v1/sessions`: its mode, vehicle,
@@ -476,7 +547,8 @@ impl ClosedLoop {
     }
 
     /// The tick the guidance must answer now: the state, the desired heading, every obstacle
-    /// as observed now (SPEC §4: position and velocity at the guidance rate).
+    /// as the tracker reports it now (SPEC §4: position and velocity at the guidance rate;
+    /// the true states unless the scenario's sensing says otherwise).
     #[must_use]
     pub fn tick_request(&self) -> SessionTickRequest {
         let t = self.time();
@@ -488,14 +560,14 @@ impl ClosedLoop {
                 heading: Some(self.sc.desired_heading(t)),
             }),
             obstacles: self
-                .sc
-                .obstacles
+                .reports
                 .iter()
+                .zip(&self.sc.obstacles)
                 .enumerate()
-                .map(|(i, o)| SessionObstacleDto {
+                .map(|(i, (r, o))| SessionObstacleDto {
                     id: format!("o{i}"),
-                    position: o.position(t).into(),
-                    velocity: o.velocity(t).into(),
+                    position: r.position_r.into(),
+                    velocity: r.velocity_r.into(),
                     radius: o.radius,
                 })
                 .collect(),
@@ -720,6 +792,7 @@ impl ClosedLoop {
             .step(&mut self.reference, self.v_star, self.psi_star);
         self.x = next;
         self.k += 1;
+        self.observe_if_due();
         true
     }
 
@@ -739,8 +812,9 @@ impl ClosedLoop {
         }
         let acc = &self.acc;
         let summary = Summary {
-            scenario: self.sc.kind.name().to_owned(),
+            scenario: self.sc.name.clone(),
             seed: self.seed,
+            sample_seed: self.samples.seed,
             mode: self.mode.name().to_owned(),
             samples: self.samples.preset.name().to_owned(),
             duration_s: self.sc.duration,

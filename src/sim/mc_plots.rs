@@ -1,17 +1,32 @@
 //! PNG figures of a Monte Carlo (`ccoguide montecarlo`): the collision rate per mode with its
 //! 95 % Wilson interval beside the paper's Table 2, the distribution of each run's minimum
-//! clearance per mode, and the goal-reach rate per mode.
+//! clearance per mode, and the goal-reach rate per mode; for a suite, the collision rate and
+//! the goal-reach rate per scenario and mode (one colour per mode, [`mode_colour`]). Modes and
+//! scenarios stand in the order the user gave; a mode whose runs all failed has no bar.
 
 use std::path::{Path, PathBuf};
 
 use plotters::prelude::*;
 
-use super::montecarlo::{MonteCarlo, PAPER_TABLE_2};
+use super::montecarlo::{ModeStats, MonteCarlo, PAPER_TABLE_2};
 use super::plots::{draw_err, ensure_font};
+use super::suite::Suite;
 use crate::error::SimError;
 
 const OURS: RGBColor = RGBColor(0, 90, 200);
 const PAPER: RGBColor = RGBColor(220, 60, 30);
+
+/// The colour of a guidance mode in the suite's figures (by name, so that a mode keeps its
+/// colour whatever the order).
+#[must_use]
+pub fn mode_colour(mode: &str) -> RGBColor {
+    match mode {
+        "robust" => OURS,
+        "robust-no-thrust" => RGBColor(230, 150, 0),
+        "original-cco" => RGBColor(120, 120, 120),
+        _ => RGBColor(40, 160, 90),
+    }
+}
 
 /// The mode name at axis position `x` (modes sit at 0, 1, …; nothing between them).
 fn mode_label<S: AsRef<str>>(names: &[S], x: f64) -> String {
@@ -23,12 +38,22 @@ fn mode_label<S: AsRef<str>>(names: &[S], x: f64) -> String {
     }
 }
 
-/// One bar: mode, value, interval, the paper's value.
+/// One bar: mode, value and interval (None: every run failed), the paper's value.
 struct Bar {
     name: String,
-    value: f64,
-    ci: [f64; 2],
+    value: Option<f64>,
+    ci: Option<[f64; 2]>,
     paper: Option<f64>,
+}
+
+/// The error bar of an interval at `x` with whiskers of half-width `w`.
+fn whisker(x: f64, ci: [f64; 2], w: f64) -> Vec<PathElement<(f64, f64)>> {
+    let style = ShapeStyle::from(&BLACK).stroke_width(2);
+    vec![
+        PathElement::new(vec![(x, ci[0]), (x, ci[1])], style),
+        PathElement::new(vec![(x - w, ci[0]), (x + w, ci[0])], style),
+        PathElement::new(vec![(x - w, ci[1]), (x + w, ci[1])], style),
+    ]
 }
 
 fn bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<(), SimError> {
@@ -59,31 +84,18 @@ fn bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<(), SimE
     let with_paper = bars.iter().any(|b| b.paper.is_some());
     let shift = if with_paper { w } else { 0.0 };
     chart
-        .draw_series(bars.iter().enumerate().map(|(i, b)| {
+        .draw_series(bars.iter().enumerate().filter_map(|(i, b)| {
             let x = i as f64 - shift;
-            Rectangle::new([(x - w, 0.0), (x + w, b.value)], OURS.filled())
+            b.value
+                .map(|v| Rectangle::new([(x - w, 0.0), (x + w, v)], OURS.filled()))
         }))
         .map_err(|e| err(e.to_string()))?
         .label("this project (95 % Wilson interval)")
         .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], OURS.filled()));
     chart
-        .draw_series(bars.iter().enumerate().map(|(i, b)| {
-            let x = i as f64 - shift;
-            PathElement::new(
-                vec![(x, b.ci[0]), (x, b.ci[1])],
-                ShapeStyle::from(&BLACK).stroke_width(2),
-            )
-        }))
-        .map_err(|e| err(e.to_string()))?;
-    chart
         .draw_series(bars.iter().enumerate().flat_map(|(i, b)| {
             let x = i as f64 - shift;
-            b.ci.map(|y| {
-                PathElement::new(
-                    vec![(x - w / 2.0, y), (x + w / 2.0, y)],
-                    ShapeStyle::from(&BLACK).stroke_width(2),
-                )
-            })
+            b.ci.map_or_else(Vec::new, |ci| whisker(x, ci, w / 2.0))
         }))
         .map_err(|e| err(e.to_string()))?;
     if with_paper {
@@ -182,7 +194,7 @@ pub fn draw_all(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
             name: name.clone(),
             value: m.collision_rate,
             ci: m.collision_rate_ci95,
-            paper: PAPER_TABLE_2.iter().find(|p| p.0 == name).map(|p| p.1),
+            paper: PAPER_TABLE_2.iter().find(|p| p.0 == *name).map(|p| p.1),
         })
         .collect();
     let goal: Vec<Bar> = t
@@ -220,6 +232,120 @@ pub fn draw_all(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
         ),
         "runs that reached the goal",
         &goal,
+    )?;
+    files.push(p);
+    Ok(files)
+}
+
+/// One rate of a mode with its interval.
+type Rate = fn(&ModeStats) -> (Option<f64>, Option<[f64; 2]>);
+
+/// A rate per scenario (groups along x, in order) and mode (one bar and colour each, in
+/// order), with the 95 % Wilson intervals.
+fn grouped_bars(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    suite: &Suite,
+    rate: Rate,
+) -> Result<(), SimError> {
+    let err = draw_err(path);
+    let t = &suite.table;
+    let names: Vec<&String> = t.scenarios.keys().collect();
+    let modes = &t.mode_order;
+    let root = BitMapBackend::new(path, (1200, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let n = names.len() as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5..(n - 0.5), 0.0..1.0)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(names.len())
+        .x_label_formatter(&|x: &f64| mode_label(&names, *x))
+        .y_desc(y_desc)
+        .y_label_formatter(&|y: &f64| format!("{:.0} %", 100.0 * y))
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    let w = 0.8 / modes.len() as f64;
+    for (j, mode) in modes.iter().enumerate() {
+        let colour = mode_colour(mode);
+        let x_of = |i: usize| i as f64 - 0.4 + w * (j as f64 + 0.5);
+        let cells: Vec<(f64, Option<f64>, Option<[f64; 2]>)> = names
+            .iter()
+            .enumerate()
+            .filter_map(|(i, name)| {
+                let m = t.scenarios[name.as_str()].modes.get(mode)?;
+                let (v, ci) = rate(m);
+                Some((x_of(i), v, ci))
+            })
+            .collect();
+        chart
+            .draw_series(cells.iter().filter_map(|&(x, v, _)| {
+                v.map(|v| {
+                    Rectangle::new(
+                        [(x - w * 0.45, 0.0), (x + w * 0.45, v.max(0.004))],
+                        colour.filled(),
+                    )
+                })
+            }))
+            .map_err(|e| err(e.to_string()))?
+            .label(mode.clone())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], colour.filled()));
+        chart
+            .draw_series(
+                cells
+                    .iter()
+                    .flat_map(|&(x, _, ci)| ci.map_or_else(Vec::new, |ci| whisker(x, ci, w * 0.2))),
+            )
+            .map_err(|e| err(e.to_string()))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))
+}
+
+/// Draws the suite's `collision_rate.png` and `goal_reached.png` into `dir`.
+pub fn draw_suite(dir: &Path, suite: &Suite) -> Result<Vec<PathBuf>, SimError> {
+    ensure_font();
+    let t = &suite.table;
+    let sub = format!(
+        "{} runs per scenario and mode, samples {}",
+        t.runs, t.samples.preset
+    );
+    let mut files = Vec::new();
+    let p = dir.join("collision_rate.png");
+    grouped_bars(
+        &p,
+        &format!("Collision rate per scenario — {sub}"),
+        "runs with a collision (95 % Wilson interval)",
+        suite,
+        |m| (m.collision_rate, m.collision_rate_ci95),
+    )?;
+    files.push(p);
+    let p = dir.join("goal_reached.png");
+    grouped_bars(
+        &p,
+        &format!(
+            "Goal reached (< {} m at the end) — {sub}",
+            super::closed_loop::GOAL_RADIUS
+        ),
+        "runs that reached the goal (95 % Wilson interval)",
+        suite,
+        |m| (m.goal_reached_rate, m.goal_reached_rate_ci95),
     )?;
     files.push(p);
     Ok(files)

@@ -10,3 +10,6 @@ pub mod plots;
 pub mod record;
 pub mod runner;
 pub mod scenario;
+pub mod scenario_file;
+pub mod sensing;
+pub mod suite;

@@ -1,7 +1,8 @@
 //! `ccoguide montecarlo`: the paper's Table 2 (SPEC §4–§5). N runs of a scenario per guidance
-//! mode, run i of every mode on the scenario seed S + i (so `ccoguide sim --seed S+i --mode M
-//! --samples P` replays it alone), aggregated per mode with the collision rate's 95 % Wilson
-//! interval.
+//! mode, run i of every mode on the scenario seed S + i with its own sample seed derived from
+//! it (`closed_loop::run_sample_seed`; so `ccoguide sim --seed S+i --mode M --samples P`
+//! replays it alone), aggregated per mode with the collision rate's 95 % Wilson interval.
+//! Suites of scenarios, shards and their merge are in [`super::suite`].
 //!
 //! Two ways to run them, with the same results but where an f32 decision of the GPU lies at a
 //! boundary (README, *Monte Carlo*):
@@ -14,20 +15,23 @@
 //!
 //! Rates are over the runs that did not fail; a failed run (a command the controller refused,
 //! a non-finite state, a session or tick the guidance refused) is counted in `failed_runs` and
-//! kept in `runs.csv` with its reason. `table.json`'s modes are listed alphabetically (a JSON
-//! object keyed by mode).
+//! kept in `runs.csv` with its reason; a mode whose runs all failed has null rates.
+//! `table.json` lists the modes in the order the user gave them (and records it in
+//! `mode_order`), as `table.md` and the figures do.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use super::closed_loop::{ClosedLoop, FailureKind, SimConfig, Transport, run};
+use super::closed_loop::{ClosedLoop, FailureKind, SimConfig, Transport, run, run_samples};
 use super::record::{Summary, percentile};
 use super::runner::run_parallel;
 use super::scenario::ScenarioKind;
+use super::scenario_file::{ScenarioError, ScenarioSpec};
+use super::suite::{OrderedMap, Shard, code_version, digest};
 use crate::error::{ParamError, SimError};
 use crate::guidance::backend::{BackendKind, EvalJob, Evaluator};
 use crate::guidance::samples::SamplePreset;
@@ -51,16 +55,22 @@ pub struct MonteCarloConfig {
     pub modes: Vec<Mode>,
     /// Sample sets.
     pub samples: SamplePreset,
+    /// The sample seed of every run when fixed (`--sample-seed`); None: run i draws its own,
+    /// [`run_sample_seed`](super::closed_loop::run_sample_seed) of its scenario seed S + i.
+    pub sample_seed: Option<u64>,
     /// `cpu` (parallel runs) or `gpu` (lockstep batches).
     pub backend: BackendKind,
     /// Master seed S: run i uses scenario seed S + i.
     pub seed: u64,
     /// Worker threads of the CPU runner (0: every core).
     pub threads: usize,
-    /// Guidance parameters (`--params` overrides applied).
+    /// Guidance parameters flown (build them with [`ScenarioSpec::guidance_params`], so that
+    /// the scenario's bounds apply, and `--params` over them).
     pub params: GuidanceParams,
     /// Scenario.
-    pub scenario: ScenarioKind,
+    pub scenario: ScenarioSpec,
+    /// Which runs this process flies (None: all).
+    pub shard: Option<Shard>,
 }
 
 impl Default for MonteCarloConfig {
@@ -69,38 +79,69 @@ impl Default for MonteCarloConfig {
             runs: 100,
             modes: Mode::ALL.to_vec(),
             samples: SamplePreset::Default,
+            sample_seed: None,
             backend: BackendKind::Cpu,
             seed: 0,
             threads: 0,
             params: GuidanceParams::default(),
-            scenario: ScenarioKind::PaperMc,
+            scenario: ScenarioKind::PaperMc.spec(),
+            shard: None,
         }
     }
 }
 
 impl MonteCarloConfig {
-    /// The `sim` configuration of run `i` of `mode` (in process, nothing recorded).
+    /// The defaults on scenario `spec`, its bounds in the guidance parameters.
+    pub fn for_scenario(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
+        Ok(Self {
+            params: spec.guidance_params(None)?,
+            scenario: spec,
+            ..Self::default()
+        })
+    }
+
+    /// The run indices i this process flies: 0 … runs − 1, or those with i mod N = K in shard
+    /// K/N.
     #[must_use]
-    pub fn sim_config(&self, mode: Mode, i: usize) -> SimConfig {
-        let mut c = SimConfig::new(self.scenario, self.seed + i as u64, mode.into());
+    pub fn run_indices(&self) -> Vec<usize> {
+        (0..self.runs)
+            .filter(|i| self.shard.is_none_or(|s| s.holds(*i)))
+            .collect()
+    }
+
+    /// The `sim` configuration of run `i` of `mode` (in process, nothing recorded): scenario
+    /// seed S + i, its sample seed derived from it unless fixed.
+    pub fn sim_config(&self, mode: Mode, i: usize) -> Result<SimConfig, SimError> {
+        let seed = self.seed + i as u64;
+        let mut c = SimConfig::from_scenario(&self.scenario, seed, mode.into())
+            .map_err(ParamError::from)?;
         c.record_every = 0;
-        c.samples = self.samples.spec();
-        c.guidance = GuidanceParams {
-            h: c.guidance.h,
-            gravity: c.guidance.gravity,
-            k1: c.guidance.k1,
-            k2: c.guidance.k2,
-            k3: c.guidance.k3,
-            ..self.params.clone()
-        };
+        c.samples = run_samples(self.samples, seed, self.sample_seed);
+        c.set_guidance_params(&self.params);
         c.backend = BackendKind::Cpu;
         c.transport = Transport::InProcess;
-        c
+        Ok(c)
+    }
+
+    /// Checks what every Monte Carlo needs: runs, modes once each, the parameters, the shard.
+    pub fn validate(&self) -> Result<(), SimError> {
+        ParamError::check_range("runs", self.runs as f64, 1.0, 1e6)?;
+        if self.modes.is_empty() {
+            return Err(ParamError::invalid("modes", "needs at least one mode").into());
+        }
+        if (1..self.modes.len()).any(|i| self.modes[..i].contains(&self.modes[i])) {
+            return Err(ParamError::invalid("modes", "lists a mode twice").into());
+        }
+        self.params.validate()?;
+        if let Some(s) = self.shard {
+            s.validate()?;
+        }
+        Ok(())
     }
 }
 
 /// One run, as `runs.csv` holds it.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
     /// Scenario seed.
     pub seed: u64,
@@ -134,6 +175,10 @@ pub struct RunRecord {
     pub guidance_ticks: u64,
     /// Ticks the GPU answered.
     pub gpu_ticks: u64,
+    /// Scenario.
+    pub scenario: String,
+    /// Seed of the run's velocity samples.
+    pub sample_seed: u64,
 }
 
 impl RunRecord {
@@ -159,6 +204,8 @@ impl RunRecord {
             guidance_p99_us: s.guidance_p99_us,
             guidance_ticks: s.guidance_ticks,
             gpu_ticks: s.gpu_ticks,
+            scenario: s.scenario.clone(),
+            sample_seed: s.sample_seed,
         }
     }
 }
@@ -188,31 +235,32 @@ pub fn wilson95(k: usize, n: usize) -> [f64; 2] {
     [lo, hi]
 }
 
-/// One mode's row of the table (rates over the runs that did not fail).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+/// One mode's row of the table (rates over the runs that did not fail; null when every run
+/// failed).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ModeStats {
     /// Runs that did not fail (the rates' denominator).
     pub completed_runs: usize,
     /// Runs with at least one collision ÷ completed runs (CR).
-    pub collision_rate: f64,
+    pub collision_rate: Option<f64>,
     /// 95 % Wilson interval of CR.
-    pub collision_rate_ci95: [f64; 2],
+    pub collision_rate_ci95: Option<[f64; 2]>,
     /// CR counting only collisions deeper than 5 cm.
-    pub collision_rate_5cm: f64,
+    pub collision_rate_5cm: Option<f64>,
     /// Collisions ÷ runs with collisions (the paper's ACI); null without collisions.
     pub aci: Option<f64>,
     /// Runs whose speed stayed ≤ v_max.
-    pub velocity_ok_rate: f64,
+    pub velocity_ok_rate: Option<f64>,
     /// Runs whose rotor commands stayed in F.
-    pub thrust_ok_rate: f64,
+    pub thrust_ok_rate: Option<f64>,
     /// Runs that stopped early.
     pub failed_runs: usize,
     /// Smallest clearance over the completed runs \[m\].
     pub min_clearance_m: Option<f64>,
     /// Runs ending within 0.5 m of the goal.
-    pub goal_reached_rate: f64,
+    pub goal_reached_rate: Option<f64>,
     /// 95 % Wilson interval of the goal-reach rate.
-    pub goal_reached_rate_ci95: [f64; 2],
+    pub goal_reached_rate_ci95: Option<[f64; 2]>,
     /// Median first time within 0.5 m of the goal, over the runs that got there \[s\].
     pub time_to_goal_p50_s: Option<f64>,
     /// Median of the runs' guidance tick p50 \[µs\].
@@ -225,7 +273,8 @@ impl ModeStats {
     pub fn of(runs: &[RunRecord]) -> Self {
         let done: Vec<&RunRecord> = runs.iter().filter(|r| r.failed.is_empty()).collect();
         let n = done.len();
-        let rate = |k: usize| if n == 0 { 0.0 } else { k as f64 / n as f64 };
+        let rate = |k: usize| (n > 0).then(|| k as f64 / n as f64);
+        let ci = |k: usize| (n > 0).then(|| wilson95(k, n));
         let collided = done.iter().filter(|r| r.collisions > 0).count();
         let total: u32 = done.iter().map(|r| r.collisions).sum();
         let reached = done
@@ -241,7 +290,7 @@ impl ModeStats {
         Self {
             completed_runs: n,
             collision_rate: rate(collided),
-            collision_rate_ci95: wilson95(collided, n),
+            collision_rate_ci95: ci(collided),
             collision_rate_5cm: rate(done.iter().filter(|r| r.collisions_5cm > 0).count()),
             aci: (collided > 0).then(|| f64::from(total) / collided as f64),
             velocity_ok_rate: rate(done.iter().filter(|r| r.velocity_ok).count()),
@@ -252,7 +301,7 @@ impl ModeStats {
                 .filter_map(|r| r.min_clearance_m)
                 .min_by(f64::total_cmp),
             goal_reached_rate: rate(reached),
-            goal_reached_rate_ci95: wilson95(reached, n),
+            goal_reached_rate_ci95: ci(reached),
             time_to_goal_p50_s: (!ttg.is_empty()).then(|| percentile(&mut ttg, 0.5)),
             guidance_p50_us: percentile(&mut p50, 0.5),
         }
@@ -260,16 +309,21 @@ impl ModeStats {
 }
 
 /// `table.json` (SPEC §5).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Table {
     /// Runs per mode.
     pub runs: usize,
     /// Scenario.
     pub scenario: String,
+    /// FNV-1a 64 of the scenario file's canonical JSON (what `merge` compares).
+    pub scenario_digest: String,
     /// Master seed.
     pub seed: u64,
-    /// Sample sets (as a session reports them).
+    /// Sample sets (as a session reports them; `seed` is run 0's when each run derives its
+    /// own).
     pub samples: ResolvedSamplesDto,
+    /// The sample seed of every run when fixed; null: run i's is derived from seed S + i.
+    pub sample_seed: Option<u64>,
     /// Guidance horizon τ \[s\] (the parameter the Monte Carlo sweeps most).
     pub horizon_s: f64,
     /// Guidance parameters flown.
@@ -278,8 +332,15 @@ pub struct Table {
     pub backend: String,
     /// Wall-clock time of the whole Monte Carlo \[s\].
     pub wall_s: f64,
-    /// Per mode.
-    pub modes: BTreeMap<String, ModeStats>,
+    /// The program that flew the runs (package version and a digest of the executable).
+    pub code_version: String,
+    /// Which runs: absent for all of them, else shard K/N (the runs i with i mod N = K).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+    /// The modes in the order given.
+    pub mode_order: Vec<String>,
+    /// Per mode, in that order.
+    pub modes: OrderedMap<ModeStats>,
 }
 
 /// What a Monte Carlo returns.
@@ -296,16 +357,9 @@ pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 
 /// Runs the Monte Carlo.
 pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCarlo, SimError> {
-    ParamError::check_range("runs", cfg.runs as f64, 1.0, 1e6)?;
-    if cfg.modes.is_empty() {
-        return Err(ParamError::invalid("modes", "needs at least one mode").into());
-    }
-    if (1..cfg.modes.len()).any(|i| cfg.modes[..i].contains(&cfg.modes[i])) {
-        return Err(ParamError::invalid("modes", "lists a mode twice").into());
-    }
-    cfg.params.validate()?;
+    cfg.validate()?;
     let started = Instant::now();
-    let total = cfg.runs * cfg.modes.len();
+    let total = cfg.run_indices().len() * cfg.modes.len();
     let collided_runs = std::sync::atomic::AtomicUsize::new(0);
     // Progress: a run finished, with or without a collision (failed runs count as done).
     let note = |collided: bool, n: usize| {
@@ -314,12 +368,27 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
             + usize::from(collided);
         progress(n, total, c);
     };
+    let runs = fly(cfg, &note)?;
+    Ok(MonteCarlo {
+        table: table_of(cfg, &runs, started.elapsed().as_secs_f64()),
+        runs,
+    })
+}
+
+/// Every run of `cfg` (its shard's), modes in the config's order, seeds ascending; `note`
+/// after each (whether it collided, runs finished so far).
+pub(super) fn fly(
+    cfg: &MonteCarloConfig,
+    note: &(dyn Fn(bool, usize) + Sync),
+) -> Result<Vec<RunRecord>, SimError> {
+    let indices = cfg.run_indices();
+    let per_mode = indices.len();
     let summaries: Vec<Summary> = match cfg.backend {
         BackendKind::Cpu => {
             let results = run_parallel(
-                total,
+                per_mode * cfg.modes.len(),
                 cfg.threads,
-                |j| run(&cfg.sim_config(cfg.modes[j / cfg.runs], j % cfg.runs)),
+                |j| run(&cfg.sim_config(cfg.modes[j / per_mode], indices[j % per_mode])?),
                 |r, n| {
                     let collided = r.as_ref().is_ok_and(|out| {
                         out.summary.collisions > 0 && out.summary.failed.is_none()
@@ -332,35 +401,45 @@ pub fn montecarlo(cfg: &MonteCarloConfig, progress: Progress) -> Result<MonteCar
                 .map(|r| r.map(|out| out.summary))
                 .collect::<Result<_, _>>()?
         }
-        BackendKind::Gpu | BackendKind::Auto => lockstep(cfg, &note)?,
+        BackendKind::Gpu | BackendKind::Auto => lockstep(cfg, note)?,
     };
-    let runs: Vec<RunRecord> = summaries
+    Ok(summaries
         .iter()
         .map(|s| RunRecord::of(s, cfg.samples))
-        .collect();
-    let mut modes = BTreeMap::new();
-    for (m, chunk) in cfg.modes.iter().zip(runs.chunks(cfg.runs)) {
-        modes.insert(m.name().to_owned(), ModeStats::of(chunk));
+        .collect())
+}
+
+/// The table of `runs` (those of `cfg`, in [`fly`]'s order) flown in `wall_s`.
+pub(super) fn table_of(cfg: &MonteCarloConfig, runs: &[RunRecord], wall_s: f64) -> Table {
+    let mut modes = OrderedMap::default();
+    for m in &cfg.modes {
+        let mine: Vec<RunRecord> = runs
+            .iter()
+            .filter(|r| r.mode == m.name())
+            .cloned()
+            .collect();
+        modes.insert(m.name(), ModeStats::of(&mine));
     }
-    let spec = cfg.samples.spec();
-    Ok(MonteCarlo {
-        table: Table {
-            runs: cfg.runs,
-            scenario: cfg.scenario.name().to_owned(),
-            seed: cfg.seed,
-            samples: resolved_samples(&spec),
-            horizon_s: cfg.params.horizon,
-            params: cfg.params.clone(),
-            backend: answered_by(&runs),
-            wall_s: started.elapsed().as_secs_f64(),
-            modes,
-        },
-        runs,
-    })
+    Table {
+        runs: cfg.runs,
+        scenario: cfg.scenario.name.clone(),
+        scenario_digest: digest(&cfg.scenario),
+        seed: cfg.seed,
+        samples: resolved_samples(&run_samples(cfg.samples, cfg.seed, cfg.sample_seed)),
+        sample_seed: cfg.sample_seed,
+        horizon_s: cfg.params.horizon,
+        params: cfg.params.clone(),
+        backend: answered_by(runs),
+        wall_s,
+        code_version: code_version(),
+        shard: cfg.shard,
+        mode_order: cfg.modes.iter().map(|m| m.name().to_owned()).collect(),
+        modes,
+    }
 }
 
 /// Which evaluator answered the ticks: `gpu`, `cpu`, or `mixed` (a GPU that fell back).
-fn answered_by(runs: &[RunRecord]) -> String {
+pub(super) fn answered_by(runs: &[RunRecord]) -> String {
     let ticks: u64 = runs.iter().map(|r| r.guidance_ticks).sum();
     let gpu: u64 = runs.iter().map(|r| r.gpu_ticks).sum();
     match gpu {
@@ -390,10 +469,11 @@ fn lockstep(
     let mut evaluator =
         Evaluator::new(cfg.backend).map_err(|e| SimError::Backend(e.to_string()))?;
     let mut tables: BTreeMap<&'static str, Arc<GuidanceTables>> = BTreeMap::new();
-    let mut lanes = Vec::with_capacity(cfg.runs * cfg.modes.len());
+    let indices = cfg.run_indices();
+    let mut lanes = Vec::with_capacity(indices.len() * cfg.modes.len());
     for &mode in &cfg.modes {
-        for i in 0..cfg.runs {
-            let sc = cfg.sim_config(mode, i);
+        for &i in &indices {
+            let sc = cfg.sim_config(mode, i)?;
             let cl = ClosedLoop::new(&sc)?;
             let req = cl
                 .session_request()
@@ -520,8 +600,14 @@ fn lockstep(
     Ok(lanes.into_iter().map(|l| l.cl.finish().summary).collect())
 }
 
-/// Writes `table.json`, `table.md`, `runs.csv` and the plots into `dir`; the files written.
-pub fn write(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
+/// Writes `table.json` (`table` as pretty JSON), `table.md` (`md`) and `runs.csv` (`runs`)
+/// into `dir` (created if missing); the files written.
+pub(super) fn write_tables<T: Serialize>(
+    dir: &Path,
+    table: &T,
+    md: &str,
+    runs: &[RunRecord],
+) -> Result<Vec<PathBuf>, SimError> {
     let io = |path: &Path| {
         let p = path.display().to_string();
         move |source: std::io::Error| SimError::Io {
@@ -532,11 +618,11 @@ pub fn write(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let mut files = Vec::new();
     let path = dir.join("table.json");
-    let json = serde_json::to_string_pretty(&mc.table).expect("a table serializes");
+    let json = serde_json::to_string_pretty(table).expect("a table serializes");
     std::fs::write(&path, json + "\n").map_err(io(&path))?;
     files.push(path);
     let path = dir.join("table.md");
-    std::fs::write(&path, markdown(&mc.table)).map_err(io(&path))?;
+    std::fs::write(&path, md).map_err(io(&path))?;
     files.push(path);
     let path = dir.join("runs.csv");
     let to_err = |e: csv::Error| SimError::Io {
@@ -544,11 +630,17 @@ pub fn write(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
         source: std::io::Error::other(e.to_string()),
     };
     let mut w = csv::Writer::from_path(&path).map_err(to_err)?;
-    for r in &mc.runs {
+    for r in runs {
         w.serialize(r).map_err(to_err)?;
     }
     w.flush().map_err(io(&path))?;
     files.push(path);
+    Ok(files)
+}
+
+/// Writes `table.json`, `table.md`, `runs.csv` and the plots into `dir`; the files written.
+pub fn write(dir: &Path, mc: &MonteCarlo) -> Result<Vec<PathBuf>, SimError> {
+    let mut files = write_tables(dir, &mc.table, &markdown(&mc.table), &mc.runs)?;
     files.extend(super::mc_plots::draw_all(dir, mc)?);
     Ok(files)
 }
@@ -560,48 +652,96 @@ pub const PAPER_TABLE_2: [(&str, f64, Option<f64>); 3] = [
     ("original-cco", 0.50, Some(1.74)),
 ];
 
+/// A rate as a percentage, "—" when null (every run failed).
+fn pct(x: Option<f64>) -> String {
+    x.map_or("—".into(), |x| format!("{:.0} %", 100.0 * x))
+}
+
+/// A rate with its interval: `2 % [1, 7]`.
+fn pct_ci(x: Option<f64>, ci: Option<[f64; 2]>) -> String {
+    match (x, ci) {
+        (Some(x), Some(ci)) => format!(
+            "{:.0} % [{:.0}, {:.0}]",
+            100.0 * x,
+            100.0 * ci[0],
+            100.0 * ci[1]
+        ),
+        _ => "—".into(),
+    }
+}
+
+/// The columns one mode's row shares between `table.md` and the suite's.
+pub(super) const ROW_HEADER: &str = "CR [95 % CI] | CR > 5 cm | ACI | speed in V | rotors in F | failed | min clearance [m] | goal reached [95 % CI] | time to goal p50 [s]";
+
+/// One mode's cells under [`ROW_HEADER`].
+pub(super) fn row_cells(m: &ModeStats) -> String {
+    format!(
+        "{} | {} | {} | {} | {} | {} | {} | {} | {}",
+        pct_ci(m.collision_rate, m.collision_rate_ci95),
+        pct(m.collision_rate_5cm),
+        m.aci.map_or("—".into(), |a| format!("{a:.2}")),
+        pct(m.velocity_ok_rate),
+        pct(m.thrust_ok_rate),
+        m.failed_runs,
+        m.min_clearance_m.map_or("—".into(), |c| format!("{c:.2}")),
+        pct_ci(m.goal_reached_rate, m.goal_reached_rate_ci95),
+        m.time_to_goal_p50_s
+            .map_or("—".into(), |x| format!("{x:.1}")),
+    )
+}
+
+/// Which runs a table holds, for a title: `seeds 0–99`, or a shard's.
+pub(super) fn seeds_label(runs: usize, seed: u64, shard: Option<Shard>) -> String {
+    let last = seed + runs as u64 - 1;
+    match shard {
+        None => format!("seeds {seed}–{last}"),
+        Some(s) => format!(
+            "shard {s}: the seeds S + i of {seed}–{last} with i mod {} = {}",
+            s.count, s.index
+        ),
+    }
+}
+
+/// The sample sets for a title: `` `default` (800 uniform + 200 local, 50 headings, bridge 8) ``.
+pub(super) fn samples_label(s: &ResolvedSamplesDto, fixed: Option<u64>) -> String {
+    format!(
+        "samples `{}` ({} uniform + {} local, {} headings, bridge {}; {})",
+        s.preset,
+        s.velocity,
+        s.local,
+        s.heading,
+        s.bridge,
+        fixed.map_or("each run's own sample seed".into(), |k| format!(
+            "sample seed {k} for every run"
+        )),
+    )
+}
+
 /// `table.md`: the table beside the paper's Table 2.
 #[must_use]
 pub fn markdown(t: &Table) -> String {
-    let pct = |x: f64| format!("{:.0} %", 100.0 * x);
     let mut s = format!(
-        "# Monte Carlo: {} runs per mode of `{}`, seeds {}–{}, samples `{}` ({} uniform + {} local, {} headings, bridge {}), τ = {} s, backend {}\n\n",
+        "# Monte Carlo: {} runs per mode of `{}`, {}, {}, τ = {} s, backend {}\n\n",
         t.runs,
         t.scenario,
-        t.seed,
-        t.seed + t.runs as u64 - 1,
-        t.samples.preset,
-        t.samples.velocity,
-        t.samples.local,
-        t.samples.heading,
-        t.samples.bridge,
+        seeds_label(t.runs, t.seed, t.shard),
+        samples_label(&t.samples, t.sample_seed),
         t.horizon_s,
         t.backend,
     );
-    s.push_str("| mode | CR [95 % CI] | CR > 5 cm | ACI | speed in V | rotors in F | failed | min clearance [m] | goal reached | time to goal p50 [s] | paper CR | paper ACI |\n");
-    s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
-    for (name, m) in &t.modes {
+    s.push_str(&format!("| mode | {ROW_HEADER} | paper CR | paper ACI |\n"));
+    s.push_str(&format!("|{}\n", " --- |".repeat(12)));
+    for (name, m) in t.modes.iter() {
         let paper = PAPER_TABLE_2.iter().find(|p| p.0 == name);
         s.push_str(&format!(
-            "| `{name}` | {} [{}, {}] | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            pct(m.collision_rate),
-            pct(m.collision_rate_ci95[0]),
-            pct(m.collision_rate_ci95[1]),
-            pct(m.collision_rate_5cm),
-            m.aci.map_or("—".into(), |a| format!("{a:.2}")),
-            pct(m.velocity_ok_rate),
-            pct(m.thrust_ok_rate),
-            m.failed_runs,
-            m.min_clearance_m.map_or("—".into(), |c| format!("{c:.2}")),
-            pct(m.goal_reached_rate),
-            m.time_to_goal_p50_s
-                .map_or("—".into(), |x| format!("{x:.1}")),
-            paper.map_or("—".into(), |p| pct(p.1)),
+            "| `{name}` | {} | {} | {} |\n",
+            row_cells(m),
+            paper.map_or("—".into(), |p| pct(Some(p.1))),
             paper
                 .and_then(|p| p.2)
                 .map_or("—".into(), |a| format!("{a:.2}")),
         ));
     }
-    s.push_str("\nRates are over the runs that did not fail. The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
+    s.push_str("\nRates are over the runs that did not fail (— when every run failed). The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
     s
 }

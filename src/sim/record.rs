@@ -119,8 +119,10 @@ impl Row {
 pub struct Summary {
     /// Scenario name.
     pub scenario: String,
-    /// Seed (recorded; `track` draws nothing).
+    /// Scenario seed (the obstacles and the sensing are drawn from it).
     pub seed: u64,
+    /// Seed of the guidance's velocity samples (derived from `seed` unless fixed).
+    pub sample_seed: u64,
     /// Guidance mode (`direct`: no guidance).
     pub mode: String,
     /// Sample-set preset of the guidance.

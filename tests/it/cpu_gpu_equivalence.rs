@@ -507,13 +507,15 @@ fn dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
     let Some(mut gpu) = gpu() else { return };
     use ccoguide::guidance::samples::SamplePreset;
     use ccoguide::sim::montecarlo::MonteCarloConfig;
+    // Those runs drew every tick's samples from sample seed 7 (before each run drew its own).
     let cfg = MonteCarloConfig {
         samples: SamplePreset::Dense,
+        sample_seed: Some(7),
         params: GuidanceParams::paper(),
         ..MonteCarloConfig::default()
     };
     for seed in [4, 8] {
-        let mut c = cfg.sim_config(Mode::Robust, seed);
+        let mut c = cfg.sim_config(Mode::Robust, seed).unwrap();
         c.record_ticks = true;
         let out = ccoguide::sim::closed_loop::run(&c).unwrap();
         let mut g = Guidance::new(Mode::Robust, c.guidance.clone(), &c.vehicle, 0.05).unwrap();

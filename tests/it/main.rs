@@ -19,5 +19,6 @@ mod math_so3;
 mod model_plant;
 mod model_vehicle;
 mod montecarlo;
+mod scenario;
 mod service;
 mod shaders;

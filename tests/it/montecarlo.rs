@@ -76,7 +76,9 @@ fn the_table_does_not_depend_on_the_thread_count() {
     let c = config(1, BackendKind::Cpu);
     for (k, r) in one.runs.iter().enumerate().step_by(5) {
         let mode = c.modes[k / c.runs];
-        let s = run(&c.sim_config(mode, k % c.runs)).unwrap().summary;
+        let s = run(&c.sim_config(mode, k % c.runs).unwrap())
+            .unwrap()
+            .summary;
         assert_eq!((s.seed, s.mode.as_str()), (r.seed, r.mode.as_str()));
         assert_eq!(s.collisions, r.collisions);
         assert_eq!(s.min_clearance_m, r.min_clearance_m);
@@ -101,7 +103,10 @@ fn the_table_does_not_depend_on_the_thread_count() {
     );
     // The robust mode keeps both constraints in every run.
     let robust = &one.table.modes["robust"];
-    assert_eq!((robust.velocity_ok_rate, robust.thrust_ok_rate), (1.0, 1.0));
+    assert_eq!(
+        (robust.velocity_ok_rate, robust.thrust_ok_rate),
+        (Some(1.0), Some(1.0))
+    );
 }
 
 #[test]
