@@ -441,12 +441,13 @@ fn read_shard(dir: &Path) -> Result<ShardOut, SimError> {
     let value: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| merge_err(format!("{}: {e}", path.display())))?;
     let bad = |e: serde_json::Error| merge_err(format!("{}: {e}", path.display()));
+    // From the text, not the value: a JSON value sorts its keys, the tables keep their order.
     let (suite, tables) = if value.get("scenarios").is_some() {
-        let t: SuiteTable = serde_json::from_value(value).map_err(bad)?;
+        let t: SuiteTable = serde_json::from_str(&text).map_err(bad)?;
         let tables = t.scenarios.iter().map(|(_, v)| v.clone()).collect();
         (Some(t), tables)
     } else {
-        (None, vec![serde_json::from_value(value).map_err(bad)?])
+        (None, vec![serde_json::from_str(&text).map_err(bad)?])
     };
     let path = dir.join("runs.csv");
     let mut rd =

@@ -157,6 +157,9 @@ fn every_command_has_help() {
         vec!["calibrate", "--help"],
         vec!["info", "--help"],
         vec!["vehicle", "--help"],
+        vec!["montecarlo", "--help"],
+        vec!["montecarlo", "merge", "--help"],
+        vec!["scenario", "--help"],
     ] {
         let out = bin().args(&args).output().unwrap();
         assert!(out.status.success(), "{args:?}");
@@ -165,6 +168,18 @@ fn every_command_has_help() {
     let out = bin().args(["sim", "--help"]).output().unwrap();
     let help = String::from_utf8_lossy(&out.stdout);
     assert!(help.contains("track") && help.contains("--out"), "{help}");
+    // `sim`, `montecarlo` and `scenario` document every built-in scenario.
+    for cmd in ["sim", "montecarlo", "scenario"] {
+        let out = bin().args([cmd, "--help"]).output().unwrap();
+        let help = String::from_utf8_lossy(&out.stdout);
+        for k in ccoguide::sim::scenario::ScenarioKind::ALL {
+            assert!(
+                help.contains(&format!("  {} ", k.name())),
+                "{cmd} --help lacks {}",
+                k.name()
+            );
+        }
+    }
 }
 
 const REQUEST: &str = r#"{
@@ -456,4 +471,276 @@ fn a_montecarlo_run_replays_alone_with_sim() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
     assert_eq!(table["horizon_s"], 5.0);
     assert_eq!(table["modes"]["robust"]["completed_runs"], 2);
+}
+
+/// The file of built-in `name` with its duration set to `duration` s, written into `dir`.
+fn short_scenario(dir: &std::path::Path, name: &str, duration: f64) -> PathBuf {
+    let out = run_ok(bin().args(["scenario", name]));
+    let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v["duration"] = serde_json::json!(duration);
+    let file = dir.join(format!("{name}.json"));
+    std::fs::write(&file, v.to_string()).unwrap();
+    file
+}
+
+#[test]
+fn scenario_prints_the_builtin_that_sim_reads_back() {
+    // Given `ccoguide scenario hexa`, the output is the shipped file, and `sim --scenario FILE`
+    // flies it (6 rotors in the time series); an unknown name or a bad file exits 2 with one
+    // line naming the problem.
+    let dir = tmp("cli_scenario");
+    let out = run_ok(bin().args(["scenario", "hexa"]));
+    assert_eq!(
+        String::from_utf8(out.stdout).unwrap(),
+        ccoguide::sim::scenario::ScenarioKind::Hexa.file()
+    );
+    let file = short_scenario(&dir, "hexa", 0.5);
+    let out = run_ok(
+        bin()
+            .args(["sim", "--in-process", "--out"])
+            .arg(dir.join("run"))
+            .arg("--scenario")
+            .arg(&file),
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["scenario"], "hexa");
+    let csv = std::fs::read_to_string(dir.join("run/timeseries.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().contains("rotor6_n"));
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    v["obstacles"]["generator"]["omega"] = serde_json::json!([0.6, 0.3]);
+    std::fs::write(&file, v.to_string()).unwrap();
+    for args in [
+        vec!["scenario", "no-such-scenario"],
+        vec!["sim", "--scenario", file.to_str().unwrap()],
+        vec![
+            "montecarlo",
+            "--runs",
+            "1",
+            "--scenario",
+            file.to_str().unwrap(),
+        ],
+    ] {
+        let out = bin().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+        assert_eq!(lines.len(), 1, "{err}");
+        let want = if args[0] == "scenario" {
+            "no-such-scenario"
+        } else {
+            "obstacles.generator.omega"
+        };
+        assert!(lines[0].contains(want), "{}", lines[0]);
+    }
+}
+
+/// A Monte Carlo output directory's files with the timing fields taken out: table.json as
+/// JSON, table.md, runs.csv as rows of (column, value), and the PNG bytes by name.
+fn untimed_outputs(
+    dir: &std::path::Path,
+) -> (
+    serde_json::Value,
+    String,
+    Vec<Vec<(String, String)>>,
+    Vec<(String, Vec<u8>)>,
+) {
+    let mut t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
+    fn strip(t: &mut serde_json::Value) {
+        let o = t.as_object_mut().unwrap();
+        o.remove("wall_s").expect("wall_s");
+        for m in o["modes"].as_object_mut().unwrap().values_mut() {
+            m.as_object_mut().unwrap().remove("guidance_p50_us");
+        }
+    }
+    if t.get("scenarios").is_some() {
+        t.as_object_mut().unwrap().remove("wall_s").expect("wall_s");
+        for s in t["scenarios"].as_object_mut().unwrap().values_mut() {
+            strip(s);
+        }
+    } else {
+        strip(&mut t);
+    }
+    let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    let mut rd = csv::Reader::from_path(dir.join("runs.csv")).unwrap();
+    let header: Vec<String> = rd.headers().unwrap().iter().map(str::to_owned).collect();
+    let rows = rd
+        .records()
+        .map(|r| {
+            header
+                .iter()
+                .zip(r.unwrap().iter())
+                .filter(|(h, _)| !h.starts_with("guidance_p"))
+                .map(|(h, v)| (h.clone(), v.to_owned()))
+                .collect()
+        })
+        .collect();
+    let mut pngs: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    pngs.sort();
+    (t, md, rows, pngs)
+}
+
+#[test]
+fn three_shards_of_a_suite_merge_to_the_unsharded_run() {
+    // Given a suite of two scenarios (paper-mc and hexa, 3 s each), 3 runs × 2 modes, flown
+    // whole and as shards 0/3, 1/3, 2/3, `montecarlo merge` of the shards writes what the whole
+    // run wrote: table.json, table.md, runs.csv and the figures, timing fields aside (the PNG
+    // files byte for byte). The suite's table holds scenarios.<name>.modes.<mode> in the
+    // order given, and table.md a row per scenario and mode.
+    let dir = tmp("cli_shards");
+    let files = format!(
+        "{},{}",
+        short_scenario(&dir, "paper-mc", 3.0).display(),
+        short_scenario(&dir, "hexa", 3.0).display()
+    );
+    let mc = |extra: &[&str], out: &std::path::Path| {
+        run_ok(
+            bin()
+                .args([
+                    "montecarlo",
+                    "--runs",
+                    "3",
+                    "--modes",
+                    "robust,original-cco",
+                    "--seed",
+                    "5",
+                ])
+                .args(["--scenarios", &files])
+                .args(extra)
+                .arg("--out")
+                .arg(out),
+        );
+    };
+    mc(&[], &dir.join("whole"));
+    for k in 0..3 {
+        mc(&["--shard", &format!("{k}/3")], &dir.join("sharded"));
+    }
+    let shard_dirs: Vec<PathBuf> = (0..3)
+        .map(|k| dir.join(format!("sharded/shard-{k}-of-3")))
+        .collect();
+    run_ok(
+        bin()
+            .args(["montecarlo", "merge"])
+            .args(&shard_dirs)
+            .arg("--out")
+            .arg(dir.join("merged")),
+    );
+    let whole = untimed_outputs(&dir.join("whole"));
+    let merged = untimed_outputs(&dir.join("merged"));
+    assert_eq!(whole.0, merged.0);
+    assert_eq!(whole.1, merged.1);
+    assert_eq!(whole.2, merged.2);
+    assert_eq!(whole.3.len(), 2);
+    assert!(whole.3 == merged.3, "the figures differ");
+    // The shape: a level per scenario, modes in the order given.
+    let t = &whole.0;
+    assert_eq!(t["scenario_order"], serde_json::json!(["paper-mc", "hexa"]));
+    assert_eq!(
+        t["mode_order"],
+        serde_json::json!(["robust", "original-cco"])
+    );
+    let robust = &t["scenarios"]["hexa"]["modes"]["robust"];
+    assert_eq!(robust["completed_runs"], 3);
+    assert!(robust["collision_rate_ci95"].is_array());
+    let text = std::fs::read_to_string(dir.join("whole/table.json")).unwrap();
+    assert!(text.find("\"robust\"").unwrap() < text.find("\"original-cco\"").unwrap());
+    assert_eq!(whole.1.lines().filter(|l| l.starts_with("| `")).count(), 4);
+    assert_eq!(whole.2.len(), 12);
+    // A shard's table says which runs it holds.
+    let s1: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(shard_dirs[1].join("table.json")).unwrap())
+            .unwrap();
+    assert_eq!(s1["shard"], serde_json::json!({"index": 1, "count": 3}));
+    assert_eq!(
+        s1["scenarios"]["paper-mc"]["modes"]["robust"]["completed_runs"],
+        1
+    );
+}
+
+#[test]
+fn shards_from_the_environment_merge_and_mismatches_are_refused() {
+    // Given `montecarlo --shards 2` with the index from JOB_COMPLETION_INDEX (Kubernetes) and
+    // from SLURM_ARRAY_TASK_ID (Slurm), the two shards land in OUT/shard-K-of-2 and merge to
+    // the unsharded run; merging a shard of another seed, one shard alone, or the same shard
+    // twice is refused (exit 2) with a line naming what differs.
+    let dir = tmp("cli_env_shards");
+    let file = short_scenario(&dir, "paper-mc", 2.0);
+    let mc = |seed: &str, out: &str, env: Option<(&str, &str)>| {
+        let mut cmd = bin();
+        cmd.args([
+            "montecarlo",
+            "--runs",
+            "3",
+            "--modes",
+            "robust",
+            "--seed",
+            seed,
+        ])
+        .arg("--scenario")
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join(out))
+        .env_remove("JOB_COMPLETION_INDEX")
+        .env_remove("SLURM_ARRAY_TASK_ID");
+        if let Some((k, v)) = env {
+            cmd.args(["--shards", "2"]).env(k, v);
+        }
+        run_ok(&mut cmd);
+    };
+    mc("0", "whole", None);
+    mc("0", "sharded", Some(("JOB_COMPLETION_INDEX", "0")));
+    mc("0", "sharded", Some(("SLURM_ARRAY_TASK_ID", "1")));
+    mc("1", "other", Some(("SLURM_ARRAY_TASK_ID", "1")));
+    let s = |p: &str| dir.join(p);
+    let merge = |dirs: &[PathBuf]| {
+        bin()
+            .args(["montecarlo", "merge"])
+            .args(dirs)
+            .arg("--out")
+            .arg(s("merged"))
+            .output()
+            .unwrap()
+    };
+    let (s0, s1) = (s("sharded/shard-0-of-2"), s("sharded/shard-1-of-2"));
+    let out = merge(&[s1.clone(), s0.clone()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (w, m) = (untimed_outputs(&s("whole")), untimed_outputs(&s("merged")));
+    assert_eq!(w.0, m.0);
+    assert_eq!((w.1, w.2), (m.1, m.2));
+    assert!(w.3 == m.3, "the figures differ");
+    for (dirs, want) in [
+        (vec![s0.clone(), s("other/shard-1-of-2")], "seed"),
+        (vec![s0.clone()], "shard 1/2 is missing"),
+        (vec![s0.clone(), s0.clone()], "both shard 0/2"),
+    ] {
+        let out = merge(&dirs);
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        let line = err.lines().find(|l| l.starts_with("error:")).unwrap();
+        assert!(line.contains(want), "{line}");
+    }
+    // An index outside the count is refused, naming the variable.
+    let out = bin()
+        .args(["montecarlo", "--runs", "2", "--shards", "2"])
+        .env("SLURM_ARRAY_TASK_ID", "2")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("SLURM_ARRAY_TASK_ID"));
 }

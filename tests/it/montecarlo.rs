@@ -5,7 +5,9 @@ use ccoguide::guidance::Mode;
 use ccoguide::guidance::backend::BackendKind;
 use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::sim::closed_loop::run;
-use ccoguide::sim::montecarlo::{MonteCarlo, MonteCarloConfig, montecarlo, wilson95, write};
+use ccoguide::sim::montecarlo::{
+    ModeStats, MonteCarlo, MonteCarloConfig, RunRecord, montecarlo, wilson95, write,
+};
 
 /// Six runs per mode of the paper's set-up (its samples, τ = 5 s).
 fn config(threads: usize, backend: BackendKind) -> MonteCarloConfig {
@@ -84,23 +86,6 @@ fn the_table_does_not_depend_on_the_thread_count() {
         assert_eq!(s.min_clearance_m, r.min_clearance_m);
         assert_eq!(s.final_distance_m, r.final_distance_m);
     }
-    // A run that cannot go on is recorded with its reason and the rest go on: seed 1 of
-    // robust-no-thrust with the paper's samples commands a pitch at the Euler singularity.
-    let failed: Vec<_> = one.runs.iter().filter(|r| !r.failed.is_empty()).collect();
-    assert!(
-        failed.iter().any(|r| r.mode == "robust-no-thrust"
-            && r.seed == 1
-            && r.failed.contains("singularity")),
-        "{failed:?}"
-    );
-    assert_eq!(
-        one.table.modes["robust-no-thrust"].failed_runs,
-        failed.len()
-    );
-    assert_eq!(
-        one.table.modes["robust-no-thrust"].completed_runs,
-        6 - failed.len()
-    );
     // The robust mode keeps both constraints in every run.
     let robust = &one.table.modes["robust"];
     assert_eq!(
@@ -197,6 +182,132 @@ fn the_outputs_hold_the_spec_fields() {
     assert_eq!(csv.lines().count(), 1 + 4);
     let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
     assert!(md.contains("paper CR") && md.contains("`robust`"));
+    // The modes in the order given (robust before original-cco, not alphabetical), in
+    // table.json (recorded in mode_order), table.md and runs.csv.
+    let text = std::fs::read_to_string(dir.join("table.json")).unwrap();
+    assert!(text.find("\"robust\": {").unwrap() < text.find("\"original-cco\": {").unwrap());
+    assert_eq!(
+        t["mode_order"],
+        serde_json::json!(["robust", "original-cco"])
+    );
+    assert!(md.find("`robust`").unwrap() < md.find("`original-cco`").unwrap());
+    assert!(csv.lines().nth(1).unwrap().contains(",robust,"));
+}
+
+#[test]
+fn a_run_that_cannot_go_on_is_recorded_and_the_rest_go_on() {
+    // Given `fast` seeds 4 and 5 in robust-no-thrust mode (no thrust test: seed 5 asks for an
+    // acceleration beyond g downward at t = 1.7 s, a force command no attitude can fly), run
+    // 5 is recorded as failed with its reason and run 4 completes; the rates are over run 4.
+    // Alone, seed 5 is a mode whose runs all failed: its rates are null.
+    let cfg = |seed, runs| MonteCarloConfig {
+        runs,
+        seed,
+        modes: vec![Mode::RobustNoThrust],
+        ..MonteCarloConfig::for_scenario(ccoguide::sim::scenario::ScenarioKind::Fast.spec())
+            .unwrap()
+    };
+    let mc = montecarlo(&cfg(4, 2), &|_, _, _| {}).unwrap();
+    let m = &mc.table.modes["robust-no-thrust"];
+    assert_eq!((m.completed_runs, m.failed_runs), (1, 1));
+    assert!(mc.runs[0].failed.is_empty());
+    assert!(
+        mc.runs[1].failed.contains("force command"),
+        "{}",
+        mc.runs[1].failed
+    );
+    assert!(m.collision_rate.is_some());
+    let alone = montecarlo(&cfg(5, 1), &|_, _, _| {}).unwrap();
+    let m = &alone.table.modes["robust-no-thrust"];
+    assert_eq!(
+        (m.completed_runs, m.collision_rate, m.goal_reached_rate),
+        (0, None, None)
+    );
+}
+
+#[test]
+fn a_mode_whose_runs_all_failed_has_null_rates() {
+    // Given two runs that both failed, every rate and interval is null (not 0), the failures
+    // are counted, and the table says "—".
+    let failed = RunRecord {
+        seed: 0,
+        mode: "robust".into(),
+        preset: "default".into(),
+        collisions: 0,
+        collisions_5cm: 0,
+        min_clearance_m: None,
+        max_speed_mps: 0.0,
+        velocity_ok: true,
+        thrust_ok: true,
+        failed: "command at t = 0.1 s: a pitch at the singularity".into(),
+        final_distance_m: 30.0,
+        time_to_goal_s: None,
+        guidance_p50_us: 0.0,
+        guidance_p99_us: 0.0,
+        guidance_ticks: 5,
+        gpu_ticks: 0,
+        scenario: "paper-mc".into(),
+        sample_seed: 1,
+    };
+    let m = ModeStats::of(&[failed.clone(), RunRecord { seed: 1, ..failed }]);
+    assert_eq!((m.completed_runs, m.failed_runs), (0, 2));
+    let v = serde_json::to_value(&m).unwrap();
+    for k in [
+        "collision_rate",
+        "collision_rate_ci95",
+        "collision_rate_5cm",
+        "velocity_ok_rate",
+        "thrust_ok_rate",
+        "goal_reached_rate",
+        "goal_reached_rate_ci95",
+    ] {
+        assert!(v[k].is_null(), "{k} = {}", v[k]);
+    }
+}
+
+#[test]
+fn gpu_lockstep_gives_the_cpu_runs_on_the_hexarotor() {
+    // Given `hexa` (the 6-rotor hex-x: the thrust kernels specialized for 6 rotors, the
+    // allocation a pseudo-inverse) for 8 s, 4 runs in robust and robust-no-thrust mode, the
+    // GPU lockstep runner flies every run as the CPU runner does (every field but timings and
+    // the GPU tick count): CPU ≡ GPU on n_r = 6.
+    let mut spec = ccoguide::sim::scenario::ScenarioKind::Hexa.spec();
+    spec.duration = 8.0;
+    let cfg = |backend| MonteCarloConfig {
+        runs: 4,
+        modes: vec![Mode::Robust, Mode::RobustNoThrust],
+        backend,
+        ..MonteCarloConfig::for_scenario(spec.clone()).unwrap()
+    };
+    let gpu = match montecarlo(&cfg(BackendKind::Gpu), &|_, _, _| {}) {
+        Ok(mc) => mc,
+        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
+            panic!("CI requires a GPU adapter for the lockstep test: {e}")
+        }
+        Err(e) => {
+            eprintln!("\n*** GPU LOCKSTEP TEST (HEXAROTOR) NOT RUN: {e} ***\n");
+            return;
+        }
+    };
+    let cpu = montecarlo(&cfg(BackendKind::Cpu), &|_, _, _| {}).unwrap();
+    assert!(
+        gpu.runs
+            .iter()
+            .all(|r| r.gpu_ticks == r.guidance_ticks && r.gpu_ticks > 0)
+    );
+    let strip = |mc: &MonteCarlo| {
+        untimed_runs(mc)
+            .into_iter()
+            .map(|mut v| {
+                v.as_object_mut().unwrap().remove("gpu_ticks");
+                v
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(strip(&gpu), strip(&cpu));
+    assert_eq!(untimed(&gpu), untimed(&cpu));
+    // The robust runs kept the rotors in F: the 6-rotor thrust test was at work.
+    assert_eq!(cpu.table.modes["robust"].thrust_ok_rate, Some(1.0));
 }
 
 #[test]
