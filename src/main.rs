@@ -246,6 +246,11 @@ enum Command {
         /// Fixed-point iterations (the first flies with ΔW̄ = 0).
         #[arg(long, default_value_t = 4)]
         iterations: usize,
+        /// The scenario whose vehicle and bounds (f_max, τ_max, K1) are calibrated (a built-in
+        /// name or a file; its goal, headings, obstacles and disturbance are replaced by the
+        /// random ones).
+        #[arg(long, default_value = "track")]
+        scenario: String,
     },
     /// Print the GPU adapters found (name, backend, device type, driver), the chosen one's
     /// limits, and which backend `auto` would use, as JSON.
@@ -641,6 +646,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             margin,
             threads,
             iterations,
+            scenario,
         } => {
             let cfg = CalibrateConfig {
                 runs,
@@ -649,6 +655,7 @@ fn execute(command: Command) -> Result<(), Failure> {
                 margin,
                 threads,
                 iterations,
+                scenario: load_scenario(&scenario)?,
             };
             info!(runs, seed, duration_s = duration, "calibrating");
             let c = calibrate(&cfg).map_err(|e| e.to_string())?;

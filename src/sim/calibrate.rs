@@ -22,6 +22,11 @@
 //!
 //! Run i uses the seed SplitMix64(seed, i + 1), so any run replays alone and the result does not
 //! depend on the number of threads.
+//!
+//! The vehicle and the bounds of Assumptions 3–4 (f^max, τ^max, and K1) are a scenario's
+//! (`calibrate --scenario`, default `track`: quad-x with the paper's bounds): the estimate is
+//! for that vehicle under any disturbance inside those bounds. The scenario's goal, headings,
+//! obstacles and disturbance are replaced by the random ones above.
 
 use std::sync::Arc;
 
@@ -34,6 +39,7 @@ use tracing::info;
 use super::closed_loop::{SimConfig, SimMode, run};
 use super::runner::run_parallel;
 use super::scenario::{ScenarioKind, paper_mc_obstacles};
+use super::scenario_file::ScenarioSpec;
 use crate::error::{ParamError, SimError};
 use crate::guidance::samples::{SampleSet, tick_seed};
 use crate::model::disturbance::SumOfSines;
@@ -53,6 +59,8 @@ pub struct CalibrateConfig {
     pub threads: usize,
     /// Fixed-point iterations (≥ 1).
     pub iterations: usize,
+    /// Whose vehicle and bounds (f^max, τ^max, K1) are calibrated.
+    pub scenario: ScenarioSpec,
 }
 
 impl Default for CalibrateConfig {
@@ -64,6 +72,7 @@ impl Default for CalibrateConfig {
             margin: 1.5,
             threads: 0,
             iterations: 4,
+            scenario: ScenarioKind::Track.spec(),
         }
     }
 }
@@ -140,7 +149,11 @@ pub struct Calibration {
 fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
     let seed = tick_seed(cfg.seed, i as u64 + 1);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut c = SimConfig::new(ScenarioKind::Track, seed, SimMode::Robust);
+    let mut c = match SimConfig::from_scenario(&cfg.scenario, seed, SimMode::Robust) {
+        Ok(c) => c,
+        Err(e) => return RunMaxima::failed(i, seed, e.to_string()),
+    };
+    c.scenario.obstacles.clear();
     c.record_every = 0;
     c.scenario.duration = cfg.duration;
     c.guidance.delta_w = delta_w;
@@ -189,25 +202,40 @@ fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
             }
         }
         other => RunMaxima {
-            run: i,
-            seed,
             obstacles: !c.scenario.obstacles.is_empty(),
             heading_samples,
+            ..RunMaxima::failed(
+                i,
+                seed,
+                match other {
+                    Ok(out) => out
+                        .summary
+                        .failed
+                        .map(|f| f.to_string())
+                        .unwrap_or_default(),
+                    Err(e) => e.to_string(),
+                },
+            )
+        },
+    }
+}
+
+impl RunMaxima {
+    /// Run `run` (seed `seed`) that failed with `error`.
+    fn failed(run: usize, seed: u64, error: String) -> Self {
+        Self {
+            run,
+            seed,
+            obstacles: false,
+            heading_samples: 0,
             measured: Bounds {
                 epsilon_r: 0.0,
                 epsilon_v: 0.0,
                 delta_w: [0.0; 3],
             },
             thrust_constraint_ok: false,
-            error: Some(match other {
-                Ok(out) => out
-                    .summary
-                    .failed
-                    .map(|f| f.to_string())
-                    .unwrap_or_default(),
-                Err(e) => e.to_string(),
-            }),
-        },
+            error: Some(error),
+        }
     }
 }
 

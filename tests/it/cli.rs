@@ -671,7 +671,8 @@ fn three_shards_of_a_suite_merge_to_the_unsharded_run() {
 #[test]
 fn shards_from_the_environment_merge_and_mismatches_are_refused() {
     // Given `montecarlo --shards 2` with the index from JOB_COMPLETION_INDEX (Kubernetes) and
-    // from SLURM_ARRAY_TASK_ID (Slurm), the two shards land in OUT/shard-K-of-2 and merge to
+    // from SLURM_ARRAY_TASK_ID (Slurm, through docs/cluster/montecarlo.sbatch), the two shards
+    // land in OUT/shard-K-of-2 and merge (directly, and through docs/cluster/merge.sbatch) to
     // the unsharded run; merging a shard of another seed, one shard alone, or the same shard
     // twice is refused (exit 2) with a line naming what differs.
     let dir = tmp("cli_env_shards");
@@ -700,9 +701,27 @@ fn shards_from_the_environment_merge_and_mismatches_are_refused() {
     };
     mc("0", "whole", None);
     mc("0", "sharded", Some(("JOB_COMPLETION_INDEX", "0")));
-    mc("0", "sharded", Some(("SLURM_ARRAY_TASK_ID", "1")));
     mc("1", "other", Some(("SLURM_ARRAY_TASK_ID", "1")));
     let s = |p: &str| dir.join(p);
+    // Shard 1 through the documented Slurm script, as an array task would run it.
+    let sbatch = |script: &str| {
+        let mut cmd = Command::new("bash");
+        cmd.arg(format!(
+            "{}/docs/cluster/{script}",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .env("CCOGUIDE", env!("CARGO_BIN_EXE_ccoguide"))
+        .env("SHARDS", "2")
+        .env("OUT", s("sharded"))
+        .env("RUNS", "3")
+        .env("SCENARIOS", format!("--scenario {}", file.display()))
+        .env("EXTRA", "--modes robust --seed 0")
+        .env("SLURM_ARRAY_TASK_ID", "1")
+        .env("SLURM_CPUS_PER_TASK", "2")
+        .env_remove("JOB_COMPLETION_INDEX");
+        run_ok(&mut cmd);
+    };
+    sbatch("montecarlo.sbatch");
     let merge = |dirs: &[PathBuf]| {
         bin()
             .args(["montecarlo", "merge"])
@@ -720,6 +739,8 @@ fn shards_from_the_environment_merge_and_mismatches_are_refused() {
         String::from_utf8_lossy(&out.stderr)
     );
     let (w, m) = (untimed_outputs(&s("whole")), untimed_outputs(&s("merged")));
+    sbatch("merge.sbatch");
+    assert_eq!(untimed_outputs(&s("sharded/merged")).0, w.0);
     assert_eq!(w.0, m.0);
     assert_eq!((w.1, w.2), (m.1, m.2));
     assert!(w.3 == m.3, "the figures differ");

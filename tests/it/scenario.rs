@@ -253,3 +253,92 @@ fn bad_scenario_files_name_the_field() {
     let spec = ScenarioSpec::parse(&ok).unwrap();
     assert_eq!(ScenarioSpec::parse(&spec.to_file()).unwrap(), spec);
 }
+
+/// The schema's properties of the object schema `s` (through `$ref` and `oneOf`).
+fn schema_properties<'a>(
+    root: &'a serde_json::Value,
+    s: &'a serde_json::Value,
+) -> Vec<&'a serde_json::Value> {
+    if let Some(r) = s.get("$ref").and_then(|r| r.as_str()) {
+        let name = r.trim_start_matches("#/$defs/");
+        return schema_properties(root, &root["$defs"][name]);
+    }
+    let mut out: Vec<&serde_json::Value> = s.get("properties").into_iter().collect();
+    if let Some(alts) = s.get("oneOf").and_then(|a| a.as_array()) {
+        for a in alts {
+            out.extend(schema_properties(root, a));
+        }
+    }
+    out
+}
+
+/// Every key of `v` is a property of schema `s` (recursively); the path of the first that is
+/// not.
+fn undocumented(
+    root: &serde_json::Value,
+    s: &serde_json::Value,
+    v: &serde_json::Value,
+    path: &str,
+) -> Option<String> {
+    match v {
+        serde_json::Value::Object(o) => {
+            let props = schema_properties(root, s);
+            for (k, x) in o {
+                let Some(p) = props.iter().find_map(|p| p.get(k)) else {
+                    return Some(format!("{path}.{k}"));
+                };
+                if let Some(u) = undocumented(root, p, x, &format!("{path}.{k}")) {
+                    return Some(u);
+                }
+            }
+            None
+        }
+        serde_json::Value::Array(a) => {
+            let items = s.get("items").or_else(|| {
+                s.get("oneOf")?
+                    .as_array()?
+                    .iter()
+                    .find_map(|alt| alt.get("items"))
+            })?;
+            a.iter()
+                .enumerate()
+                .find_map(|(i, x)| undocumented(root, items, x, &format!("{path}[{i}]")))
+        }
+        _ => None,
+    }
+}
+
+#[test]
+fn the_schema_documents_every_field_a_file_holds() {
+    // Given docs/scenario.schema.json and every built-in printed with all its fields (plus
+    // explicit and waypoint obstacles), every key the program writes is a property of the
+    // schema, and every property of the schema's top level is one the program writes.
+    let root: serde_json::Value =
+        serde_json::from_str(include_str!("../../docs/scenario.schema.json")).unwrap();
+    let mut files: Vec<String> = ScenarioKind::ALL
+        .iter()
+        .map(|k| k.file().to_owned())
+        .collect();
+    let mut waypoints = explicit_paper_mc(1);
+    if let ObstaclesSpec::List(l) = &mut waypoints.obstacles {
+        l.push(ObstacleSpec {
+            radius: 0.7,
+            position: None,
+            velocity: None,
+            time: None,
+            accel_amplitude: None,
+            omega: None,
+            phase: None,
+            waypoints: Some(vec![[0.0, 9.0, 9.0, 9.0], [3.0, 0.0, 9.0, 9.0]]),
+        });
+    }
+    files.push(waypoints.to_file());
+    for f in &files {
+        let v: serde_json::Value = serde_json::from_str(f).unwrap();
+        assert_eq!(undocumented(&root, &root, &v, ""), None);
+        let written: Vec<&String> = v.as_object().unwrap().keys().collect();
+        for k in root["properties"].as_object().unwrap().keys() {
+            assert!(written.contains(&k), "the schema's {k} is not written");
+        }
+    }
+}
