@@ -283,7 +283,10 @@ enum MonteCarloCommand {
 fn scenarios_help() -> String {
     let mut s = String::from("Built-in scenarios (`ccoguide scenario NAME` prints one):\n");
     for k in ScenarioKind::ALL {
-        s.push_str(&format!("  {:<9} {}\n", k.name(), k.spec().description));
+        // The description alone (no checks, no warnings: this runs for every command line).
+        let file: serde_json::Value = serde_json::from_str(k.file()).expect("a built-in is JSON");
+        let description = file["description"].as_str().unwrap_or_default();
+        s.push_str(&format!("  {:<9} {description}\n", k.name()));
     }
     s
 }
@@ -305,8 +308,14 @@ fn input<E: std::fmt::Display>(e: E) -> Failure {
     Failure::Input(e.to_string())
 }
 
+/// A scenario by name or file; its warnings logged.
 fn load_scenario(spec: &str) -> Result<ScenarioSpec, Failure> {
-    ScenarioSpec::load(spec).map_err(|e| Failure::Input(format!("scenario {spec}: {e}")))
+    let s =
+        ScenarioSpec::load(spec).map_err(|e| Failure::Input(format!("scenario {spec}: {e}")))?;
+    for w in s.warnings() {
+        tracing::warn!(scenario = %s.name, "{w}");
+    }
+    Ok(s)
 }
 
 fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
@@ -601,7 +610,15 @@ fn execute(command: Command) -> Result<(), Failure> {
             Ok(())
         }
         Command::Scenario { name } => {
-            print!("{}", load_scenario(&name)?.to_file());
+            let spec = load_scenario(&name)?;
+            if let Ok(b) = spec.tightened_band() {
+                info!(
+                    "robust thrust test: rotor band {}, hover {}",
+                    b.describe_limits(),
+                    b.describe_hover()
+                );
+            }
+            print!("{}", spec.to_file());
             Ok(())
         }
         Command::Solve { .. } => unreachable!("handled in main"),

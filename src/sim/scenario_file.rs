@@ -94,6 +94,55 @@ impl From<ScenarioError> for ParamError {
     }
 }
 
+/// The robust thrust test's rotor band and the rotor thrusts at hover \[N\], per rotor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TightenedBand {
+    /// f_i⁻ + m_i.
+    pub lower: Vec<f64>,
+    /// f_i⁺ − m_i.
+    pub upper: Vec<f64>,
+    /// Γ⁻¹ (m g, 0) (Γ⁺ for n_r > 4).
+    pub hover: Vec<f64>,
+}
+
+impl TightenedBand {
+    /// Whether hover lies inside the band for every rotor (else no pair is ever feasible:
+    /// every prediction starts from the current flight, near hover).
+    #[must_use]
+    pub fn holds_hover(&self) -> bool {
+        self.hover
+            .iter()
+            .zip(self.lower.iter().zip(&self.upper))
+            .all(|(h, (l, u))| l <= h && h <= u)
+    }
+
+    /// Whether some rotor's band is empty (lower above upper).
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.lower.iter().zip(&self.upper).any(|(l, u)| l > u)
+    }
+
+    /// `[2.173, 3.077] N` (over the rotors: the largest lower and the smallest upper bound).
+    #[must_use]
+    pub fn describe_limits(&self) -> String {
+        let lo = self.lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let hi = self.upper.iter().copied().fold(f64::INFINITY, f64::min);
+        format!("[{lo:.3}, {hi:.3}] N")
+    }
+
+    /// `2.452 N per rotor` (the range over the rotors when they differ).
+    #[must_use]
+    pub fn describe_hover(&self) -> String {
+        let lo = self.hover.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = self.hover.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if hi - lo < 1e-3 {
+            format!("{lo:.3} N per rotor")
+        } else {
+            format!("{lo:.3}–{hi:.3} N per rotor")
+        }
+    }
+}
+
 /// `start`: where the vehicle hovers at rest at t = 0.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -680,6 +729,55 @@ impl ScenarioSpec {
         Ok(crate::service::validate::guidance_params(Some(&merged))?)
     }
 
+    /// The rotor band the robust thrust test keeps the commands in (U ⊖ ΔU of SPEC §2 per
+    /// rotor), for this vehicle and these bounds, and each rotor's thrust at hover.
+    pub fn tightened_band(&self) -> Result<TightenedBand, ScenarioError> {
+        let vehicle = self.vehicle()?;
+        let tables =
+            crate::guidance::thrust::ThrustTables::new(&vehicle, &self.guidance_params(None)?);
+        let (lower, upper) = tables.bounds();
+        let g = ControlParams::default().gravity;
+        let mut hover = vec![0.0; vehicle.rotor_count()];
+        vehicle.allocate(vehicle.mass() * g, &Vector3::zeros(), &mut hover);
+        Ok(TightenedBand {
+            lower: lower.to_vec(),
+            upper: upper.to_vec(),
+            hover,
+        })
+    }
+
+    /// What a valid file may still get wrong: a disturbance beyond the bounds the controller
+    /// and guidance assume, a tightened rotor band without hover (the CLI logs these).
+    #[must_use]
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let b = &self.bounds;
+        if let Some(d) = &self.disturbance {
+            let over =
+                |amp: &[f64; 3], bound: &[f64; 3]| amp.iter().zip(bound).any(|(a, m)| a.abs() > *m);
+            if over(&d.force, &b.f_max) || over(&d.torque, &b.tau_max) {
+                out.push(
+                    "the disturbance exceeds bounds.f_max or bounds.tau_max: Assumptions 3-4 do not hold, nor do the robust guarantees".to_owned(),
+                );
+            }
+        }
+        if let Ok(band) = self.tightened_band()
+            && !band.holds_hover()
+        {
+            let what = if band.is_empty() {
+                "is empty (the margins exceed half of F's width)"
+            } else {
+                "does not hold hover"
+            };
+            out.push(format!(
+                "the robust thrust test's rotor band (F less the margins of ΔF, 2K1 and ΔW̄: {}, hover {}) {what}: the robust guidance will find no feasible pair and hold its target",
+                band.describe_limits(),
+                band.describe_hover()
+            ));
+        }
+        out
+    }
+
     /// Whether the scenario has obstacles (`montecarlo --suite` flies those).
     #[must_use]
     pub fn has_obstacles(&self) -> bool {
@@ -762,16 +860,6 @@ impl ScenarioSpec {
             ScenarioError::field(format!("bounds.{}", e.field), e.problem)
         })?;
         self.guidance_params(None)?;
-        if let Some(d) = &self.disturbance {
-            let over =
-                |amp: &[f64; 3], bound: &[f64; 3]| amp.iter().zip(bound).any(|(a, m)| a.abs() > *m);
-            if over(&d.force, &b.f_max) || over(&d.torque, &b.tau_max) {
-                tracing::warn!(
-                    scenario = %self.name,
-                    "the disturbance exceeds bounds.f_max or bounds.tau_max: Assumptions 3-4 do not hold, the robust guarantees neither"
-                );
-            }
-        }
         match &self.obstacles {
             ObstaclesSpec::Generator(g) => g.validate(vehicle.radius())?,
             ObstaclesSpec::List(list) => {

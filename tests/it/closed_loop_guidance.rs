@@ -41,11 +41,13 @@ fn track_in_robust_mode_keeps_every_constraint_and_tracks() {
 #[test]
 fn paper_mc_seeds_fly_as_the_monte_carlo_says() {
     // Given paper-mc seeds 0–2 in the three modes with the product defaults (the `default`
-    // samples, τ = 2.5 s), the figures the Monte Carlo established for these seeds
-    // (`ccoguide montecarlo --runs 100`, README): the robust runs are collision-free with the
-    // speed in V and every rotor command in F, and reach the goal on seeds 0 and 2; the
-    // original CCO collides on seed 1; the modes without the thrust test leave F. (A run the
-    // controller cannot fly would stop with its reason in `failed`: none of these seeds.)
+    // samples, τ = 2.5 s, each run's sample seed derived from its scenario seed), the figures
+    // of the README for these seeds (`ccoguide sim --seed S --mode M --in-process`): the
+    // robust runs are collision-free (min clearance 1.50, 2.81, 4.13 m) with the speed in V
+    // and every rotor command in F, and reach the goal on seeds 0 and 2 (final distance 0.33,
+    // 0.63, 0.01 m); robust-no-thrust never collides; the original CCO collides once on seed 1
+    // (min clearance 0.16, −0.12, 0.12 m); the modes without the thrust test leave F. (A run
+    // the controller cannot fly would stop with its reason in `failed`: none of these seeds.)
     let mut collisions = std::collections::BTreeMap::new();
     for mode in Mode::ALL {
         for seed in 0..3 {
@@ -106,5 +108,16 @@ fn paper_mc_seeds_fly_as_the_monte_carlo_says() {
             }
         }
     }
-    assert!(collisions[&("original-cco", 1)] > 0, "{collisions:?}");
+    let expected = [
+        (("robust", 0), 0),
+        (("robust", 1), 0),
+        (("robust", 2), 0),
+        (("robust-no-thrust", 0), 0),
+        (("robust-no-thrust", 1), 0),
+        (("robust-no-thrust", 2), 0),
+        (("original-cco", 0), 0),
+        (("original-cco", 1), 1),
+        (("original-cco", 2), 0),
+    ];
+    assert_eq!(collisions, expected.into_iter().collect(), "{collisions:?}");
 }
