@@ -43,6 +43,31 @@ pub fn allocation_from_geometry(rotors: &[Rotor], yaw_coefficient: f64) -> DMatr
     })
 }
 
+/// The parameters of a flat multirotor with rotors `(x, y, yaw sign)` in the body x–y plane
+/// \[m\], yaw coefficient `c` \[m\] and the thrust band [`f_min`, `f_max`] \[N\] of every
+/// rotor (eq. (8) through [`allocation_from_geometry`]); mass, inertia and radius are the
+/// caller's to set (here 1 kg, unit diagonal, 1 m).
+fn flat_multirotor(rotors: &[(f64, f64, f64)], c: f64, f_min: f64, f_max: f64) -> VehicleParams {
+    let rotors: Vec<Rotor> = rotors
+        .iter()
+        .map(|&(x, y, s)| Rotor {
+            position_b: [x, y],
+            yaw_sign: s,
+        })
+        .collect();
+    let gamma = allocation_from_geometry(&rotors, c);
+    VehicleParams {
+        mass: 1.0,
+        inertia: Inertia::Diagonal([1.0, 1.0, 1.0]),
+        allocation: (0..4)
+            .map(|i| gamma.row(i).iter().copied().collect())
+            .collect(),
+        rotor_min: PerRotor::All(f_min),
+        rotor_max: PerRotor::All(f_max),
+        radius: 1.0,
+    }
+}
+
 /// A validated vehicle model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Vehicle {
@@ -218,24 +243,12 @@ impl Vehicle {
         // Rotors at 45°, 135°, 225°, 315° from x_b on an arm of 0.25 m: (±a, ±a) with
         // a = 0.25/√2, written with exact signs so that equal thrusts give exactly zero torque.
         let a = 0.25 * std::f64::consts::FRAC_1_SQRT_2;
-        let rotors: Vec<Rotor> = [(a, a, 1.0), (-a, a, -1.0), (-a, -a, 1.0), (a, -a, -1.0)]
-            .into_iter()
-            .map(|(x, y, s)| Rotor {
-                position_b: [x, y],
-                yaw_sign: s,
-            })
-            .collect();
-        let gamma = allocation_from_geometry(&rotors, 0.024);
-        VehicleParams {
-            mass: 1.0,
-            inertia: Inertia::Diagonal([0.015, 0.015, 0.03]),
-            allocation: (0..4)
-                .map(|i| gamma.row(i).iter().copied().collect())
-                .collect(),
-            rotor_min: PerRotor::All(1.25),
-            rotor_max: PerRotor::All(4.0),
-            radius: 0.5,
-        }
+        let rotors = [(a, a, 1.0), (-a, a, -1.0), (-a, -a, 1.0), (a, -a, -1.0)];
+        let mut p = flat_multirotor(&rotors, 0.024, 1.25, 4.0);
+        p.mass = 1.0;
+        p.inertia = Inertia::Diagonal([0.015, 0.015, 0.03]);
+        p.radius = 0.5;
+        p
     }
 
     /// The `hex-x` preset: a flat hexarotor of 1.5 kg, J_b = diag(0.024, 0.024, 0.045) kg·m²,
@@ -255,31 +268,19 @@ impl Vehicle {
         // symmetric values (x = ±l√3/2 or 0, y = ±l/2 or ±l) so that equal thrusts give
         // exactly zero torque.
         let (l, c30) = (0.275, 0.275 * 3f64.sqrt() / 2.0);
-        let rotors: Vec<Rotor> = [
+        let rotors = [
             (c30, l / 2.0, 1.0),
             (0.0, l, -1.0),
             (-c30, l / 2.0, 1.0),
             (-c30, -l / 2.0, -1.0),
             (0.0, -l, 1.0),
             (c30, -l / 2.0, -1.0),
-        ]
-        .into_iter()
-        .map(|(x, y, s)| Rotor {
-            position_b: [x, y],
-            yaw_sign: s,
-        })
-        .collect();
-        let gamma = allocation_from_geometry(&rotors, 0.024);
-        VehicleParams {
-            mass: 1.5,
-            inertia: Inertia::Diagonal([0.024, 0.024, 0.045]),
-            allocation: (0..4)
-                .map(|i| gamma.row(i).iter().copied().collect())
-                .collect(),
-            rotor_min: PerRotor::All(1.0),
-            rotor_max: PerRotor::All(5.0),
-            radius: 0.6,
-        }
+        ];
+        let mut p = flat_multirotor(&rotors, 0.024, 1.0, 5.0);
+        p.mass = 1.5;
+        p.inertia = Inertia::Diagonal([0.024, 0.024, 0.045]);
+        p.radius = 0.6;
+        p
     }
 
     /// A preset by name (see [`PRESETS`]).

@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use super::montecarlo::{ModeStats, MonteCarlo, PAPER_TABLE_2};
@@ -56,30 +57,56 @@ fn whisker(x: f64, ci: [f64; 2], w: f64) -> Vec<PathElement<(f64, f64)>> {
     ]
 }
 
-fn bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<(), SimError> {
-    let err = draw_err(path);
-    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let n = bars.len() as f64;
-    let names: Vec<String> = bars.iter().map(|b| b.name.clone()).collect();
-    let mut chart = ChartBuilder::on(&root)
+/// A chart of a rate in [0, 1] over `labels` at x = 0, 1, … (caption and axes drawn).
+type RateChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+fn rate_chart<'a, 'b, S: AsRef<str>>(
+    root: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    y_desc: &str,
+    labels: &[S],
+) -> Result<RateChart<'a, 'b>, String> {
+    let n = labels.len() as f64;
+    let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 22))
         .margin(16)
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(-0.5..(n - 0.5), 0.0..1.0)
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| e.to_string())?;
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(bars.len())
-        .x_label_formatter(&|x: &f64| mode_label(&names, *x))
+        .x_labels(labels.len())
+        .x_label_formatter(&|x: &f64| mode_label(labels, *x))
         .y_desc(y_desc)
         .y_label_formatter(&|y: &f64| format!("{:.0} %", 100.0 * y))
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 17))
         .draw()
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// The legend of `chart`, upper right.
+fn draw_legend<'a, 'b: 'a>(chart: &mut RateChart<'a, 'b>) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+fn bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<(), SimError> {
+    let err = draw_err(path);
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let names: Vec<String> = bars.iter().map(|b| b.name.clone()).collect();
+    let mut chart = rate_chart(&root, title, y_desc, &names).map_err(&err)?;
     let w = 0.18;
     let with_paper = bars.iter().any(|b| b.paper.is_some());
     let shift = if with_paper { w } else { 0.0 };
@@ -109,14 +136,7 @@ fn bars(path: &Path, title: &str, y_desc: &str, bars: &[Bar]) -> Result<(), SimE
             .label("paper, Table 2 (its own scenario)")
             .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], PAPER.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
+    draw_legend(&mut chart).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))
 }
 
@@ -255,25 +275,7 @@ fn grouped_bars(
     let modes = &t.mode_order;
     let root = BitMapBackend::new(path, (1200, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let n = names.len() as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(-0.5..(n - 0.5), 0.0..1.0)
-        .map_err(|e| err(e.to_string()))?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(names.len())
-        .x_label_formatter(&|x: &f64| mode_label(&names, *x))
-        .y_desc(y_desc)
-        .y_label_formatter(&|y: &f64| format!("{:.0} %", 100.0 * y))
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
+    let mut chart = rate_chart(&root, title, y_desc, &names).map_err(&err)?;
     let w = 0.8 / modes.len() as f64;
     for (j, mode) in modes.iter().enumerate() {
         let colour = mode_colour(mode);
@@ -307,14 +309,7 @@ fn grouped_bars(
             )
             .map_err(|e| err(e.to_string()))?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
+    draw_legend(&mut chart).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))
 }
 
