@@ -6,13 +6,16 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use tracing::info;
 
-use ccoguide::guidance::Guidance;
 use ccoguide::guidance::backend::{BackendKind, Evaluator};
 use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
 use ccoguide::service::ServiceConfig;
-use ccoguide::service::dispatch::DispatchConfig;
-use ccoguide::service::validate::{parse_request, solve_response};
+use ccoguide::service::auth::{BearerToken, TOKEN_FILE_ENV};
+use ccoguide::service::convert::solve_response;
+use ccoguide::service::dispatch::{DispatchConfig, evaluate};
+use ccoguide::service::host::SessionHost;
+use ccoguide::service::limits::Limits;
+use ccoguide::service::validate::parse_request;
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run, run_samples};
 use ccoguide::sim::montecarlo::{MonteCarloConfig, montecarlo, write as write_mc};
@@ -94,9 +97,19 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         record_every: u32,
         /// Guidance parameter overrides: a JSON object (the solve request's `params`, e.g.
-        /// '{"horizon": 3.5}') or a file holding one; over the scenario's bounds.
+        /// '{"horizon": 3.5}') or a file holding one, over the scenario's bounds. `h`,
+        /// `gravity`, `k1`–`k3` set the simulated controller's, which the guidance assumes too
+        /// (one value for both).
         #[arg(long)]
         params: Option<String>,
+        /// The run as an MCAP file for Foxglove (default: run.mcap in --out; `none`: none).
+        #[arg(long)]
+        mcap: Option<String>,
+        /// Which ticks carry the velocity sample cloud in the recording: every, none, or every
+        /// N-th (default 5: 10 Hz; those ticks evaluate every pair, the same choice as the
+        /// early exit).
+        #[arg(long, default_value = "5")]
+        mcap_cloud: ccoguide::sim::closed_loop::CloudEvery,
     },
     /// The paper's Table 2: N runs per guidance mode of a scenario (or of a suite of them), in
     /// parallel (or in lockstep GPU batches with --backend gpu); writes table.json, table.md,
@@ -169,6 +182,10 @@ enum Command {
         /// scenario's bounds.
         #[arg(long)]
         params: Option<String>,
+        /// Which runs are written as MCAP files for Foxglove (mcap/<mode>-seed<S>.mcap in
+        /// --out): the runs that collided or failed, all, or none.
+        #[arg(long, value_enum, default_value = "collided")]
+        mcap: ccoguide::sim::montecarlo::McapRuns,
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]
         out: PathBuf,
@@ -197,6 +214,16 @@ enum Command {
     /// POST /v1/sessions/{id}/tick, GET and DELETE /v1/sessions/{id}, GET /healthz,
     /// GET /v1/info, GET /metrics, GET /openapi.json. Prints {"listening": "ADDR"} on stdout
     /// once bound. Concurrent solves and ticks are coalesced into one backend call.
+    ///
+    /// Limits (README, Deploying): a declared body over 8 MiB is refused (413) before it is
+    /// read; a body slower than --min-body-rate is cut off (408); a request head not complete
+    /// within --header-timeout-ms closes the connection, as does a kept-alive connection idle
+    /// that long; past --max-connections new connections are closed at once.
+    ///
+    /// Authentication: with --token-file (or CCOGUIDE_TOKEN_FILE) every /v1/* route needs
+    /// `Authorization: Bearer <token>` (the file's content, trimmed); /healthz stays open, and
+    /// /metrics unless --protect-metrics. The service speaks plain HTTP: put it behind a TLS
+    /// reverse proxy on any network you do not trust.
     #[command(verbatim_doc_comment)]
     Serve {
         /// Address to bind (port 0: any free port).
@@ -223,6 +250,29 @@ enum Command {
         /// Longest a request may take [ms].
         #[arg(long, default_value_t = 30_000)]
         timeout_ms: u64,
+        /// Longest wait for a complete request head, and longest idle time of a kept-alive
+        /// connection [ms].
+        #[arg(long, default_value_t = 5_000, value_parser = clap::value_parser!(u64).range(1..))]
+        header_timeout_ms: u64,
+        /// Most connections open at once; more are closed as soon as they are accepted.
+        #[arg(long, default_value_t = 4_096, value_parser = clap::value_parser!(u64).range(1..))]
+        max_connections: u64,
+        /// Slowest average rate a request body may arrive at, after a grace of the header
+        /// timeout [bytes/s].
+        #[arg(long, default_value_t = 65_536, value_parser = clap::value_parser!(u64).range(1..))]
+        min_body_rate: u64,
+        /// File holding the bearer token every /v1/* route then needs (default: the file
+        /// CCOGUIDE_TOKEN_FILE names, if set).
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// Make /metrics need the token too.
+        #[arg(long, requires = "token_file")]
+        protect_metrics: bool,
+        /// Stream every session to Foxglove over the SDK's WebSocket server on this address
+        /// (default when given without one: 127.0.0.1:8765; port 0: any free port). Each
+        /// session's ticks appear under /sessions/{id}/… Off by default.
+        #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+        foxglove: Option<std::net::SocketAddr>,
     },
     /// Estimate ε^r, ε^v and the ΔW̄ half-widths by simulating the closed loop (robust guidance
     /// to random goals and headings, with and without obstacles, under random disturbances
@@ -331,17 +381,23 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
     serde_json::from_str(&text).map_err(|e| format!("--vehicle {spec}: {e}"))
 }
 
-/// `--params`: a JSON object of guidance parameter overrides, inline or in a file, over the
-/// scenario's bounds and the defaults (validated, the field named on error). The closed loop
-/// flies the Table 1 controller (K1 from the scenario's bounds), so its h, gravity and gains
-/// are not overridable here.
+/// `--params`: a JSON object of guidance parameter and controller gain overrides (the solve
+/// request's `params`), inline or in a file, over the scenario's bounds and the defaults
+/// (validated, the field named on error). `h`, `gravity` and `k1`–`k3` set the simulated
+/// controller's, which the guidance assumes too.
 fn load_params(
     spec: Option<&str>,
     scenario: &ScenarioSpec,
-) -> Result<ccoguide::guidance::GuidanceParams, String> {
+) -> Result<
+    (
+        ccoguide::guidance::GuidanceParams,
+        ccoguide::control::ControlGains,
+    ),
+    String,
+> {
     let Some(spec) = spec else {
         return scenario
-            .guidance_params(None)
+            .flight_params(None)
             .map_err(|e| format!("scenario {}: {e}", scenario.name));
     };
     let text = if spec.trim_start().starts_with('{') {
@@ -352,15 +408,8 @@ fn load_params(
     };
     let value: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("--params: {e}"))?;
-    for k in ["h", "gravity", "k1", "k2", "k3"] {
-        if value.get(k).is_some() {
-            return Err(format!(
-                "--params: params.{k} belongs to the simulated controller (Table 1), not an override here"
-            ));
-        }
-    }
     scenario
-        .guidance_params(Some(&value))
+        .flight_params(Some(&value))
         .map_err(|e| format!("--params: {e}"))
 }
 
@@ -397,44 +446,32 @@ fn solve(backend: Option<BackendKind>) -> ExitCode {
         eprintln!("error: cannot read stdin: {e}");
         return ExitCode::from(1);
     }
-    let prepared = parse_request(&text).and_then(|mut req| {
+    let host = SessionHost::new();
+    let job = parse_request(&text).and_then(|mut req| {
         if let Some(b) = backend {
             req.backend = b;
         }
-        req.prepare()
+        host.solve_job(&req)
     });
-    let prepared = match prepared {
-        Ok(p) => p,
+    let job = match job {
+        Ok(j) => j,
         Err(e) => {
             eprintln!("error: bad request: {e}");
             return ExitCode::from(2);
         }
     };
-    let mut evaluator = match Evaluator::new(prepared.backend) {
+    let mut evaluator = match Evaluator::new(job.backend) {
         Ok(ev) => ev,
         Err(e) => {
-            eprintln!("error: backend {:?}: {e}", prepared.backend);
+            eprintln!("error: backend {:?}: {e}", job.backend);
             return ExitCode::from(1);
         }
     };
-    let tables = match prepared.tables() {
-        Ok(t) => t,
-        Err(e) => {
-            eprintln!("error: bad request: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let (sol, used) = evaluator.solve(
-        &mut Guidance::from_tables(tables),
-        &prepared.problem.problem(),
-        prepared.diagnostics,
-    );
-    let resp = solve_response(
-        &sol,
-        &prepared.problem.heading_samples,
-        &used,
-        prepared.diagnostics,
-    );
+    let headings = job.item.problem.heading_samples.clone();
+    let r = evaluate(&mut evaluator, vec![job.item])
+        .pop()
+        .expect("one answer per item");
+    let resp = solve_response(&r.solution, &headings, &r.used, job.diagnostics);
     println!(
         "{}",
         serde_json::to_string(&resp).expect("a response serializes")
@@ -471,11 +508,14 @@ fn execute(command: Command) -> Result<(), Failure> {
             duration,
             record_every,
             params,
+            mcap,
+            mcap_cloud,
         } => {
             let spec = load_scenario(&scenario)?;
             let mut config = SimConfig::from_scenario(&spec, seed, mode)
                 .map_err(|e| Failure::Input(format!("scenario {scenario}: {e}")))?;
-            config.set_guidance_params(&load_params(params.as_deref(), &spec).map_err(input)?);
+            (config.guidance, config.control.gains) =
+                load_params(params.as_deref(), &spec).map_err(input)?;
             config.backend = backend;
             config.samples = run_samples(samples, seed, sample_seed);
             config.transport = match (in_process, service) {
@@ -490,6 +530,20 @@ fn execute(command: Command) -> Result<(), Failure> {
             if let Some(d) = duration {
                 config.scenario.duration = d;
             }
+            config.mcap = match mcap.as_deref() {
+                Some("none") => None,
+                Some(path) => Some(PathBuf::from(path)),
+                None => Some(out.join("run.mcap")),
+            };
+            config.mcap_cloud = mcap_cloud;
+            if let Some(path) = &config.mcap {
+                // A recording that cannot be written is refused before the run starts.
+                if path.parent() == Some(out.as_path()) {
+                    std::fs::create_dir_all(&out)
+                        .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+                }
+                ccoguide::viz::RunRecording::check_writable(path).map_err(|e| e.to_string())?;
+            }
             info!(
                 scenario = spec.name,
                 seed,
@@ -500,6 +554,9 @@ fn execute(command: Command) -> Result<(), Failure> {
                 ccoguide::error::SimError::Param(p) => Failure::Input(p.to_string()),
                 other => Failure::Run(other.to_string()),
             })?;
+            if let Some(Ok(r)) = &result.recorded {
+                info!(file = %r.path.display(), bytes = r.bytes, write_s = r.write_s, "recorded the run for Foxglove (open it with docs/foxglove/layout.json)");
+            }
             let files = write_run(&out, &result).map_err(|e| e.to_string())?;
             for f in &files {
                 info!(file = %f.display(), "wrote");
@@ -539,6 +596,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             seed,
             threads,
             params,
+            mcap,
             out,
         } => {
             let is_suite = all || scenarios.is_some();
@@ -558,9 +616,17 @@ fn execute(command: Command) -> Result<(), Failure> {
                 }
                 (None, None) => None,
             };
+            let out = shard.map_or(out.clone(), |s| s.dir(&out));
             let mut cfgs = Vec::with_capacity(names.len());
             for name in &names {
                 let spec = load_scenario(name)?;
+                let (params, gains) = load_params(params.as_deref(), &spec).map_err(input)?;
+                // A suite keeps each scenario's recordings apart: mcap/<scenario>/.
+                let mcap_dir = if is_suite {
+                    out.join("mcap").join(&spec.name)
+                } else {
+                    out.join("mcap")
+                };
                 cfgs.push(MonteCarloConfig {
                     runs,
                     modes: modes.clone(),
@@ -569,15 +635,17 @@ fn execute(command: Command) -> Result<(), Failure> {
                     backend,
                     seed,
                     threads,
-                    params: load_params(params.as_deref(), &spec).map_err(input)?,
+                    params,
+                    gains,
                     scenario: spec,
                     shard,
+                    mcap,
+                    mcap_dir: Some(mcap_dir),
                 });
             }
             for c in &cfgs {
                 c.validate().map_err(input)?;
             }
-            let out = shard.map_or(out.clone(), |s| s.dir(&out));
             let total: usize = cfgs
                 .iter()
                 .map(|c| c.run_indices().len() * c.modes.len())
@@ -631,7 +699,17 @@ fn execute(command: Command) -> Result<(), Failure> {
             session_ttl,
             max_sessions,
             timeout_ms,
+            header_timeout_ms,
+            max_connections,
+            min_body_rate,
+            token_file,
+            protect_metrics,
+            foxglove,
         } => {
+            let token = match &token_file {
+                Some(path) => Some(BearerToken::from_file(path).map_err(|e| e.to_string())?),
+                None => BearerToken::from_env().map_err(|e| format!("{TOKEN_FILE_ENV}: {e}"))?,
+            };
             let config = ServiceConfig {
                 backend,
                 dispatch: DispatchConfig {
@@ -642,10 +720,22 @@ fn execute(command: Command) -> Result<(), Failure> {
                 session_ttl: std::time::Duration::from_secs(session_ttl),
                 max_sessions,
                 request_timeout: std::time::Duration::from_millis(timeout_ms),
+                limits: Limits {
+                    header_timeout: std::time::Duration::from_millis(header_timeout_ms),
+                    max_connections: max_connections as usize,
+                    min_body_rate,
+                },
+                token,
+                protect_metrics,
+                foxglove,
                 ..ServiceConfig::default()
             };
-            ccoguide::service::server::serve(addr, config, |bound| {
-                println!("{}", serde_json::json!({ "listening": bound.to_string() }));
+            ccoguide::service::server::serve(addr, config, |bound, live| {
+                let mut line = serde_json::json!({ "listening": bound.to_string() });
+                if let Some(live) = live {
+                    line["foxglove"] = serde_json::json!(format!("ws://{live}"));
+                }
+                println!("{line}");
             })
             .map_err(|e| Failure::Run(e.to_string()))
         }

@@ -1,7 +1,8 @@
 //! The JSON types of SPEC §5 as they travel: the solve request and response, the session
 //! requests and responses, and the service's reports. Validation (what each field may hold,
-//! with messages that name the field) lives in [`super::validate`]; these types only say the
-//! shape. Unknown fields are rejected everywhere.
+//! with messages that name the field) lives in [`super::validate`], the conversions from the
+//! library's types in [`super::convert`]; these types only say the shape. Unknown fields are
+//! rejected everywhere.
 //!
 //! All lengths in m, times in s, angles in rad, vectors `[x, y, z]` in the reference frame;
 //! `attitude` is the unit quaternion `[w, x, y, z]` rotating body-frame vectors into the
@@ -13,7 +14,6 @@ use utoipa::ToSchema;
 use crate::guidance::backend::{Backend, BackendKind};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::samples::SamplePreset;
-use crate::guidance::solver::Counts;
 use crate::guidance::{Mode, Outcome};
 use crate::model::vehicle::VehicleParams;
 
@@ -244,6 +244,9 @@ pub struct Diagnostics {
     pub heading_samples: Vec<f64>,
     /// v_pref [m/s].
     pub preferred_velocity: [f64; 3],
+    /// The chosen (velocity sample, heading sample), indices into the lists above; null when
+    /// no pair was feasible (the hold fallback).
+    pub chosen: Option<[usize; 2]>,
 }
 
 /// Sample counts of a tick.
@@ -257,17 +260,6 @@ pub struct CountsDto {
     pub outside_cco: Option<usize>,
     /// Feasible (velocity, heading) pairs; null when the early-exit scan did not evaluate all.
     pub feasible_pairs: Option<usize>,
-}
-
-impl From<Counts> for CountsDto {
-    fn from(c: Counts) -> Self {
-        Self {
-            velocity_samples: c.velocity_samples,
-            heading_samples: c.heading_samples,
-            outside_cco: c.outside_cco,
-            feasible_pairs: c.feasible_pairs,
-        }
-    }
 }
 
 /// The solve response of SPEC §5.
@@ -437,6 +429,10 @@ pub struct SessionTickRequest {
     /// Every obstacle seen now (an id missing here is forgotten).
     #[serde(default)]
     pub obstacles: Vec<SessionObstacleDto>,
+    /// Whether to evaluate every pair and return the per-sample results (the same choice as
+    /// without; live Foxglove sessions then show the sample cloud).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub diagnostics: bool,
 }
 
 /// An obstacle's tracking state after a tick.
@@ -477,6 +473,8 @@ pub struct TickResponse {
     pub reference: TickReferenceDto,
     /// Tracking state of every obstacle of the tick.
     pub obstacles: Vec<TrackedObstacleDto>,
+    /// v_pref of (76) at the tick [m/s].
+    pub preferred_velocity: [f64; 3],
     /// Sample counts.
     pub counts: CountsDto,
     /// Evaluator that answered.
@@ -486,6 +484,9 @@ pub struct TickResponse {
     pub adapter: Option<String>,
     /// Solve time \[µs\].
     pub elapsed_us: f64,
+    /// Per-sample results with `"diagnostics": true` (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
 }
 
 /// `GET /v1/sessions/{id}`.
@@ -544,6 +545,13 @@ pub struct LimitsDto {
     pub body_bytes: usize,
     /// Request timeout \[ms\].
     pub timeout_ms: u64,
+    /// Longest wait for a request head, and longest idle time of a kept-alive connection
+    /// \[ms\].
+    pub header_timeout_ms: u64,
+    /// Most connections open at once (more are refused).
+    pub max_connections: usize,
+    /// Slowest average rate a request body may arrive at \[bytes/s\].
+    pub min_body_rate: u64,
 }
 
 /// The evaluator's queue.

@@ -11,7 +11,7 @@
 //! - `--backend gpu`: the runs advance in **lockstep**: every live run steps to its next
 //!   guidance tick, then the ticks of all of them are evaluated together, [`LOCKSTEP_BATCH`]
 //!   problems per GPU submission (the service's fleet case inside one process), through the
-//!   same session code (`Session::begin_tick`, the evaluator, `Session::commit`).
+//!   service's session host (`SessionHost::begin`, one backend call, `SessionHost::finish`).
 //!
 //! Rates are over the runs that did not fail; a failed run (a command the controller refused,
 //! a non-finite state, a session or tick the guidance refused) is counted in `failed_runs` and
@@ -19,28 +19,28 @@
 //! `table.json` lists the modes in the order the user gave them (and records it in
 //! `mode_order`), as `table.md` and the figures do.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::closed_loop::{ClosedLoop, FailureKind, SimConfig, Transport, run, run_samples};
+use super::closed_loop::{
+    ClosedLoop, FailureKind, RunOutput, SimConfig, Transport, run, run_samples,
+};
 use super::record::{Summary, percentile};
 use super::runner::run_parallel;
 use super::scenario::ScenarioKind;
 use super::scenario_file::{ScenarioError, ScenarioSpec};
 use super::suite::{OrderedMap, Shard, code_version, digest};
+use crate::control::ControlGains;
 use crate::error::{ParamError, SimError};
-use crate::guidance::backend::{BackendKind, EvalJob, Evaluator};
+use crate::guidance::backend::{BackendKind, Evaluator};
 use crate::guidance::samples::SamplePreset;
-use crate::guidance::session::{PendingTick, Session};
-use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode, OwnedProblem};
-use crate::service::client::{ClientError, open_session};
-use crate::service::validate::RequestError;
-use crate::service::validate::{resolved_samples, tick_response};
-use crate::service::wire::ResolvedSamplesDto;
+use crate::guidance::{GuidanceParams, Mode};
+use crate::service::client::ClientError;
+use crate::service::dispatch::evaluate;
+use crate::service::host::{HostedSession, SessionHost};
+use crate::service::wire::{ResolvedSamplesDto, TickResponse};
 
 /// Most ticks in one GPU submission of the lockstep runner (the batch tables of 64 `dense`
 /// ticks stay well inside a 128 MiB storage binding).
@@ -64,13 +64,76 @@ pub struct MonteCarloConfig {
     pub seed: u64,
     /// Worker threads of the CPU runner (0: every core).
     pub threads: usize,
-    /// Guidance parameters flown (build them with [`ScenarioSpec::guidance_params`], so that
-    /// the scenario's bounds apply, and `--params` over them).
+    /// Guidance parameters flown (build them and `gains` with [`ScenarioSpec::flight_params`],
+    /// so that the scenario's bounds apply, and `--params` over them).
     pub params: GuidanceParams,
+    /// The controller's h, gravity and gains (K1 from the scenario's bounds, `--params`
+    /// overrides applied), which the guidance assumes too.
+    pub gains: ControlGains,
     /// Scenario.
     pub scenario: ScenarioSpec,
     /// Which runs this process flies (None: all).
     pub shard: Option<Shard>,
+    /// Which runs are kept as MCAP files (in `mcap_dir`).
+    pub mcap: McapRuns,
+    /// Where the MCAP files go (None: no recordings).
+    pub mcap_dir: Option<PathBuf>,
+}
+
+/// Which runs of a Monte Carlo are written as MCAP files for Foxglove (`--mcap`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum McapRuns {
+    /// The runs that collided or failed.
+    #[default]
+    Collided,
+    /// Every run.
+    All,
+    /// None.
+    None,
+}
+
+impl McapRuns {
+    /// Whether a run with this summary is kept.
+    #[must_use]
+    pub fn keeps(self, s: &Summary) -> bool {
+        match self {
+            Self::Collided => s.collisions > 0 || s.failed.is_some(),
+            Self::All => true,
+            Self::None => false,
+        }
+    }
+}
+
+/// Creates the folder of `cfg`'s recordings, when it keeps any.
+fn create_mcap_dir(cfg: &MonteCarloConfig) -> Result<(), SimError> {
+    if let (Some(dir), false) = (&cfg.mcap_dir, cfg.mcap == McapRuns::None) {
+        std::fs::create_dir_all(dir).map_err(|source| SimError::Io {
+            path: dir.display().to_string(),
+            source,
+        })?;
+    }
+    Ok(())
+}
+
+/// Keeps or removes a run's recording (written as `….mcap.part` while it flies): renamed to
+/// `<mode>-seed<S>.mcap` when `runs` keeps the run, else removed. A recording that failed is
+/// recorded in the run's `failed` instead.
+fn settle_recording(out: &mut RunOutput, runs: McapRuns) {
+    let Some(recorded) = out.recorded.take() else {
+        return;
+    };
+    match recorded {
+        Ok(r) if runs.keeps(&out.summary) => {
+            let kept = r.path.with_extension("");
+            if let Err(e) = std::fs::rename(&r.path, &kept) {
+                tracing::warn!("cannot keep {}: {e}", kept.display());
+            }
+        }
+        Ok(r) => {
+            let _ = std::fs::remove_file(&r.path);
+        }
+        Err(e) => tracing::warn!("run seed {} {}: {e}", out.summary.seed, out.summary.mode),
+    }
 }
 
 impl Default for MonteCarloConfig {
@@ -84,8 +147,11 @@ impl Default for MonteCarloConfig {
             seed: 0,
             threads: 0,
             params: GuidanceParams::default(),
+            gains: ControlGains::default(),
             scenario: ScenarioKind::PaperMc.spec(),
             shard: None,
+            mcap: McapRuns::Collided,
+            mcap_dir: None,
         }
     }
 }
@@ -93,8 +159,10 @@ impl Default for MonteCarloConfig {
 impl MonteCarloConfig {
     /// The defaults on scenario `spec`, its bounds in the guidance parameters.
     pub fn for_scenario(spec: ScenarioSpec) -> Result<Self, ScenarioError> {
+        let (params, gains) = spec.flight_params(None)?;
         Ok(Self {
-            params: spec.guidance_params(None)?,
+            params,
+            gains,
             scenario: spec,
             ..Self::default()
         })
@@ -117,13 +185,18 @@ impl MonteCarloConfig {
             .map_err(ParamError::from)?;
         c.record_every = 0;
         c.samples = run_samples(self.samples, seed, self.sample_seed);
-        c.set_guidance_params(&self.params);
+        c.guidance = self.params.clone();
+        c.control.gains = self.gains.clone();
         c.backend = BackendKind::Cpu;
         c.transport = Transport::InProcess;
+        if let (Some(dir), false) = (&self.mcap_dir, self.mcap == McapRuns::None) {
+            c.mcap = Some(dir.join(format!("{}-seed{}.mcap.part", mode.name(), c.seed)));
+        }
         Ok(c)
     }
 
-    /// Checks what every Monte Carlo needs: runs, modes once each, the parameters, the shard.
+    /// Checks what every Monte Carlo needs: runs, modes once each, the parameters and gains,
+    /// the shard.
     pub fn validate(&self) -> Result<(), SimError> {
         ParamError::check_range("runs", self.runs as f64, 1.0, 1e6)?;
         if self.modes.is_empty() {
@@ -133,6 +206,7 @@ impl MonteCarloConfig {
             return Err(ParamError::invalid("modes", "lists a mode twice").into());
         }
         self.params.validate()?;
+        self.gains.validate()?;
         if let Some(s) = self.shard {
             s.validate()?;
         }
@@ -328,6 +402,8 @@ pub struct Table {
     pub horizon_s: f64,
     /// Guidance parameters flown.
     pub params: GuidanceParams,
+    /// The controller's h, gravity and gains flown (the guidance assumed the same).
+    pub gains: ControlGains,
     /// Who answered the ticks: `cpu`, `gpu`, or `mixed` (a GPU that fell back to the CPU).
     pub backend: String,
     /// Wall-clock time of the whole Monte Carlo \[s\].
@@ -381,6 +457,7 @@ pub(super) fn fly(
     cfg: &MonteCarloConfig,
     note: &(dyn Fn(bool, usize) + Sync),
 ) -> Result<Vec<RunRecord>, SimError> {
+    create_mcap_dir(cfg)?;
     let indices = cfg.run_indices();
     let per_mode = indices.len();
     let summaries: Vec<Summary> = match cfg.backend {
@@ -388,7 +465,14 @@ pub(super) fn fly(
             let results = run_parallel(
                 per_mode * cfg.modes.len(),
                 cfg.threads,
-                |j| run(&cfg.sim_config(cfg.modes[j / per_mode], indices[j % per_mode])?),
+                |j| {
+                    run(&cfg.sim_config(cfg.modes[j / per_mode], indices[j % per_mode])?).map(
+                        |mut out| {
+                            settle_recording(&mut out, cfg.mcap);
+                            out
+                        },
+                    )
+                },
                 |r, n| {
                     let collided = r.as_ref().is_ok_and(|out| {
                         out.summary.collisions > 0 && out.summary.failed.is_none()
@@ -425,10 +509,11 @@ pub(super) fn table_of(cfg: &MonteCarloConfig, runs: &[RunRecord], wall_s: f64) 
         scenario: cfg.scenario.name.clone(),
         scenario_digest: digest(&cfg.scenario),
         seed: cfg.seed,
-        samples: resolved_samples(&run_samples(cfg.samples, cfg.seed, cfg.sample_seed)),
+        samples: ResolvedSamplesDto::from(&run_samples(cfg.samples, cfg.seed, cfg.sample_seed)),
         sample_seed: cfg.sample_seed,
         horizon_s: cfg.params.horizon,
         params: cfg.params.clone(),
+        gains: cfg.gains.clone(),
         backend: answered_by(runs),
         wall_s,
         code_version: code_version(),
@@ -450,17 +535,16 @@ pub(super) fn answered_by(runs: &[RunRecord]) -> String {
     .to_owned()
 }
 
-/// One run of the lockstep runner: its loop, its session and its guidance scratch.
+/// One run of the lockstep runner: its loop and its session (None when the session could not
+/// open: the run failed at once).
 struct Lane {
     cl: ClosedLoop,
-    /// None when the session could not open (the run failed at once).
-    session: Option<Session>,
-    /// The run's guidance scratch between ticks.
-    guidance: Option<Guidance>,
+    session: Option<HostedSession>,
 }
 
 /// Every run advanced together; each round's ticks evaluated in batches of [`LOCKSTEP_BATCH`]
-/// by one evaluator (the GPU for `gpu`).
+/// by one evaluator (the GPU for `gpu`), every session step through the service's session host
+/// (as the in-process transport and the HTTP handlers run them).
 fn lockstep(
     cfg: &MonteCarloConfig,
     note: &(dyn Fn(bool, usize) + Sync),
@@ -468,45 +552,24 @@ fn lockstep(
     use rayon::prelude::*;
     let mut evaluator =
         Evaluator::new(cfg.backend).map_err(|e| SimError::Backend(e.to_string()))?;
-    let mut tables: BTreeMap<&'static str, Arc<GuidanceTables>> = BTreeMap::new();
+    let host = SessionHost::new();
     let indices = cfg.run_indices();
     let mut lanes = Vec::with_capacity(indices.len() * cfg.modes.len());
     for &mode in &cfg.modes {
         for &i in &indices {
-            let sc = cfg.sim_config(mode, i)?;
-            let cl = ClosedLoop::new(&sc)?;
+            let mut cl = ClosedLoop::new(&cfg.sim_config(mode, i)?)?;
             let req = cl
                 .session_request()
                 .expect("the Monte Carlo flies guided modes");
-            let opened = req
-                .prepare()
-                .map_err(ClientError::from)
-                .and_then(|prepared| {
-                    let t = match tables.get(mode.name()) {
-                        Some(t) => Arc::clone(t),
-                        None => {
-                            let t = prepared.tables()?;
-                            tables.insert(mode.name(), Arc::clone(&t));
-                            t
-                        }
-                    };
-                    Ok(open_session(&prepared, t)?.0)
-                });
-            let mut cl = cl;
-            let session = match opened {
-                Ok(s) => Some(s),
+            let session = match host.open(&req) {
+                Ok((s, _)) => Some(s),
                 Err(e) => {
                     // As `run` records a session that cannot open: the run fails, the rest go on.
-                    cl.fail(FailureKind::Guidance, e.to_string());
+                    cl.fail(FailureKind::Guidance, ClientError::from(e).to_string());
                     None
                 }
             };
-            let guidance = session.as_ref().map(Session::job_guidance);
-            lanes.push(Lane {
-                cl,
-                session,
-                guidance,
-            });
+            lanes.push(Lane { cl, session });
         }
     }
     let mut finished = 0;
@@ -532,72 +595,56 @@ fn lockstep(
             break;
         }
         for group in due.chunks(LOCKSTEP_BATCH) {
-            // Validate and begin every tick of the group (a refused tick fails its run, with
-            // the message the in-process transport gives).
+            // Begin every tick of the group (a refused tick fails its run, with the message the
+            // in-process transport gives).
             let started = Instant::now();
-            let mut begun: Vec<(usize, f64, OwnedProblem, PendingTick)> = Vec::new();
+            let mut items = Vec::with_capacity(group.len());
+            let mut begun = Vec::with_capacity(group.len());
             for &i in group {
                 let l = &mut lanes[i];
-                let session = l.session.as_ref().expect("a ticking run has a session");
-                let req = l.cl.tick_request();
-                let tick = req.prepare().map_err(ClientError::from).and_then(|tick| {
-                    session
-                        .begin_tick(&tick.input())
-                        .map_err(|e| ClientError::from(RequestError::from(e)))
-                });
-                match tick {
-                    Ok((problem, pending)) => begun.push((i, req.t, problem, pending)),
-                    Err(e) => l.cl.fail(FailureKind::Guidance, e.to_string()),
+                let session = l.session.as_mut().expect("a ticking run has a session");
+                match host.begin(session, &l.cl.tick_request()) {
+                    Ok((item, pending)) => {
+                        items.push(item);
+                        begun.push((i, pending));
+                    }
+                    Err(e) => {
+                        l.cl.fail(FailureKind::Guidance, ClientError::from(e).to_string())
+                    }
                 }
             }
-            if begun.is_empty() {
+            if items.is_empty() {
                 continue;
             }
-            // One backend call for the group.
-            let (solutions, used) = {
-                let mut scratch: Vec<(usize, Guidance)> = begun
-                    .iter()
-                    .map(|(i, ..)| {
-                        let g = lanes[*i]
-                            .guidance
-                            .take()
-                            .expect("a ticking run has scratch");
-                        (*i, g)
-                    })
-                    .collect();
-                let mut jobs: Vec<EvalJob> = scratch
-                    .iter_mut()
-                    .zip(&begun)
-                    .map(|((_, g), (_, _, problem, _))| EvalJob {
-                        guidance: g,
-                        problem: problem.problem(),
-                        exhaustive: false,
-                    })
-                    .collect();
-                let answer = evaluator.solve_batch(&mut jobs);
-                drop(jobs);
-                for (i, g) in scratch {
-                    lanes[i].guidance = Some(g);
-                }
-                answer
-            };
-            assert_eq!(solutions.len(), begun.len(), "one solution per tick");
+            // One backend call for the group, then every tick committed.
+            let answers = evaluate(&mut evaluator, items);
+            let answered: Vec<(usize, TickResponse)> = begun
+                .into_iter()
+                .zip(answers)
+                .map(|((i, pending), answer)| {
+                    let session = lanes[i]
+                        .session
+                        .as_mut()
+                        .expect("a ticking run has a session");
+                    (i, host.finish(session, pending, answer))
+                })
+                .collect();
             // Each run's tick time is its batch's latency (validation, the one backend call,
             // the commits): what a run waits for in lockstep.
-            let mut answered = Vec::with_capacity(begun.len());
-            for ((i, t, _, pending), solution) in begun.into_iter().zip(solutions) {
-                let l = &mut lanes[i];
-                let session = l.session.as_mut().expect("a ticking run has a session");
-                let out = session.commit(pending, solution, used.clone(), None);
-                answered.push((i, tick_response(&out, t)));
-            }
             let us = started.elapsed().as_secs_f64() * 1e6;
             for (i, resp) in answered {
                 lanes[i].cl.apply_tick(&resp, us);
             }
         }
     }
-    Ok(lanes.into_iter().map(|l| l.cl.finish().summary).collect())
+    Ok(lanes
+        .into_iter()
+        .map(|l| {
+            let mut out = l.cl.finish();
+            settle_recording(&mut out, cfg.mcap);
+            out.summary
+        })
+        .collect())
 }
 
 /// Writes `table.json` (`table` as pretty JSON), `table.md` (`md`) and `runs.csv` (`runs`)

@@ -19,8 +19,8 @@ use super::scenario::{
     generate_obstacles,
 };
 use super::sensing::SensingSpec;
-use crate::control::ControlParams;
 use crate::control::attitude::AttitudeController;
+use crate::control::{ControlGains, ControlParams};
 use crate::error::ParamError;
 use crate::guidance::GuidanceParams;
 use crate::guidance::params::DEFAULT_DELTA_W;
@@ -196,7 +196,7 @@ impl Default for BoundsSpec {
         Self {
             f_max: g.f_max,
             tau_max: c.tau_max,
-            k1: c.k1,
+            k1: c.gains.k1,
             delta_w: DEFAULT_DELTA_W,
             epsilon_r: g.epsilon_r,
             epsilon_v: g.epsilon_v,
@@ -695,18 +695,22 @@ impl ScenarioSpec {
     pub fn control_params(&self) -> ControlParams {
         ControlParams {
             tau_max: self.bounds.tau_max,
-            k1: self.bounds.k1,
+            gains: ControlGains {
+                k1: self.bounds.k1,
+                ..ControlGains::default()
+            },
             ..ControlParams::default()
         }
     }
 
-    /// The guidance parameters: the product's defaults with the scenario's bounds (f^max, ΔW̄,
-    /// ε^r, ε^v, and K1 for the 2K1 margin), then `overrides` (the solve request's `params`,
-    /// e.g. from `--params`) over them; checked, the field named `params.…` on error.
-    pub fn guidance_params(
+    /// The guidance parameters and the controller gains (which the guidance assumes too): the
+    /// product's defaults with the scenario's bounds (f^max, ΔW̄, ε^r, ε^v, and K1), then
+    /// `overrides` (the solve request's `params`, e.g. from `--params`, which may set h,
+    /// gravity and K1–K3 as well) over them; checked, the field named `params.…` on error.
+    pub fn flight_params(
         &self,
         overrides: Option<&serde_json::Value>,
-    ) -> Result<GuidanceParams, ScenarioError> {
+    ) -> Result<(GuidanceParams, ControlGains), ScenarioError> {
         let b = &self.bounds;
         let mut merged = serde_json::json!({
             "f_max": b.f_max,
@@ -726,17 +730,17 @@ impl ScenarioSpec {
                 merged[k] = v.clone();
             }
         }
-        Ok(crate::service::validate::guidance_params(Some(&merged))?)
+        Ok(crate::service::validate::flight_params(Some(&merged))?)
     }
 
     /// The rotor band the robust thrust test keeps the commands in (U ⊖ ΔU of SPEC §2 per
     /// rotor), for this vehicle and these bounds, and each rotor's thrust at hover.
     pub fn tightened_band(&self) -> Result<TightenedBand, ScenarioError> {
         let vehicle = self.vehicle()?;
-        let tables =
-            crate::guidance::thrust::ThrustTables::new(&vehicle, &self.guidance_params(None)?);
+        let (params, gains) = self.flight_params(None)?;
+        let tables = crate::guidance::thrust::ThrustTables::new(&vehicle, &params, &gains);
         let (lower, upper) = tables.bounds();
-        let g = ControlParams::default().gravity;
+        let g = gains.gravity;
         let mut hover = vec![0.0; vehicle.rotor_count()];
         vehicle.allocate(vehicle.mass() * g, &Vector3::zeros(), &mut hover);
         Ok(TightenedBand {
@@ -859,7 +863,7 @@ impl ScenarioSpec {
             let e = RequestError::from(e);
             ScenarioError::field(format!("bounds.{}", e.field), e.problem)
         })?;
-        self.guidance_params(None)?;
+        self.flight_params(None)?;
         match &self.obstacles {
             ObstaclesSpec::Generator(g) => g.validate(vehicle.radius())?,
             ObstaclesSpec::List(list) => {

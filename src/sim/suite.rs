@@ -538,6 +538,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, SimError> {
             same(a, b, "samples", &x.samples, &y.samples)?;
             same(a, b, "sample_seed", &x.sample_seed, &y.sample_seed)?;
             same(a, b, &format!("{sc}: params"), &x.params, &y.params)?;
+            same(a, b, &format!("{sc}: gains"), &x.gains, &y.gains)?;
             same(a, b, "code_version", &x.code_version, &y.code_version)?;
         }
     }

@@ -2,7 +2,6 @@
 //! runs of the code before scenario files existed, explicit obstacles fly as generated ones
 //! do, sensing is seeded, and bad files get one line naming the field.
 
-use ccoguide::guidance::GuidanceParams;
 use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::sim::closed_loop::{SimConfig, SimMode, run, run_sample_seed, run_samples};
 use ccoguide::sim::scenario::{Motion, ScenarioKind};
@@ -51,10 +50,7 @@ fn paper_mc_and_track_fly_the_runs_of_the_code_before_scenario_files() {
         c.record_every = 0;
         c.samples = run_samples(preset, seed, Some(7));
         if let Some(h) = case["horizon"].as_f64() {
-            c.set_guidance_params(&GuidanceParams {
-                horizon: h,
-                ..GuidanceParams::default()
-            });
+            c.guidance.horizon = h;
         }
         let now = serde_json::to_value(run(&c).unwrap().summary).unwrap();
         for (k, v) in case["summary"].as_object().unwrap() {
