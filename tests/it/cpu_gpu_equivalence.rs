@@ -27,7 +27,7 @@ const TOL_CCO: f64 = 1e-3;
 const TOL_THRUST: f64 = 1e-3;
 
 /// The GPU sampler, or None where `CCOGUIDE_ALLOW_NO_GPU=1` waives a missing adapter.
-fn gpu() -> Option<GpuSampler> {
+pub(crate) fn gpu() -> Option<GpuSampler> {
     if !common::gpu_available("the CPU/GPU equivalence") {
         return None;
     }
@@ -312,45 +312,60 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     assert_eq!(cpu.counts, gpu_sol.counts);
 }
 
+/// Flies `c` on the CPU with every tick recorded, then solves each tick again, exhaustively, on
+/// the CPU and on the GPU and [`compare`]s them (which panics on a disagreement that is not
+/// near a boundary): the ticks, and those whose selections differed near a boundary.
+pub(crate) fn shadow_run(
+    mut c: ccoguide::sim::closed_loop::SimConfig,
+    gpu: &mut GpuSampler,
+    what: &str,
+) -> (usize, usize) {
+    c.record_every = 0;
+    c.record_ticks = true;
+    let out = ccoguide::sim::closed_loop::run(&c).unwrap();
+    let mode = c.mode.guidance().expect("a guided mode");
+    let mut g = Guidance::new(
+        mode,
+        c.guidance.clone(),
+        &c.control.gains,
+        &c.vehicle,
+        c.samples.time_step,
+    )
+    .unwrap();
+    let mut near = 0;
+    for (i, rec) in out.ticks.iter().enumerate() {
+        let p = rec.problem();
+        let cpu = g.solve(&p, true);
+        let gpu_sol = g.solve_gpu(&p, gpu).unwrap();
+        let t = compare(
+            &mut g,
+            &rec.heading_samples,
+            rec.desired_heading,
+            &cpu,
+            &gpu_sol,
+            &format!("{what} tick {i}"),
+        );
+        near += usize::from(t.selection > 0);
+    }
+    (out.ticks.len(), near)
+}
+
 #[test]
 fn slow_shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
     // Given CPU-backend paper-mc runs (seeds 0–2, robust and original-cco), every guidance tick
     // solved again on the GPU picks the same pair, except at ticks where a decisive sample lies
     // within the tolerances above (counted and printed).
     let Some(mut gpu) = gpu() else { return };
-    use ccoguide::sim::closed_loop::{SimConfig, run};
+    use ccoguide::sim::closed_loop::SimConfig;
     use ccoguide::sim::scenario::ScenarioKind;
     let mut near_ticks = 0;
     let mut ticks = 0;
     for mode in [Mode::Robust, Mode::OriginalCco] {
         for seed in 0..3 {
-            let mut c = SimConfig::new(ScenarioKind::PaperMc, seed, mode.into());
-            c.record_every = 0;
-            c.record_ticks = true;
-            let out = run(&c).unwrap();
-            let mut g = Guidance::new(
-                mode,
-                c.guidance.clone(),
-                &c.control.gains,
-                &c.vehicle,
-                c.samples.time_step,
-            )
-            .unwrap();
-            for (i, rec) in out.ticks.iter().enumerate() {
-                let p = rec.problem();
-                let cpu = g.solve(&p, true);
-                let gpu_sol = g.solve_gpu(&p, &mut gpu).unwrap();
-                let t = compare(
-                    &mut g,
-                    &rec.heading_samples,
-                    rec.desired_heading,
-                    &cpu,
-                    &gpu_sol,
-                    &format!("{mode:?} seed {seed} tick {i}"),
-                );
-                near_ticks += usize::from(t.selection > 0);
-                ticks += 1;
-            }
+            let c = SimConfig::new(ScenarioKind::PaperMc, seed, mode.into());
+            let (n, near) = shadow_run(c, &mut gpu, &format!("{mode:?} seed {seed}"));
+            ticks += n;
+            near_ticks += near;
         }
     }
     eprintln!("shadow: {ticks} ticks, {near_ticks} with a near-boundary selection difference");

@@ -264,7 +264,8 @@ fn gpu_lockstep_gives_the_cpu_runs_on_the_hexarotor() {
     // Given `hexa` (the 6-rotor hex-x: the thrust kernels specialized for 6 rotors, the
     // allocation a pseudo-inverse) for 8 s, 4 runs in robust and robust-no-thrust mode, the
     // GPU lockstep runner flies every run as the CPU runner does (every field but timings and
-    // the GPU tick count): CPU ≡ GPU on n_r = 6.
+    // the GPU tick count), except a run where f32 decided a tick near a boundary otherwise (a
+    // closed loop then flies on differently; checked tick by tick below): CPU ≡ GPU on n_r = 6.
     let mut spec = ccoguide::sim::scenario::ScenarioKind::Hexa.spec();
     spec.duration = 8.0;
     let cfg = |backend| MonteCarloConfig {
@@ -273,16 +274,10 @@ fn gpu_lockstep_gives_the_cpu_runs_on_the_hexarotor() {
         backend,
         ..MonteCarloConfig::for_scenario(spec.clone()).unwrap()
     };
-    let gpu = match montecarlo(&cfg(BackendKind::Gpu), &|_, _, _| {}) {
-        Ok(mc) => mc,
-        Err(e) if !std::env::var("CI").unwrap_or_default().is_empty() => {
-            panic!("CI requires a GPU adapter for the lockstep test: {e}")
-        }
-        Err(e) => {
-            eprintln!("\n*** GPU LOCKSTEP TEST (HEXAROTOR) NOT RUN: {e} ***\n");
-            return;
-        }
+    let Some(mut sampler) = crate::cpu_gpu_equivalence::gpu() else {
+        return;
     };
+    let gpu = montecarlo(&cfg(BackendKind::Gpu), &|_, _, _| {}).unwrap();
     let cpu = montecarlo(&cfg(BackendKind::Cpu), &|_, _, _| {}).unwrap();
     assert!(
         gpu.runs
@@ -298,8 +293,35 @@ fn gpu_lockstep_gives_the_cpu_runs_on_the_hexarotor() {
             })
             .collect::<Vec<_>>()
     };
-    assert_eq!(strip(&gpu), strip(&cpu));
-    assert_eq!(untimed(&gpu), untimed(&cpu));
+    // A run flown differently must be explained by f32: replayed on the CPU with each tick
+    // solved again on the GPU, every disagreement lies within the equivalence tests'
+    // tolerances (`shadow_run` panics otherwise) and some selection differed near a boundary.
+    let (g_runs, c_runs) = (strip(&gpu), strip(&cpu));
+    let mut differing = 0;
+    for (k, (a, b)) in g_runs.iter().zip(&c_runs).enumerate() {
+        if a != b {
+            differing += 1;
+            let c = cfg(BackendKind::Cpu);
+            let (mode, i) = (c.modes[k / c.runs], k % c.runs);
+            let what = format!("hexa {mode:?} run {i}");
+            let (_, near) = crate::cpu_gpu_equivalence::shadow_run(
+                c.sim_config(mode, i).unwrap(),
+                &mut sampler,
+                &what,
+            );
+            assert!(
+                near > 0,
+                "{what}: flown differently on the GPU with no tick near a boundary"
+            );
+        }
+    }
+    eprintln!(
+        "hexa lockstep: {differing} of {} runs flown differently, each near a boundary",
+        g_runs.len()
+    );
+    if differing == 0 {
+        assert_eq!(untimed(&gpu), untimed(&cpu));
+    }
     // The robust runs kept the rotors in F: the 6-rotor thrust test was at work.
     assert_eq!(cpu.table.modes["robust"].thrust_ok_rate, Some(1.0));
 }
