@@ -17,10 +17,12 @@ use ccoguide::service::host::SessionHost;
 use ccoguide::service::limits::Limits;
 use ccoguide::service::validate::parse_request;
 use ccoguide::sim::calibrate::{CalibrateConfig, calibrate};
-use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run};
+use ccoguide::sim::closed_loop::{SimConfig, SimMode, Transport, run, run_samples};
 use ccoguide::sim::montecarlo::{MonteCarloConfig, montecarlo, write as write_mc};
 use ccoguide::sim::output::write_run;
 use ccoguide::sim::scenario::ScenarioKind;
+use ccoguide::sim::scenario_file::ScenarioSpec;
+use ccoguide::sim::suite::{Shard, merge, suite, write_suite};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -40,12 +42,10 @@ struct Cli {
 enum Command {
     /// Run one closed-loop simulation and write summary.json, timeseries.csv and PNG figures.
     ///
-    /// Scenarios (SPEC §4-§5):
-    ///   track     start hovering at the origin, goal (20, 20, 10) m, desired heading 0°, 50°,
-    ///             10°, −30° switching at t = 2, 5, 8 s, the paper's disturbances, 20 s, no
-    ///             obstacles.
-    ///   paper-mc  the same with 5 accelerating obstacles crossing the start-goal segment, drawn
-    ///             from --seed.
+    /// --scenario takes a built-in name (listed below; `ccoguide scenario NAME` prints one as a
+    /// file) or a scenario file (JSON; docs/scenario.schema.json). --seed draws the scenario's
+    /// obstacles and sensing noise, and the guidance's sample seed is derived from it (unless
+    /// --sample-seed fixes it), so `sim --seed S+i` replays run i of `montecarlo --seed S`.
     ///
     /// Modes: robust (the paper's method; the plant saturates the rotors and every command
     /// outside F is counted), robust-no-thrust and original-cco (the comparisons; rotors not
@@ -56,14 +56,17 @@ enum Command {
     /// service started inside this process on a loopback port; --service URL uses a running
     /// `ccoguide serve`; --in-process calls the same session code directly (no HTTP). The three
     /// give the same summary.json (timings aside).
-    #[command(verbatim_doc_comment)]
+    #[command(verbatim_doc_comment, after_help = scenarios_help())]
     Sim {
-        /// Scenario to run.
-        #[arg(long, value_enum, default_value = "paper-mc")]
-        scenario: ScenarioKind,
-        /// Seed of the scenario (paper-mc draws its obstacles from it).
+        /// Scenario: a built-in name or a scenario file.
+        #[arg(long, default_value = "paper-mc")]
+        scenario: String,
+        /// Seed of the scenario (its obstacles, its sensing noise, the sample seed).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Fix the guidance's sample seed instead of deriving it from --seed.
+        #[arg(long)]
+        sample_seed: Option<u64>,
         /// Guidance mode.
         #[arg(long, value_enum, default_value = "robust")]
         mode: SimMode,
@@ -83,10 +86,10 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/sim")]
         out: PathBuf,
-        /// Vehicle: a preset name or a JSON file with a full parameter object
-        /// (see `ccoguide vehicle`).
-        #[arg(long, default_value = "quad-x")]
-        vehicle: String,
+        /// Vehicle instead of the scenario's: a preset name or a JSON file with a full
+        /// parameter object (see `ccoguide vehicle`).
+        #[arg(long)]
+        vehicle: Option<String>,
         /// Override the scenario's duration \[s\].
         #[arg(long)]
         duration: Option<f64>,
@@ -94,8 +97,9 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
         record_every: u32,
         /// Guidance parameter overrides: a JSON object (the solve request's `params`, e.g.
-        /// '{"horizon": 3.5}') or a file holding one. `h`, `gravity`, `k1`–`k3` set the
-        /// simulated controller's, which the guidance assumes too (one value for both).
+        /// '{"horizon": 3.5}') or a file holding one, over the scenario's bounds. `h`,
+        /// `gravity`, `k1`–`k3` set the simulated controller's, which the guidance assumes too
+        /// (one value for both).
         #[arg(long)]
         params: Option<String>,
         /// The run as an MCAP file for Foxglove (default: run.mcap in --out; `none`: none).
@@ -107,13 +111,49 @@ enum Command {
         #[arg(long, default_value = "5")]
         mcap_cloud: ccoguide::sim::closed_loop::CloudEvery,
     },
-    /// The paper's Table 2: N runs of paper-mc per guidance mode, in parallel (or in lockstep
-    /// GPU batches with --backend gpu); writes table.json, table.md, runs.csv and the plots.
+    /// The paper's Table 2: N runs per guidance mode of a scenario (or of a suite of them), in
+    /// parallel (or in lockstep GPU batches with --backend gpu); writes table.json, table.md,
+    /// runs.csv and the plots.
     ///
-    /// Run i of every mode flies scenario seed S + i: `ccoguide sim --seed S+i --mode M
-    /// --samples P --in-process` replays it alone. Rates are over the runs that did not fail.
-    #[command(verbatim_doc_comment)]
+    /// Run i of every mode flies scenario seed S + i with its own sample seed derived from it:
+    /// `ccoguide sim --scenario X --seed S+i --mode M --samples P --in-process` replays it
+    /// alone. Rates are over the runs that did not fail (null when every run failed).
+    ///
+    /// --suite flies every built-in with obstacles (paper-mc, crowd, fast, head-on, noisy,
+    /// gusty, hexa); --scenarios a,b the ones named (built-ins or files). table.json then has a
+    /// level scenarios.<name> holding what a one-scenario table holds.
+    ///
+    /// Batch schedulers: --shard K/N flies the runs i with i mod N = K (every scenario and
+    /// mode) into OUT/shard-K-of-N; with --shards N instead, K comes from JOB_COMPLETION_INDEX
+    /// (Kubernetes Indexed Job) or SLURM_ARRAY_TASK_ID (Slurm array; number the tasks from 0).
+    /// `ccoguide montecarlo merge OUT/shard-* --out DIR` writes what the unsharded run writes
+    /// (docs/cluster/ has a Kubernetes manifest and an sbatch script).
+    ///
+    /// Which setting for which scenario (measured, README "Monte Carlo: the scenario suite"):
+    /// the defaults (τ = 2.5 s, `default` samples) serve paper-mc, crowd, fast, head-on, noisy
+    /// and hexa; SUITE_ADVICE_PLACEHOLDER
+    #[command(verbatim_doc_comment, after_help = scenarios_help(), args_conflicts_with_subcommands = true)]
     Montecarlo {
+        #[command(subcommand)]
+        merge: Option<MonteCarloCommand>,
+        /// Scenario: a built-in name or a scenario file.
+        #[arg(long, default_value = "paper-mc", conflicts_with_all = ["suite", "scenarios"])]
+        scenario: String,
+        /// Every built-in scenario with obstacles.
+        #[arg(long, conflicts_with = "scenarios")]
+        suite: bool,
+        /// These scenarios (names or files), comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        scenarios: Option<Vec<String>>,
+        /// Fly only shard K of N: the runs i with i mod N = K (outputs in OUT/shard-K-of-N).
+        #[arg(long, conflicts_with = "shards")]
+        shard: Option<Shard>,
+        /// Shard count N, the index K from JOB_COMPLETION_INDEX or SLURM_ARRAY_TASK_ID.
+        #[arg(long)]
+        shards: Option<usize>,
+        /// Fix every run's sample seed instead of deriving it from the run's scenario seed.
+        #[arg(long)]
+        sample_seed: Option<u64>,
         /// Runs per mode.
         #[arg(long, default_value_t = 100)]
         runs: usize,
@@ -138,7 +178,8 @@ enum Command {
         /// Worker threads of the CPU runner (0: every core).
         #[arg(long, default_value_t = 0)]
         threads: usize,
-        /// Guidance parameter overrides (a JSON object or a file), as for `sim`.
+        /// Guidance parameter overrides (a JSON object or a file), as for `sim`; over each
+        /// scenario's bounds.
         #[arg(long)]
         params: Option<String>,
         /// Which runs are written as MCAP files for Foxglove (mcap/<mode>-seed<S>.mcap in
@@ -148,6 +189,13 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]
         out: PathBuf,
+    },
+    /// Print a built-in scenario as the file that `--scenario FILE` reads back (or a scenario
+    /// file with every default written out).
+    #[command(after_help = scenarios_help())]
+    Scenario {
+        /// Built-in name or file.
+        name: String,
     },
     /// Solve one guidance tick: reads a solve request (JSON) on stdin, writes the response.
     ///
@@ -249,6 +297,11 @@ enum Command {
         /// Fixed-point iterations (the first flies with ΔW̄ = 0).
         #[arg(long, default_value_t = 4)]
         iterations: usize,
+        /// The scenario whose vehicle and bounds (f_max, τ_max, K1) are calibrated (a built-in
+        /// name or a file; its goal, headings, obstacles and disturbance are replaced by the
+        /// random ones).
+        #[arg(long, default_value = "track")]
+        scenario: String,
     },
     /// Print the GPU adapters found (name, backend, device type, driver), the chosen one's
     /// limits and kernel shape, which backend `auto` would use, and, where `auto` takes a
@@ -261,6 +314,61 @@ enum Command {
         #[arg(default_value = "quad-x", value_parser = clap::builder::PossibleValuesParser::new(PRESETS))]
         preset: String,
     },
+}
+
+#[derive(Subcommand, Debug)]
+enum MonteCarloCommand {
+    /// Merge the outputs of shards 0 … N − 1 (`montecarlo --shard K/N`) into what the
+    /// unsharded run writes: table.json, table.md, runs.csv and the figures. Refuses shards of
+    /// different scenarios, seeds, runs, modes, sample sets, parameters or code versions,
+    /// naming the field.
+    Merge {
+        /// The shards' output directories (any order).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The built-in scenarios with what each tests (the `description` of its file), for --help.
+fn scenarios_help() -> String {
+    let mut s = String::from("Built-in scenarios (`ccoguide scenario NAME` prints one):\n");
+    for k in ScenarioKind::ALL {
+        // The description alone (no checks, no warnings: this runs for every command line).
+        let file: serde_json::Value = serde_json::from_str(k.file()).expect("a built-in is JSON");
+        let description = file["description"].as_str().unwrap_or_default();
+        s.push_str(&format!("  {:<9} {description}\n", k.name()));
+    }
+    s
+}
+
+/// A command's failure: bad input (exit 2, as `solve` does) or a run that could not be done
+/// (exit 1).
+enum Failure {
+    Input(String),
+    Run(String),
+}
+
+impl From<String> for Failure {
+    fn from(s: String) -> Self {
+        Self::Run(s)
+    }
+}
+
+fn input<E: std::fmt::Display>(e: E) -> Failure {
+    Failure::Input(e.to_string())
+}
+
+/// A scenario by name or file; its warnings logged.
+fn load_scenario(spec: &str) -> Result<ScenarioSpec, Failure> {
+    let s =
+        ScenarioSpec::load(spec).map_err(|e| Failure::Input(format!("scenario {spec}: {e}")))?;
+    for w in s.warnings() {
+        tracing::warn!(scenario = %s.name, "{w}");
+    }
+    Ok(s)
 }
 
 fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
@@ -277,11 +385,12 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
 }
 
 /// `--params`: a JSON object of guidance parameter and controller gain overrides (the solve
-/// request's `params`), inline or in a file, over the defaults (validated, the field named on
-/// error). `h`, `gravity` and `k1`–`k3` set the simulated controller's, which the guidance
-/// assumes too.
+/// request's `params`), inline or in a file, over the scenario's bounds and the defaults
+/// (validated, the field named on error). `h`, `gravity` and `k1`–`k3` set the simulated
+/// controller's, which the guidance assumes too.
 fn load_params(
     spec: Option<&str>,
+    scenario: &ScenarioSpec,
 ) -> Result<
     (
         ccoguide::guidance::GuidanceParams,
@@ -290,7 +399,9 @@ fn load_params(
     String,
 > {
     let Some(spec) = spec else {
-        return Ok(Default::default());
+        return scenario
+            .flight_params(None)
+            .map_err(|e| format!("scenario {}: {e}", scenario.name));
     };
     let text = if spec.trim_start().starts_with('{') {
         spec.to_owned()
@@ -300,7 +411,9 @@ fn load_params(
     };
     let value: serde_json::Value =
         serde_json::from_str(&text).map_err(|e| format!("--params: {e}"))?;
-    ccoguide::service::validate::flight_params(Some(&value)).map_err(|e| format!("--params: {e}"))
+    scenario
+        .flight_params(Some(&value))
+        .map_err(|e| format!("--params: {e}"))
 }
 
 fn main() -> ExitCode {
@@ -317,7 +430,11 @@ fn main() -> ExitCode {
     }
     match execute(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(msg) => {
+        Err(Failure::Input(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(msg)) => {
             eprintln!("error: {msg}");
             ExitCode::from(1)
         }
@@ -365,11 +482,25 @@ fn solve(backend: Option<BackendKind>) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-fn execute(command: Command) -> Result<(), String> {
+/// The progress bar of a Monte Carlo over `total` runs, and its callback.
+fn progress_bar(total: usize) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} runs, {msg}, ETA {eta}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+fn execute(command: Command) -> Result<(), Failure> {
     match command {
         Command::Sim {
             scenario,
             seed,
+            sample_seed,
             mode,
             in_process,
             service,
@@ -383,16 +514,21 @@ fn execute(command: Command) -> Result<(), String> {
             mcap,
             mcap_cloud,
         } => {
-            let mut config = SimConfig::new(scenario, seed, mode);
-            (config.guidance, config.control.gains) = load_params(params.as_deref())?;
+            let spec = load_scenario(&scenario)?;
+            let mut config = SimConfig::from_scenario(&spec, seed, mode)
+                .map_err(|e| Failure::Input(format!("scenario {scenario}: {e}")))?;
+            (config.guidance, config.control.gains) =
+                load_params(params.as_deref(), &spec).map_err(input)?;
             config.backend = backend;
-            config.samples = samples.spec();
+            config.samples = run_samples(samples, seed, sample_seed);
             config.transport = match (in_process, service) {
                 (true, _) => Transport::InProcess,
                 (false, Some(url)) => Transport::Service(url),
                 (false, None) => Transport::Loopback,
             };
-            config.vehicle = load_vehicle(&vehicle)?;
+            if let Some(v) = &vehicle {
+                config.vehicle = load_vehicle(v).map_err(input)?;
+            }
             config.record_every = record_every as usize;
             if let Some(d) = duration {
                 config.scenario.duration = d;
@@ -412,12 +548,15 @@ fn execute(command: Command) -> Result<(), String> {
                 ccoguide::viz::RunRecording::check_writable(path).map_err(|e| e.to_string())?;
             }
             info!(
-                scenario = scenario.name(),
+                scenario = spec.name,
                 seed,
                 duration_s = config.scenario.duration,
                 "simulating"
             );
-            let result = run(&config).map_err(|e| e.to_string())?;
+            let result = run(&config).map_err(|e| match e {
+                ccoguide::error::SimError::Param(p) => Failure::Input(p.to_string()),
+                other => Failure::Run(other.to_string()),
+            })?;
             if let Some(Ok(r)) = &result.recorded {
                 info!(file = %r.path.display(), bytes = r.bytes, write_s = r.write_s, "recorded the run for Foxglove (open it with docs/foxglove/layout.json)");
             }
@@ -435,6 +574,24 @@ fn execute(command: Command) -> Result<(), String> {
             Ok(())
         }
         Command::Montecarlo {
+            merge: Some(MonteCarloCommand::Merge { dirs, out }),
+            ..
+        } => {
+            let merged = merge(&dirs).map_err(input)?;
+            let files = merged.write(&out).map_err(|e| e.to_string())?;
+            for f in &files {
+                info!(file = %f.display(), "wrote");
+            }
+            Ok(())
+        }
+        Command::Montecarlo {
+            merge: None,
+            scenario,
+            suite: all,
+            scenarios,
+            shard,
+            shards,
+            sample_seed,
             runs,
             modes,
             samples,
@@ -445,30 +602,59 @@ fn execute(command: Command) -> Result<(), String> {
             mcap,
             out,
         } => {
-            let (params, gains) = load_params(params.as_deref())?;
-            let cfg = MonteCarloConfig {
-                runs,
-                modes,
-                samples,
-                backend,
-                seed,
-                threads,
-                params,
-                gains,
-                mcap,
-                mcap_dir: Some(out.join("mcap")),
-                ..MonteCarloConfig::default()
+            let is_suite = all || scenarios.is_some();
+            let names: Vec<String> = match (all, scenarios) {
+                (true, _) => ScenarioKind::ALL
+                    .into_iter()
+                    .filter(|k| k.spec().has_obstacles())
+                    .map(|k| k.name().to_owned())
+                    .collect(),
+                (false, Some(list)) => list,
+                (false, None) => vec![scenario],
             };
-            let total = (cfg.runs * cfg.modes.len()) as u64;
-            info!(runs, modes = cfg.modes.len(), samples = samples.name(), backend = ?backend, "Monte Carlo");
-            let bar = indicatif::ProgressBar::new(total);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:40}] {pos}/{len} runs, {msg}, ETA {eta}",
-                )
-                .expect("a valid template")
-                .progress_chars("=> "),
-            );
+            let shard = match (shard, shards) {
+                (Some(s), _) => Some(s),
+                (None, Some(n)) => {
+                    Some(Shard::from_env(n, |k| std::env::var(k).ok()).map_err(input)?)
+                }
+                (None, None) => None,
+            };
+            let out = shard.map_or(out.clone(), |s| s.dir(&out));
+            let mut cfgs = Vec::with_capacity(names.len());
+            for name in &names {
+                let spec = load_scenario(name)?;
+                let (params, gains) = load_params(params.as_deref(), &spec).map_err(input)?;
+                // A suite keeps each scenario's recordings apart: mcap/<scenario>/.
+                let mcap_dir = if is_suite {
+                    out.join("mcap").join(&spec.name)
+                } else {
+                    out.join("mcap")
+                };
+                cfgs.push(MonteCarloConfig {
+                    runs,
+                    modes: modes.clone(),
+                    samples,
+                    sample_seed,
+                    backend,
+                    seed,
+                    threads,
+                    params,
+                    gains,
+                    scenario: spec,
+                    shard,
+                    mcap,
+                    mcap_dir: Some(mcap_dir),
+                });
+            }
+            for c in &cfgs {
+                c.validate().map_err(input)?;
+            }
+            let total: usize = cfgs
+                .iter()
+                .map(|c| c.run_indices().len() * c.modes.len())
+                .sum();
+            info!(scenarios = ?names, runs, modes = modes.len(), samples = samples.name(), backend = ?backend, shard = ?shard.map(|s| s.to_string()), "Monte Carlo");
+            let bar = progress_bar(total);
             let progress = |done: usize, of: usize, collided: usize| {
                 bar.set_position(done as u64);
                 bar.set_message(format!("{collided} with a collision"));
@@ -477,16 +663,33 @@ fn execute(command: Command) -> Result<(), String> {
                     info!(done, of, collided, "runs");
                 }
             };
-            let mc = montecarlo(&cfg, &progress).map_err(|e| e.to_string())?;
-            bar.finish_and_clear();
-            let files = write_mc(&out, &mc).map_err(|e| e.to_string())?;
+            let (files, json) = if is_suite {
+                let s = suite(&cfgs, &progress).map_err(|e| e.to_string())?;
+                bar.finish_and_clear();
+                let json = serde_json::to_string_pretty(&s.table).expect("a table serializes");
+                (write_suite(&out, &s).map_err(|e| e.to_string())?, json)
+            } else {
+                let mc = montecarlo(&cfgs[0], &progress).map_err(|e| e.to_string())?;
+                bar.finish_and_clear();
+                let json = serde_json::to_string_pretty(&mc.table).expect("a table serializes");
+                (write_mc(&out, &mc).map_err(|e| e.to_string())?, json)
+            };
             for f in &files {
                 info!(file = %f.display(), "wrote");
             }
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&mc.table).expect("a table serializes")
-            );
+            println!("{json}");
+            Ok(())
+        }
+        Command::Scenario { name } => {
+            let spec = load_scenario(&name)?;
+            if let Ok(b) = spec.tightened_band() {
+                info!(
+                    "robust thrust test: rotor band {}, hover {}",
+                    b.describe_limits(),
+                    b.describe_hover()
+                );
+            }
+            print!("{}", spec.to_file());
             Ok(())
         }
         Command::Solve { .. } => unreachable!("handled in main"),
@@ -537,7 +740,7 @@ fn execute(command: Command) -> Result<(), String> {
                 }
                 println!("{line}");
             })
-            .map_err(|e| e.to_string())
+            .map_err(|e| Failure::Run(e.to_string()))
         }
         Command::Info => {
             let mut info = ccoguide::compute::info();
@@ -555,6 +758,7 @@ fn execute(command: Command) -> Result<(), String> {
             margin,
             threads,
             iterations,
+            scenario,
         } => {
             let cfg = CalibrateConfig {
                 runs,
@@ -563,6 +767,7 @@ fn execute(command: Command) -> Result<(), String> {
                 margin,
                 threads,
                 iterations,
+                scenario: load_scenario(&scenario)?,
             };
             info!(runs, seed, duration_s = duration, "calibrating");
             let c = calibrate(&cfg).map_err(|e| e.to_string())?;

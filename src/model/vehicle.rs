@@ -2,8 +2,8 @@
 //!
 //! A vehicle is its mass, inertia tensor J_b, control allocation matrix Γ (eq. 8: rows f, τx,
 //! τy, τz; one column per rotor), rotor thrust limits F and its enclosing radius ρ_b. The
-//! preset `quad-x` builds Γ from the rotor geometry; a full parameter object can give Γ
-//! directly (SPEC §5). Everything is validated once, in [`Vehicle::new`].
+//! presets `quad-x` and `hex-x` build Γ from the rotor geometry; a full parameter object can
+//! give Γ directly (SPEC §5). Everything is validated once, in [`Vehicle::new`].
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -14,7 +14,7 @@ use crate::error::ParamError;
 pub const MAX_ROTORS: usize = 16;
 
 /// Names of the built-in presets.
-pub const PRESETS: &[&str] = &["quad-x"];
+pub const PRESETS: &[&str] = &["quad-x", "hex-x"];
 
 /// One rotor of a flat multirotor with rotors parallel to z_b.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -41,6 +41,31 @@ pub fn allocation_from_geometry(rotors: &[Rotor], yaw_coefficient: f64) -> DMatr
             _ => r.yaw_sign * yaw_coefficient,
         }
     })
+}
+
+/// The parameters of a flat multirotor with rotors `(x, y, yaw sign)` in the body x–y plane
+/// \[m\], yaw coefficient `c` \[m\] and the thrust band [`f_min`, `f_max`] \[N\] of every
+/// rotor (eq. (8) through [`allocation_from_geometry`]); mass, inertia and radius are the
+/// caller's to set (here 1 kg, unit diagonal, 1 m).
+fn flat_multirotor(rotors: &[(f64, f64, f64)], c: f64, f_min: f64, f_max: f64) -> VehicleParams {
+    let rotors: Vec<Rotor> = rotors
+        .iter()
+        .map(|&(x, y, s)| Rotor {
+            position_b: [x, y],
+            yaw_sign: s,
+        })
+        .collect();
+    let gamma = allocation_from_geometry(&rotors, c);
+    VehicleParams {
+        mass: 1.0,
+        inertia: Inertia::Diagonal([1.0, 1.0, 1.0]),
+        allocation: (0..4)
+            .map(|i| gamma.row(i).iter().copied().collect())
+            .collect(),
+        rotor_min: PerRotor::All(f_min),
+        rotor_max: PerRotor::All(f_max),
+        radius: 1.0,
+    }
 }
 
 /// A validated vehicle model.
@@ -218,30 +243,51 @@ impl Vehicle {
         // Rotors at 45°, 135°, 225°, 315° from x_b on an arm of 0.25 m: (±a, ±a) with
         // a = 0.25/√2, written with exact signs so that equal thrusts give exactly zero torque.
         let a = 0.25 * std::f64::consts::FRAC_1_SQRT_2;
-        let rotors: Vec<Rotor> = [(a, a, 1.0), (-a, a, -1.0), (-a, -a, 1.0), (a, -a, -1.0)]
-            .into_iter()
-            .map(|(x, y, s)| Rotor {
-                position_b: [x, y],
-                yaw_sign: s,
-            })
-            .collect();
-        let gamma = allocation_from_geometry(&rotors, 0.024);
-        VehicleParams {
-            mass: 1.0,
-            inertia: Inertia::Diagonal([0.015, 0.015, 0.03]),
-            allocation: (0..4)
-                .map(|i| gamma.row(i).iter().copied().collect())
-                .collect(),
-            rotor_min: PerRotor::All(1.25),
-            rotor_max: PerRotor::All(4.0),
-            radius: 0.5,
-        }
+        let rotors = [(a, a, 1.0), (-a, a, -1.0), (-a, -a, 1.0), (a, -a, -1.0)];
+        let mut p = flat_multirotor(&rotors, 0.024, 1.25, 4.0);
+        p.mass = 1.0;
+        p.inertia = Inertia::Diagonal([0.015, 0.015, 0.03]);
+        p.radius = 0.5;
+        p
+    }
+
+    /// The `hex-x` preset: a flat hexarotor of 1.5 kg, J_b = diag(0.024, 0.024, 0.045) kg·m²,
+    /// rotors on a 0.275 m arm at 30°, 90°, …, 330° from x_b (no rotor on the x axis: the
+    /// "X" layout) with yaw-torque signs +, −, +, −, +, −, c = 0.024 m, F = [1, 5] N per rotor
+    /// (thrust-to-weight 2.04, hover 2.45 N per rotor as on quad-x), ρ_b = 0.6 m. The
+    /// controller allocates with the pseudo-inverse Γ⁺ (44).
+    #[must_use]
+    pub fn hex_x() -> Self {
+        Self::new(&Self::hex_x_params()).expect("the hex-x preset is valid")
+    }
+
+    /// Parameters of the `hex-x` preset.
+    #[must_use]
+    pub fn hex_x_params() -> VehicleParams {
+        // (l cos θ, l sin θ) for θ = 30°, 90°, …, 330° with l = 0.275 m, written with exact
+        // symmetric values (x = ±l√3/2 or 0, y = ±l/2 or ±l) so that equal thrusts give
+        // exactly zero torque.
+        let (l, c30) = (0.275, 0.275 * 3f64.sqrt() / 2.0);
+        let rotors = [
+            (c30, l / 2.0, 1.0),
+            (0.0, l, -1.0),
+            (-c30, l / 2.0, 1.0),
+            (-c30, -l / 2.0, -1.0),
+            (0.0, -l, 1.0),
+            (c30, -l / 2.0, -1.0),
+        ];
+        let mut p = flat_multirotor(&rotors, 0.024, 1.0, 5.0);
+        p.mass = 1.5;
+        p.inertia = Inertia::Diagonal([0.024, 0.024, 0.045]);
+        p.radius = 0.6;
+        p
     }
 
     /// A preset by name (see [`PRESETS`]).
     pub fn preset(name: &str) -> Result<Self, ParamError> {
         match name {
             "quad-x" => Ok(Self::quad_x()),
+            "hex-x" => Ok(Self::hex_x()),
             _ => Err(ParamError::invalid(
                 "vehicle",
                 format!("unknown preset {name:?}; presets: {}", PRESETS.join(", ")),

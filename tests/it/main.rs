@@ -27,6 +27,7 @@ mod math_so3;
 mod model_plant;
 mod model_vehicle;
 mod montecarlo;
+mod scenario;
 mod service;
 mod shaders;
 mod sim_plots;
