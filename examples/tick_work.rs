@@ -26,7 +26,12 @@ struct Args {
     #[arg(long, default_value_t = 5)]
     seeds: u64,
     /// Sample presets, comma-separated.
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "default,dense")]
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "default,dense"
+    )]
     presets: Vec<SamplePreset>,
     /// Guidance mode flown.
     #[arg(long, value_enum, default_value = "robust")]
@@ -73,8 +78,10 @@ fn main() {
                 differ += usize::from(a.chosen != b.chosen);
             }
         }
-        let (cw, gw): (ccoguide::guidance::solver::Work, ccoguide::guidance::solver::Work) =
-            (cpu_work, gpu_work);
+        let (cw, gw): (
+            ccoguide::guidance::solver::Work,
+            ccoguide::guidance::solver::Work,
+        ) = (cpu_work, gpu_work);
         let ticks = cpu_us.len();
         let (cp50, gp50) = (percentile(&mut cpu_us, 0.5), percentile(&mut gpu_us, 0.5));
         println!(

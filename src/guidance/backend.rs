@@ -90,10 +90,40 @@ pub struct Used {
     pub adapter: Option<String>,
 }
 
+/// A GPU that the [`Evaluator`] sends backend calls to: the wgpu sampler ([`GpuSampler`]), or
+/// any other device that answers a batch of ticks in one submission (a test's failing device,
+/// say: the evaluator's fallback is the same for every device).
+pub trait GpuDevice: Send + std::fmt::Debug {
+    /// The adapter's name, reported with each GPU answer.
+    fn adapter_name(&self) -> &str;
+    /// Answers a batch of ticks in one submission, the solutions in `jobs` order
+    /// ([`solve_gpu_batch`] for the sampler). [`GpuError::Unsupported`] sends the call to the
+    /// CPU; any other error counts as a lost device (the CPU answers, the device is reopened
+    /// after [`RETRY_AFTER`] calls).
+    fn solve_batch(&mut self, jobs: &mut [EvalJob<'_>]) -> Result<Vec<Solution>, GpuError>;
+    /// Opens the device afresh after a failure.
+    fn reopen(&mut self) -> Result<(), GpuError>;
+}
+
+impl GpuDevice for GpuSampler {
+    fn adapter_name(&self) -> &str {
+        &self.adapter().name
+    }
+
+    fn solve_batch(&mut self, jobs: &mut [EvalJob<'_>]) -> Result<Vec<Solution>, GpuError> {
+        solve_gpu_batch(jobs, self)
+    }
+
+    fn reopen(&mut self) -> Result<(), GpuError> {
+        *self = GpuSampler::new()?;
+        Ok(())
+    }
+}
+
 /// The sampler's evaluator: the GPU (kept open across ticks) and the CPU fallback.
 #[derive(Debug)]
 pub struct Evaluator {
-    gpu: Option<GpuSampler>,
+    gpu: Option<Box<dyn GpuDevice>>,
     /// Ticks left on the CPU before the GPU is tried again.
     cooldown: u32,
     /// Whether the GPU failed and must be reopened before it is tried again (a lost device).
@@ -102,8 +132,6 @@ pub struct Evaluator {
     warned_unsupported: bool,
     /// Backend calls answered on the CPU although a GPU is open.
     fallbacks: u64,
-    /// Test hook: every GPU dispatch fails.
-    fail_gpu: bool,
     /// `auto` on a hardware GPU: the measured crossover (calls below it go to the CPU).
     crossover: Option<Crossover>,
 }
@@ -114,7 +142,7 @@ impl Evaluator {
     pub fn new(kind: BackendKind) -> Result<Self, GpuError> {
         let gpu = match kind {
             BackendKind::Cpu => None,
-            BackendKind::Gpu => Some(GpuSampler::new()?),
+            BackendKind::Gpu => Some(Box::new(GpuSampler::new()?) as Box<dyn GpuDevice>),
             BackendKind::Auto => match crate::compute::auto_adapter() {
                 None => {
                     tracing::info!(
@@ -127,7 +155,7 @@ impl Evaluator {
                         let c = measure_crossover(&mut g);
                         tracing::info!(crossover_pairs = ?c.pairs, "auto backend: GPU/CPU crossover measured");
                         return Ok(Self {
-                            gpu: Some(g),
+                            gpu: Some(Box::new(g)),
                             crossover: Some(c),
                             ..Self::cpu()
                         });
@@ -157,15 +185,17 @@ impl Evaluator {
             reopen: false,
             warned_unsupported: false,
             fallbacks: 0,
-            fail_gpu: false,
             crossover: None,
         }
     }
 
-    /// Test hook: from now on every GPU dispatch fails as a lost device would (the calls are
-    /// answered on the CPU, counted in [`Self::gpu_fallbacks`]).
-    pub fn inject_gpu_failures(&mut self) {
-        self.fail_gpu = true;
+    /// An evaluator over `device` (no crossover: every call goes to the device first).
+    #[must_use]
+    pub fn with_gpu(device: Box<dyn GpuDevice>) -> Self {
+        Self {
+            gpu: Some(device),
+            ..Self::cpu()
+        }
     }
 
     /// The backend this evaluator tries first: the GPU when one is open.
@@ -181,7 +211,7 @@ impl Evaluator {
     /// The GPU adapter, when a GPU is in use.
     #[must_use]
     pub fn adapter(&self) -> Option<&str> {
-        self.gpu.as_ref().map(|g| g.adapter().name.as_str())
+        self.gpu.as_ref().map(|g| g.adapter_name())
     }
 
     /// Backend calls answered on the CPU although a GPU is open (a failed dispatch, the cool
@@ -221,12 +251,12 @@ impl Evaluator {
                 },
             );
         }
-        if self.gpu.is_some() && self.cooldown == 0 && self.reopen {
-            match GpuSampler::new() {
-                Ok(fresh) => {
-                    self.gpu = Some(fresh);
-                    self.reopen = false;
-                }
+        if let Some(gpu) = &mut self.gpu
+            && self.cooldown == 0
+            && self.reopen
+        {
+            match gpu.reopen() {
+                Ok(()) => self.reopen = false,
                 Err(e) => {
                     warn!("cannot reopen the GPU, staying on the CPU for {RETRY_AFTER} ticks: {e}");
                     self.cooldown = RETRY_AFTER;
@@ -235,14 +265,9 @@ impl Evaluator {
         }
         if let Some(gpu) = &mut self.gpu {
             if self.cooldown == 0 {
-                let answer = if self.fail_gpu {
-                    Err(GpuError::Dispatch("injected failure (test hook)".into()))
-                } else {
-                    solve_gpu_batch(jobs, gpu)
-                };
-                match answer {
+                match gpu.solve_batch(jobs) {
                     Ok(s) => {
-                        let adapter = Some(gpu.adapter().name.clone());
+                        let adapter = Some(gpu.adapter_name().to_owned());
                         return (
                             s,
                             Used {

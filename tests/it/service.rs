@@ -8,7 +8,9 @@ use crate::common;
 
 use std::time::Duration;
 
-use ccoguide::guidance::backend::{BackendKind, Evaluator};
+use ccoguide::compute::GpuError;
+use ccoguide::guidance::backend::{BackendKind, Evaluator, GpuDevice};
+use ccoguide::guidance::{EvalJob, Solution};
 use ccoguide::service::app::{layered, routes};
 use ccoguide::service::server::Loopback;
 use ccoguide::service::wire::{SolveResponse, TickResponse};
@@ -747,17 +749,32 @@ fn the_openapi_document_is_in_sync() {
     assert_eq!(paths.len(), 9, "routes in the document: {:?}", paths.keys());
 }
 
+/// A GPU lost for good: each call fails as a lost wgpu device does, and so does reopening it.
+#[derive(Debug)]
+struct LostGpu;
+
+impl GpuDevice for LostGpu {
+    fn adapter_name(&self) -> &str {
+        "lost"
+    }
+
+    fn solve_batch(&mut self, _: &mut [EvalJob<'_>]) -> Result<Vec<Solution>, GpuError> {
+        Err(GpuError::Dispatch("the device was lost".into()))
+    }
+
+    fn reopen(&mut self) -> Result<(), GpuError> {
+        Err(GpuError::Dispatch("the device was lost".into()))
+    }
+}
+
 #[test]
 fn with_the_gpu_failing_every_request_is_answered_on_the_cpu() {
     let config = ServiceConfig {
         backend: BackendKind::Gpu,
         ..cpu_config()
     };
-    if !common::gpu_available("the service's GPU fallback") {
-        return;
-    }
-    let mut evaluator = Evaluator::new(BackendKind::Gpu).expect("the GPU evaluator opens");
-    evaluator.inject_gpu_failures();
+    // A device lost for good: every call and every reopening fails (no adapter needed).
+    let evaluator = Evaluator::with_gpu(Box::new(LostGpu));
     let s = Loopback::start_with(
         AppState::with_evaluator(config, evaluator).expect("the state opens"),
         app,
