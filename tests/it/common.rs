@@ -87,6 +87,22 @@ pub fn tmp(name: &str) -> std::path::PathBuf {
     d
 }
 
+/// The guidance of `mode` on `vehicle` with the default parameters and controller gains, at the
+/// guidance's 50 Hz time step (the set-up most tests solve their random problems with).
+pub fn default_guidance(
+    mode: Mode,
+    vehicle: &ccoguide::model::vehicle::Vehicle,
+) -> ccoguide::guidance::Guidance {
+    ccoguide::guidance::Guidance::new(
+        mode,
+        GuidanceParams::default(),
+        &ccoguide::control::ControlGains::default(),
+        vehicle,
+        0.05,
+    )
+    .expect("the default parameters are valid")
+}
+
 /// The tests' RNG, always seeded.
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)

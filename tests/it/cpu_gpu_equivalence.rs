@@ -153,14 +153,7 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
     let mut problems = 0;
     let mut with_feasible_pairs = 0;
     for mode in Mode::ALL {
-        let mut g = Guidance::new(
-            mode,
-            GuidanceParams::default(),
-            &ControlGains::default(),
-            &vehicle,
-            0.05,
-        )
-        .unwrap();
+        let mut g = common::default_guidance(mode, &vehicle);
         let mut rng = common::rng(4000 + mode as u64);
         for case in 0..300 {
             // The large cases come last, so that the buffers also grow between ticks.
@@ -391,16 +384,7 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     for i in 0..24 {
         let mode = Mode::ALL[i % 3];
         let vehicle = &vehicles[(i / 3) % 2];
-        guidance.push(
-            Guidance::new(
-                mode,
-                GuidanceParams::default(),
-                &ControlGains::default(),
-                vehicle,
-                0.05,
-            )
-            .unwrap(),
-        );
+        guidance.push(common::default_guidance(mode, vehicle));
         let nv = common::uniform(&mut rng, 64.0, 4_097.0) as usize;
         let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
         let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
@@ -470,14 +454,7 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     use ccoguide::compute::GpuError;
     use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
     let vehicle = Vehicle::new(&common::multirotor(10)).unwrap();
-    let mut g = Guidance::new(
-        Mode::Robust,
-        GuidanceParams::default(),
-        &ControlGains::default(),
-        &vehicle,
-        0.05,
-    )
-    .unwrap();
+    let mut g = common::default_guidance(Mode::Robust, &vehicle);
     let mut rng = common::rng(1010);
     let p = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
     match g.solve_gpu(&problem(&p), &mut gpu, true) {
@@ -492,14 +469,7 @@ fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     assert_eq!(s.counts, cpu.counts);
     // The evaluator stays usable for a quad on the GPU.
     let quad = Vehicle::quad_x();
-    let mut gq = Guidance::new(
-        Mode::Robust,
-        GuidanceParams::default(),
-        &ControlGains::default(),
-        &quad,
-        0.05,
-    )
-    .unwrap();
+    let mut gq = common::default_guidance(Mode::Robust, &quad);
     let (_, used) = eval.solve(&mut gq, &problem(&p), true);
     assert_eq!(used.backend, Backend::Gpu);
 }
@@ -558,14 +528,7 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
         other => panic!("expected Unsupported, got {:?}", other.map(<[_]>::len)),
     }
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(
-        Mode::Robust,
-        GuidanceParams::default(),
-        &ControlGains::default(),
-        &vehicle,
-        0.05,
-    )
-    .unwrap();
+    let mut g = common::default_guidance(Mode::Robust, &vehicle);
     let mut rng = common::rng(2024);
     let p = random_problem_with(&mut rng, Mode::Robust, 200, 16, 2);
     assert!(g.solve_gpu(&problem(&p), &mut gpu, true).is_ok());

@@ -203,14 +203,7 @@ fn the_early_exit_decides_as_the_exhaustive_kernels_and_the_cpu_on_random_proble
     let mut t = Tally::default();
     for mode in Mode::ALL {
         for (vi, vehicle) in vehicles.iter().enumerate() {
-            let mut g = Guidance::new(
-                mode,
-                GuidanceParams::default(),
-                &ControlGains::default(),
-                vehicle,
-                0.05,
-            )
-            .unwrap();
+            let mut g = common::default_guidance(mode, vehicle);
             let mut rng = common::rng(7000 + 10 * mode as u64 + vi as u64);
             for case in 0..100 {
                 let nv = common::uniform(&mut rng, 64.0, 3_000.0) as usize;
@@ -302,14 +295,7 @@ fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
     let mut ties_resolved = 0;
     for (name, vehicle) in &vehicles {
         for mode in Mode::ALL {
-            let mut g = Guidance::new(
-                mode,
-                GuidanceParams::default(),
-                &ControlGains::default(),
-                vehicle,
-                0.05,
-            )
-            .unwrap();
+            let mut g = common::default_guidance(mode, vehicle);
             for case in 0..12 {
                 let nv = common::uniform(&mut rng, 100.0, 2_000.0) as usize;
                 let nh = common::uniform(&mut rng, 4.0, 70.0) as usize;
@@ -378,16 +364,7 @@ fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
     for i in 0..30 {
         let mode = Mode::ALL[i % 3];
         let vehicle = &vehicles[(i / 3) % 3];
-        guidance.push(
-            Guidance::new(
-                mode,
-                GuidanceParams::default(),
-                &ControlGains::default(),
-                vehicle,
-                0.05,
-            )
-            .unwrap(),
-        );
+        guidance.push(common::default_guidance(mode, vehicle));
         let nv = common::uniform(&mut rng, 64.0, 4_000.0) as usize;
         let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
         problems.push(match i % 4 {
@@ -481,14 +458,7 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     let (s, used) = eval.solve(&mut g, &problem(&p), false);
     assert_eq!(used.backend, Backend::Cpu);
     assert_eq!(s.chosen, g.solve(&problem(&p), false).chosen);
-    let mut small = Guidance::new(
-        Mode::Robust,
-        GuidanceParams::default(),
-        &ControlGains::default(),
-        &vehicle,
-        0.05,
-    )
-    .unwrap();
+    let mut small = common::default_guidance(Mode::Robust, &vehicle);
     let q = random_problem_with(&mut rng, Mode::Robust, 300, 16, 3);
     let (_, used) = eval.solve(&mut small, &problem(&q), false);
     assert_eq!(used.backend, Backend::Gpu);

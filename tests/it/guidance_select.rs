@@ -100,14 +100,7 @@ fn selection_equals_a_plain_sequential_algorithm_1_in_every_mode() {
     let vehicle = Vehicle::quad_x();
     let mut outcomes = [0usize; 3];
     for mode in Mode::ALL {
-        let mut g = Guidance::new(
-            mode,
-            GuidanceParams::default(),
-            &ControlGains::default(),
-            &vehicle,
-            0.05,
-        )
-        .unwrap();
+        let mut g = common::default_guidance(mode, &vehicle);
         let mut rng = common::rng(100 + mode as u64);
         for case in 0..300 {
             let p = random_problem(&mut rng, mode);
@@ -144,14 +137,7 @@ fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
     let vehicle = Vehicle::quad_x();
     let mut outcomes = [0usize; 3];
     for mode in Mode::ALL {
-        let mut g = Guidance::new(
-            mode,
-            GuidanceParams::default(),
-            &ControlGains::default(),
-            &vehicle,
-            0.05,
-        )
-        .unwrap();
+        let mut g = common::default_guidance(mode, &vehicle);
         let mut rng = common::rng(900 + mode as u64);
         for case in 0..40 {
             let nv = common::uniform(&mut rng, 6_300.0, 12_000.0) as usize;

@@ -152,14 +152,7 @@ fn the_column_form_decides_every_heading_as_the_per_pair_test() {
     let mut scratch = ColumnScratch::default();
     let mut checked = [0usize; 2];
     for vehicle in &vehicles {
-        let mut g = Guidance::new(
-            Mode::Robust,
-            GuidanceParams::default(),
-            &ControlGains::default(),
-            vehicle,
-            0.05,
-        )
-        .unwrap();
+        let mut g = common::default_guidance(Mode::Robust, vehicle);
         for _ in 0..20 {
             let p = common::random_problem_with(&mut rng, Mode::Robust, 64, 24, 0);
             g.solve(&common::problem(&p), false);
