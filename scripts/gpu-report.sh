@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The GPU report of issue 12, as one command: the sampler bench (GPU against the CPU's early
-# exit, work next to time), the fleet load (64 `dense` sessions: GPU coalesced, GPU one
-# submission per tick, CPU) and a 20-run lockstep Monte Carlo on `dense` (GPU and CPU), then
+# exit, work next to time), the closed-loop ticks of paper-mc seeds 0-4 (work and tick time of
+# both early exits, examples/tick_work.rs), the fleet load (64 `dense` sessions: GPU coalesced, GPU one
+# submission per tick, CPU) and a 20-run robust lockstep Monte Carlo on `dense` (GPU, CPU), then
 # one table with the adapter's name.
 #
 #   scripts/gpu-report.sh prepare   # here: build the three programs into .gpu-report/ (stripped)
@@ -10,7 +11,7 @@
 # A machine without network (the `device` tool's) cannot fetch crates: build here with
 # `prepare`, then run `scripts/gpu-report.sh` there with `.gpu-report` carried. Outputs go to
 # $OUT (the device tool's folder) or out/gpu-report: report.md (the table), bench.txt,
-# fleet-*.json, mc-*/table.json, info.json.
+# ticks.jsonl, fleet-*.json, mc-*/table.json, info.json.
 #
 # Environment: GPU_REPORT_BIN (the programs' folder, default .gpu-report), FLEET_S (seconds per
 # fleet run, default 20), MC_RUNS (runs per mode, default 20), BENCH_MEASURE_S (criterion
@@ -25,15 +26,15 @@ mc_runs=${MC_RUNS:-20}
 measure_s=${BENCH_MEASURE_S:-3}
 
 prepare() {
-    cargo build --release --locked --bin ccoguide --example load
+    cargo build --release --locked --bin ccoguide --example load --example tick_work
     local bench
     bench=$(cargo bench --locked --bench sampler --no-run --message-format=json 2>/dev/null |
         sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1)
     [ -x "$bench" ] || { echo "gpu-report: the sampler bench did not build" >&2; exit 1; }
     mkdir -p "$bin"
-    cp target/release/ccoguide target/release/examples/load "$bin/"
+    cp target/release/ccoguide target/release/examples/load target/release/examples/tick_work "$bin/"
     cp "$bench" "$bin/sampler-bench"
-    strip "$bin"/ccoguide "$bin"/load "$bin"/sampler-bench 2>/dev/null || true
+    strip "$bin"/ccoguide "$bin"/load "$bin"/tick_work "$bin"/sampler-bench 2>/dev/null || true
     du -sh "$bin"
 }
 
@@ -67,6 +68,9 @@ echo "== sampler bench (criterion, ${measure_s} s per case)" >&2
 "$bin/sampler-bench" --bench --warm-up-time 1 --measurement-time "$measure_s" \
     --output-format bencher 2>&1 | tee "$out/bench.txt" >&2
 
+echo "== closed-loop ticks: paper-mc seeds 0-4, default and dense" >&2
+"$bin/tick_work" | tee "$out/ticks.jsonl" >&2
+
 fleet() { # name, then load's flags
     local name=$1
     shift
@@ -81,7 +85,7 @@ fleet cpu --backend cpu
 
 for b in gpu cpu; do
     echo "== Monte Carlo, $mc_runs runs per mode, dense, $b" >&2
-    "$bin/ccoguide" montecarlo --runs "$mc_runs" --samples dense --backend "$b" --mcap none \
+    "$bin/ccoguide" montecarlo --runs "$mc_runs" --modes robust --samples dense --backend "$b" --mcap none \
         --out "$out/mc-$b" >/dev/null
 done
 
@@ -102,7 +106,7 @@ for line in open(f"{out}/bench.txt"):
         ns[m.group(1)] = int(m.group(2).replace(",", ""))
 work = {}
 for line in open(f"{out}/bench.txt"):
-    m = re.match(r"(\S+): work: CPU early exit (\d+) pairs, (\d+) pair-steps", line)
+    m = re.match(r"(\S+): .*work: CPU early exit (\d+) pairs, (\d+) pair-steps", line)
     if m:
         work.setdefault(m.group(1), {})["cpu"] = int(m.group(3))
     m = re.match(r"(\S+): work: GPU early exit (\d+) pairs, (\d+) pair-steps", line)
@@ -124,6 +128,14 @@ for key in sorted({k.split("/", 2)[2] for k in ns if k.startswith("sampler/cpu_e
 for k in sorted(ns):
     if "batch_8" in k:
         print(f"| {k.split('/', 1)[1]} | | {ns[k] / 1e6:.3f} | | | |")
+print("\n## Closed-loop ticks (`paper-mc` seeds 0–4, robust; examples/tick_work.rs)\n")
+print("| preset | ticks | pair-steps CPU | pair-steps GPU | GPU ÷ CPU | tick p50 CPU [ms] | tick p50 GPU [ms] | GPU ÷ CPU | ticks choosing differently |")
+print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+for line in open(f"{out}/ticks.jsonl"):
+    r = json.loads(line)
+    print(f"| {r['preset']} | {r['ticks']} | {r['cpu']['pair_steps']:,} | {r['gpu']['pair_steps']:,} | "
+          f"{r['pair_steps_gpu_over_cpu']:.2f} | {r['cpu']['tick_p50_us'] / 1e3:.3f} | "
+          f"{r['gpu']['tick_p50_us'] / 1e3:.3f} | {r['tick_p50_gpu_over_cpu']:.2f} | {r['ticks_choosing_differently']} |")
 print("\n## Fleet: 64 `dense` sessions\n")
 print("| evaluator | ticks/s | p50 · p99 [ms] | ticks per call | GPU fallbacks |")
 print("| --- | --- | --- | --- | --- |")
@@ -138,7 +150,7 @@ for n in ["gpu-coalesced", "gpu-one-per-tick", "cpu"]:
 print(f"\nGPU coalesced ÷ CPU: {fleet['gpu-coalesced'] / fleet['cpu']:.2f}; "
       f"coalesced ÷ one per tick: {fleet['gpu-coalesced'] / fleet['gpu-one-per-tick']:.2f}\n")
 print("## Lockstep Monte Carlo on `dense`\n")
-print("| backend | runs per mode | wall [s] | answered by | CR per mode |")
+print("| backend | robust runs | wall [s] | answered by | CR |")
 print("| --- | --- | --- | --- | --- |")
 walls = {}
 for b in ["gpu", "cpu"]:
