@@ -129,9 +129,15 @@ enum Command {
     /// `ccoguide montecarlo merge OUT/shard-* --out DIR` writes what the unsharded run writes
     /// (docs/cluster/ has a Kubernetes manifest and an sbatch script).
     ///
-    /// Which setting for which scenario (measured, README "Monte Carlo: the scenario suite"):
-    /// the defaults (τ = 2.5 s, `default` samples) serve paper-mc, crowd, fast, head-on, noisy
-    /// and hexa; SUITE_ADVICE_PLACEHOLDER
+    /// Which setting for which scenario (100 runs each, README "The scenario suite"): the
+    /// defaults (τ = 2.5 s, `default` samples) for obstacles no faster than the vehicle and
+    /// tracked closely (paper-mc, crowd, head-on, hexa: robust CR 0–5 %); a dozen obstacles and
+    /// a goal that must be reached: --params '{"horizon": 2}' (crowd: goal 96 %, CR 6 %);
+    /// obstacles faster than v_max (fast) or late, noisy reports (noisy): a robust CR near
+    /// 8–9 % that no guidance parameter removes (a larger epsilon_r narrows the rotor band and
+    /// makes it worse); disturbances that leave `ccoguide scenario FILE`'s rotor band without
+    /// hover (gusty): a vehicle with a wider thrust range (the robust guidance holds its
+    /// target).
     #[command(verbatim_doc_comment, after_help = scenarios_help(), args_conflicts_with_subcommands = true)]
     Montecarlo {
         #[command(subcommand)]

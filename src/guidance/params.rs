@@ -102,6 +102,10 @@ pub const PAPER_HORIZON: f64 = 5.0;
 /// run's speed in V and rotor commands in F, and reached the goal in 92 %, 72 % and 39 % of
 /// the runs: with a long horizon and obstacles accelerating at up to 4 m/s² per axis every
 /// sample lies inside the CCO most of the time, and (77) flees rather than approaches.
+/// Re-checked with per-run sample seeds on the scenario suite (`montecarlo --suite`, README
+/// "The scenario suite"): τ = 2.5 s gave robust CR 0–9 % and goal reach 87–100 % where the
+/// rotor band holds hover; τ = 3.5 s lowered no CR it did not already hold at ≤ 5 % and cost
+/// goal reach in every scenario.
 pub const DEFAULT_HORIZON: f64 = 2.5;
 
 impl Default for GuidanceParams {

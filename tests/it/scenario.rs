@@ -338,3 +338,36 @@ fn the_schema_documents_every_field_a_file_holds() {
         }
     }
 }
+
+#[test]
+fn the_documented_scenario_files_load_and_say_what_the_readme_says() {
+    // Given the scenario files of the README's findings (docs/scenarios/), each loads, prints
+    // back to itself, and gusty-hex-x's tightened band excludes hover (the README's finding:
+    // margins of up to 2.0 N per rotor leave hex-x the common band [2.998, 3.002] N, hover at
+    // 2.45 N), with the warning the CLI logs.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/scenarios");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let spec = ScenarioSpec::load(path.to_str().unwrap()).unwrap();
+        let back = ScenarioSpec::parse(&spec.to_file()).unwrap();
+        assert_eq!(back, spec, "{}", path.display());
+        n += 1;
+    }
+    assert!(n >= 1);
+    let ghx = ScenarioSpec::load(dir.join("gusty-hex-x.json").to_str().unwrap()).unwrap();
+    let band = ghx.tightened_band().unwrap();
+    // The band the CLI prints is the one common to the six rotors (the highest floor, the
+    // lowest ceiling); tolerance 1 mN, as the README quotes it to three decimals.
+    let lo = band.lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let hi = band.upper.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        (lo - 2.998).abs() < 1e-3 && (hi - 3.002).abs() < 1e-3,
+        "[{lo}, {hi}]"
+    );
+    // Hover lies below every rotor's own floor.
+    for (h, l) in band.hover.iter().zip(&band.lower) {
+        assert!(h < l, "hover {h} N, floor {l} N");
+    }
+    assert!(ghx.warnings().iter().any(|w| w.contains("hover")));
+}
