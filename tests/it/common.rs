@@ -103,6 +103,39 @@ pub fn default_guidance(
     .expect("the default parameters are valid")
 }
 
+/// Each problem solved alone on the GPU, then all of them in one GPU batch and in one CPU batch
+/// (every pair with `exhaustive`, else the early exit): (alone, GPU batch, CPU batch), each in
+/// the problems' order.
+pub fn alone_and_batched(
+    guidance: &mut [ccoguide::guidance::Guidance],
+    problems: &[RandomProblem],
+    gpu: &mut ccoguide::compute::GpuSampler,
+    exhaustive: bool,
+) -> (
+    Vec<ccoguide::guidance::Solution>,
+    Vec<ccoguide::guidance::Solution>,
+    Vec<ccoguide::guidance::Solution>,
+) {
+    use ccoguide::guidance::{EvalJob, solve_batch, solve_gpu_batch};
+    let alone = guidance
+        .iter_mut()
+        .zip(problems)
+        .map(|(g, p)| g.solve_gpu(&problem(p), gpu, exhaustive).unwrap())
+        .collect();
+    let mut jobs: Vec<EvalJob> = guidance
+        .iter_mut()
+        .zip(problems)
+        .map(|(g, p)| EvalJob {
+            guidance: g,
+            problem: problem(p),
+            exhaustive,
+        })
+        .collect();
+    let batch = solve_gpu_batch(&mut jobs, gpu).unwrap();
+    let cpu = solve_batch(&mut jobs);
+    (alone, batch, cpu)
+}
+
 /// The tests' RNG, always seeded.
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)

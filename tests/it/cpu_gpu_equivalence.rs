@@ -373,7 +373,6 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     // same f32 kernels on the same rows: exact equality), the CPU batch returns exactly each
     // CPU solve, and the two paths agree except near a boundary.
     let Some(mut gpu) = gpu() else { return };
-    use ccoguide::guidance::{EvalJob, solve_batch, solve_gpu_batch};
     let vehicles = [
         Vehicle::quad_x(),
         Vehicle::new(&common::multirotor(6)).unwrap(),
@@ -390,26 +389,8 @@ fn a_batch_decides_as_its_problems_one_by_one() {
         let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
         problems.push(random_problem_with(&mut rng, mode, nv, nh, n_obs));
     }
-    let alone: Vec<Solution> = guidance
-        .iter_mut()
-        .zip(&problems)
-        .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu, true).unwrap())
-        .collect();
-    let (batch, cpu_batch) = {
-        let mut jobs: Vec<EvalJob> = guidance
-            .iter_mut()
-            .zip(&problems)
-            .map(|(g, p)| EvalJob {
-                guidance: g,
-                problem: problem(p),
-                exhaustive: true,
-            })
-            .collect();
-        (
-            solve_gpu_batch(&mut jobs, &mut gpu).unwrap(),
-            solve_batch(&mut jobs),
-        )
-    };
+    let (alone, batch, cpu_batch) =
+        common::alone_and_batched(&mut guidance, &problems, &mut gpu, true);
     let mut totals = Tally::default();
     for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
         let (b, a) = (&batch[i], &alone[i]);

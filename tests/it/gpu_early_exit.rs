@@ -17,9 +17,7 @@ use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::heading_order;
 use ccoguide::guidance::thrust::pair_margins;
-use ccoguide::guidance::{
-    EvalJob, Guidance, GuidanceParams, Mode, Outcome, Solution, solve_batch, solve_gpu_batch,
-};
+use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Solution};
 use ccoguide::model::vehicle::{PerRotor, Vehicle};
 use common::{RandomProblem, problem, random_problem_with};
 use nalgebra::Vector3;
@@ -376,26 +374,7 @@ fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
             }
         });
     }
-    let alone: Vec<Solution> = guidance
-        .iter_mut()
-        .zip(&problems)
-        .map(|(g, p)| g.solve_gpu(&problem(p), &mut gpu, false).unwrap())
-        .collect();
-    let (batch, cpu) = {
-        let mut jobs: Vec<EvalJob> = guidance
-            .iter_mut()
-            .zip(&problems)
-            .map(|(g, p)| EvalJob {
-                guidance: g,
-                problem: problem(p),
-                exhaustive: false,
-            })
-            .collect();
-        (
-            solve_gpu_batch(&mut jobs, &mut gpu).unwrap(),
-            solve_batch(&mut jobs),
-        )
-    };
+    let (alone, batch, cpu) = common::alone_and_batched(&mut guidance, &problems, &mut gpu, false);
     let mut outcomes = [0; 3];
     for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
         assert_eq!(batch[i].chosen, alone[i].chosen, "problem {i}");

@@ -34,6 +34,17 @@ fn untimed(mc: &MonteCarlo) -> serde_json::Value {
     v
 }
 
+/// [`untimed_runs`] without the GPU tick count (a CPU and a GPU runner fly the same runs).
+fn untimed_uncounted_runs(mc: &MonteCarlo) -> Vec<serde_json::Value> {
+    untimed_runs(mc)
+        .into_iter()
+        .map(|mut v| {
+            v.as_object_mut().unwrap().remove("gpu_ticks");
+            v
+        })
+        .collect()
+}
+
 fn untimed_runs(mc: &MonteCarlo) -> Vec<serde_json::Value> {
     mc.runs
         .iter()
@@ -111,16 +122,7 @@ fn slow_gpu_lockstep_gives_the_cpu_table() {
             .all(|r| r.gpu_ticks == r.guidance_ticks && r.gpu_ticks > 0)
     );
     assert_eq!(gpu.table.backend, "gpu");
-    let strip = |mc: &MonteCarlo| {
-        untimed_runs(mc)
-            .into_iter()
-            .map(|mut v| {
-                v.as_object_mut().unwrap().remove("gpu_ticks");
-                v
-            })
-            .collect::<Vec<_>>()
-    };
-    assert_eq!(strip(&gpu), strip(&cpu));
+    assert_eq!(untimed_uncounted_runs(&gpu), untimed_uncounted_runs(&cpu));
     assert_eq!(untimed(&gpu), untimed(&cpu));
 }
 
@@ -284,19 +286,10 @@ fn gpu_lockstep_gives_the_cpu_runs_on_the_hexarotor() {
             .iter()
             .all(|r| r.gpu_ticks == r.guidance_ticks && r.gpu_ticks > 0)
     );
-    let strip = |mc: &MonteCarlo| {
-        untimed_runs(mc)
-            .into_iter()
-            .map(|mut v| {
-                v.as_object_mut().unwrap().remove("gpu_ticks");
-                v
-            })
-            .collect::<Vec<_>>()
-    };
     // A run flown differently must be explained by f32: replayed on the CPU with each tick
     // solved again on the GPU, every disagreement lies within the equivalence tests'
     // tolerances (`shadow_run` panics otherwise) and some selection differed near a boundary.
-    let (g_runs, c_runs) = (strip(&gpu), strip(&cpu));
+    let (g_runs, c_runs) = (untimed_uncounted_runs(&gpu), untimed_uncounted_runs(&cpu));
     let mut differing = 0;
     for (k, (a, b)) in g_runs.iter().zip(&c_runs).enumerate() {
         if a != b {
