@@ -136,6 +136,28 @@ pub fn alone_and_batched(
     (alone, batch, cpu)
 }
 
+/// The tolerance of the CPU/GPU comparisons on a CCO interval margin \[m\]: f32 carries about
+/// 1e-7 relative error per operation, which over distances of tens of metres and the kernels'
+/// short chains of operations stays well under 1 mm.
+pub const TOL_CCO: f64 = 1e-3;
+/// The tolerance on a rotor slack \[N\]: thrusts of a few newtons through the thrust test's
+/// chain of products, with the same f32 error per operation.
+pub const TOL_THRUST: f64 = 1e-3;
+
+/// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
+/// decisive step (the first one below zero, else the smallest), or before it.
+pub fn near_thrust_boundary(m: &[f64]) -> bool {
+    let decisive = m
+        .iter()
+        .copied()
+        .find(|x| *x < 0.0)
+        .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
+    m.iter()
+        .take_while(|x| **x >= 0.0)
+        .chain(std::iter::once(&decisive))
+        .any(|x| x.abs() <= TOL_THRUST)
+}
+
 /// The tests' RNG, always seeded.
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)

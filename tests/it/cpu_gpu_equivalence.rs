@@ -23,8 +23,7 @@ use ccoguide::model::vehicle::{PerRotor, Vehicle};
 use common::{RandomProblem, problem, random_problem_with};
 use nalgebra::Vector3;
 
-const TOL_CCO: f64 = 1e-3;
-const TOL_THRUST: f64 = 1e-3;
+use common::{TOL_CCO, near_thrust_boundary};
 
 /// The GPU sampler, or None where `CCOGUIDE_ALLOW_NO_GPU=1` waives a missing adapter.
 pub(crate) fn gpu() -> Option<GpuSampler> {
@@ -43,20 +42,6 @@ struct Tally {
     heading: usize,
     pair_count: usize,
     selection: usize,
-}
-
-/// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
-/// decisive step (the first one below zero, else the smallest), or before it.
-fn near_thrust_boundary(m: &[f64]) -> bool {
-    let decisive = m
-        .iter()
-        .copied()
-        .find(|x| *x < 0.0)
-        .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
-    m.iter()
-        .take_while(|x| **x >= 0.0)
-        .chain(std::iter::once(&decisive))
-        .any(|x| x.abs() <= TOL_THRUST)
 }
 
 /// Compares the CPU's and the GPU's per-sample results and selections; panics on a

@@ -23,8 +23,7 @@ use common::{RandomProblem, problem, random_problem_with};
 use nalgebra::Vector3;
 use rand_chacha::ChaCha8Rng;
 
-const TOL_CCO: f64 = 1e-3;
-const TOL_THRUST: f64 = 1e-3;
+use common::{TOL_CCO, near_thrust_boundary};
 
 /// The GPU sampler, or None where no adapter exists and `CCOGUIDE_ALLOW_NO_GPU=1` waives the
 /// GPU tests (`common::gpu_available`: without it they fail).
@@ -33,20 +32,6 @@ fn gpu() -> Option<GpuSampler> {
         return None;
     }
     Some(GpuSampler::new().expect("the GPU sampler opens on the adapter found"))
-}
-
-/// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
-/// decisive step (the first one below zero, else the smallest), or before it.
-fn near_thrust_boundary(m: &[f64]) -> bool {
-    let decisive = m
-        .iter()
-        .copied()
-        .find(|x| *x < 0.0)
-        .unwrap_or_else(|| m.iter().copied().fold(f64::INFINITY, f64::min));
-    m.iter()
-        .take_while(|x| **x >= 0.0)
-        .chain(std::iter::once(&decisive))
-        .any(|x| x.abs() <= TOL_THRUST)
 }
 
 /// Whether velocity sample `vi` has a decision near its boundary: a CCO interval margin, or a
