@@ -133,11 +133,11 @@ enum Command {
     /// defaults (τ = 2.5 s, `default` samples) for obstacles no faster than the vehicle and
     /// tracked closely (paper-mc, crowd, head-on, hexa: robust CR 0–5 %); a dozen obstacles and
     /// a goal that must be reached: --params '{"horizon": 2}' (crowd: goal 96 %, CR 6 %);
-    /// obstacles faster than v_max (fast) or late, noisy reports (noisy): a robust CR near
-    /// 8–9 % that no guidance parameter removes (a larger epsilon_r narrows the rotor band and
-    /// makes it worse); disturbances that leave `ccoguide scenario FILE`'s rotor band without
-    /// hover (gusty): a vehicle with a wider thrust range (the robust guidance holds its
-    /// target).
+    /// obstacles faster than v_max (fast) or late, noisy reports (noisy): --samples dense
+    /// (robust CR 8 % and 9 % with default, 3 % and 5 % with dense, at 8–14 times the tick
+    /// cost; a larger epsilon_r narrows the rotor band and makes it worse); disturbances that
+    /// leave `ccoguide scenario FILE`'s rotor band without hover (gusty): a vehicle with a
+    /// wider thrust range (the robust guidance holds its target).
     #[command(verbatim_doc_comment, after_help = scenarios_help(), args_conflicts_with_subcommands = true)]
     Montecarlo {
         #[command(subcommand)]
