@@ -87,20 +87,42 @@ pub fn tmp(name: &str) -> std::path::PathBuf {
     d
 }
 
-/// The guidance of `mode` on `vehicle` with the default parameters and controller gains, at the
-/// guidance's 50 Hz time step (the set-up most tests solve their random problems with).
-pub fn default_guidance(
+/// The guidance of `mode` on `vehicle` with `params` and the default controller gains, at the
+/// guidance's 50 Hz time step.
+pub fn guidance_with(
     mode: Mode,
+    params: GuidanceParams,
     vehicle: &ccoguide::model::vehicle::Vehicle,
 ) -> ccoguide::guidance::Guidance {
     ccoguide::guidance::Guidance::new(
         mode,
-        GuidanceParams::default(),
+        params,
         &ccoguide::control::ControlGains::default(),
         vehicle,
         0.05,
     )
-    .expect("the default parameters are valid")
+    .expect("valid parameters")
+}
+
+/// [`guidance_with`] the default parameters (the set-up most tests solve their random problems
+/// with).
+pub fn default_guidance(
+    mode: Mode,
+    vehicle: &ccoguide::model::vehicle::Vehicle,
+) -> ccoguide::guidance::Guidance {
+    guidance_with(mode, GuidanceParams::default(), vehicle)
+}
+
+/// The GPU sampler for the GPU tests of `what`, or None where no adapter exists and
+/// `CCOGUIDE_ALLOW_NO_GPU=1` waives them ([`gpu_available`]: without it they fail).
+pub fn gpu_sampler(what: &str) -> Option<ccoguide::compute::GpuSampler> {
+    if !gpu_available(what) {
+        return None;
+    }
+    let g =
+        ccoguide::compute::GpuSampler::new().expect("the GPU sampler opens on the adapter found");
+    eprintln!("GPU adapter: {:?}", g.adapter());
+    Some(g)
 }
 
 /// Each problem solved alone on the GPU, then all of them in one GPU batch and in one CPU batch
@@ -136,9 +158,9 @@ pub fn alone_and_batched(
     (alone, batch, cpu)
 }
 
-/// The tolerance of the CPU/GPU comparisons on a CCO interval margin \[m\]: f32 carries about
-/// 1e-7 relative error per operation, which over distances of tens of metres and the kernels'
-/// short chains of operations stays well under 1 mm.
+/// The tolerance of the CPU/GPU comparisons on a CCO interval margin \[m\]: f32 rounds a
+/// distance of tens of metres to about 2e-6 m per operation, so 1 mm leaves the kernels' short
+/// chains of operations some 500 roundings of room.
 pub const TOL_CCO: f64 = 1e-3;
 /// The tolerance on a rotor slack \[N\]: thrusts of a few newtons through the thrust test's
 /// chain of products, with the same f32 error per operation.

@@ -25,16 +25,6 @@ use nalgebra::Vector3;
 
 use common::{TOL_CCO, near_thrust_boundary};
 
-/// The GPU sampler, or None where `CCOGUIDE_ALLOW_NO_GPU=1` waives a missing adapter.
-pub(crate) fn gpu() -> Option<GpuSampler> {
-    if !common::gpu_available("the CPU/GPU equivalence") {
-        return None;
-    }
-    let g = GpuSampler::new().expect("the GPU sampler opens on the adapter found");
-    eprintln!("GPU adapter: {:?}", g.adapter());
-    Some(g)
-}
-
 /// Disagreements between the two evaluations of one problem.
 #[derive(Default, Debug)]
 struct Tally {
@@ -132,7 +122,9 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
     // Given 300 seeded random problems per mode — obstacles 0–16, velocity samples from 64 to
     // 65 536 (mostly small, a few at the largest sizes), headings 8–128 — the GPU and CPU paths
     // agree on every per-sample flag and on the selection, except near a boundary.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     let vehicle = Vehicle::quad_x();
     let mut totals = Tally::default();
     let mut problems = 0;
@@ -187,7 +179,9 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
 fn gpu_and_cpu_agree_on_degenerate_problems() {
     // Obstacles touching the vehicle (everything in the CCO from δ = 0), an empty free set
     // (surrounded), and impossible thrust limits (no feasible pair): same outcomes.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     let params = GuidanceParams::default();
     let mut rng = common::rng(99);
     let touching = |p: &mut RandomProblem| {
@@ -258,14 +252,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     }
     // Sample sets at the edges: a single velocity, a single heading.
     let vehicle = Vehicle::quad_x();
-    let mut g = Guidance::new(
-        Mode::Robust,
-        params.clone(),
-        &ControlGains::default(),
-        &vehicle,
-        0.05,
-    )
-    .unwrap();
+    let mut g = common::guidance_with(Mode::Robust, params.clone(), &vehicle);
     let reference = ccoguide::math::filter::ReferenceState::initial(
         2,
         Vector3::zeros(),
@@ -333,7 +320,9 @@ fn slow_shadow_every_tick_of_paper_mc_runs_on_the_gpu() {
     // Given CPU-backend paper-mc runs (seeds 0–2, robust and original-cco), every guidance tick
     // solved again on the GPU picks the same pair, except at ticks where a decisive sample lies
     // within the tolerances above (counted and printed).
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     use ccoguide::sim::closed_loop::SimConfig;
     use ccoguide::sim::scenario::ScenarioKind;
     let mut near_ticks = 0;
@@ -357,7 +346,9 @@ fn a_batch_decides_as_its_problems_one_by_one() {
     // dispatch returns for each problem exactly what the problem alone returns on the GPU (the
     // same f32 kernels on the same rows: exact equality), the CPU batch returns exactly each
     // CPU solve, and the two paths agree except near a boundary.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     let vehicles = [
         Vehicle::quad_x(),
         Vehicle::new(&common::multirotor(6)).unwrap(),
@@ -416,7 +407,9 @@ fn a_batch_decides_as_its_problems_one_by_one() {
 fn a_vehicle_past_the_kernels_rotor_limit_is_answered_on_the_cpu() {
     // Given a ten-rotor vehicle (the kernels take at most eight), the GPU path refuses the
     // problem with a reason, and the `gpu` evaluator answers it on the CPU, as the CPU would.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     use ccoguide::compute::GpuError;
     use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
     let vehicle = Vehicle::new(&common::multirotor(10)).unwrap();
@@ -447,7 +440,9 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
     // whatever the adapter's limit), both GPU paths return `Unsupported` naming the table
     // (before this check, wgpu's validation panicked in create_bind_group) before anything is
     // uploaded, and the sampler keeps working for the next problem.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     use ccoguide::compute::layout::{ObstacleRow, PredRow, RotorRow};
     use ccoguide::compute::{GpuError, GpuInput, ThrustTest};
     let limit = gpu.max_buffer_bytes();
@@ -507,7 +502,9 @@ fn slow_dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
     // Monte Carlo runs ended differently (README, *Monte Carlo*): replaying the CPU run's ticks
     // on the GPU, the first tick whose selections differ has every per-sample disagreement
     // within the f32 tolerances above (`compare` asserts it): a boundary case, not a bug.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
     use ccoguide::guidance::samples::SamplePreset;
     use ccoguide::sim::montecarlo::MonteCarloConfig;
     // Those runs drew every tick's samples from sample seed 7 (before each run drew its own).

@@ -25,15 +25,6 @@ use rand_chacha::ChaCha8Rng;
 
 use common::{TOL_CCO, near_thrust_boundary};
 
-/// The GPU sampler, or None where no adapter exists and `CCOGUIDE_ALLOW_NO_GPU=1` waives the
-/// GPU tests (`common::gpu_available`: without it they fail).
-fn gpu() -> Option<GpuSampler> {
-    if !common::gpu_available("the GPU early-exit tests") {
-        return None;
-    }
-    Some(GpuSampler::new().expect("the GPU sampler opens on the adapter found"))
-}
-
 /// Whether velocity sample `vi` has a decision near its boundary: a CCO interval margin, or a
 /// thrust slack of one of the headings up to heading rank `upto` (all with None).
 fn sample_near(g: &Guidance, p: &RandomProblem, vi: usize, upto: Option<usize>) -> bool {
@@ -178,7 +169,9 @@ fn the_early_exit_decides_as_the_exhaustive_kernels_and_the_cpu_on_random_proble
     // headings, 0 to 16 obstacles, quad-x and a hexarotor), the GPU's early exit chooses what
     // the exhaustive kernels and the CPU choose, except near a boundary, with at most the
     // exhaustive kernels' pair-steps; all three outcomes occur.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
     let vehicles = [
         Vehicle::quad_x(),
         Vehicle::new(&common::multirotor(6)).unwrap(),
@@ -260,7 +253,9 @@ fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
     // cost ties (duplicates and mirrored samples), no feasible sample (rotor limits no pair
     // meets, and a band so narrow that almost nothing passes), on quad-x and a hexarotor, the
     // early exit decides as the exhaustive kernels and the CPU.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
     let mut narrow = Vehicle::quad_x_params();
     narrow.rotor_min = PerRotor::All(2.4);
     narrow.rotor_max = PerRotor::All(2.6);
@@ -332,7 +327,9 @@ fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
     // hexarotor (the batch pads the quad's rotor rows): the batched early exit chooses for each
     // problem what the problem alone chooses on the GPU (the same kernels: exact) and what the
     // CPU chooses (near a boundary aside).
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
     let mut narrow = Vehicle::quad_x_params();
     narrow.rotor_min = PerRotor::All(2.4);
     narrow.rotor_max = PerRotor::All(2.6);
@@ -391,7 +388,9 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     // 19 rank bits, leaving 13 for the first flagged interval, and a grid of K = 10 000 steps),
     // the early exit refuses it with a reason naming the key, the `gpu` evaluator answers it on
     // the CPU as the CPU would, and the sampler keeps working.
-    let Some(mut gpu) = gpu() else { return };
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
     use ccoguide::compute::batch::key_fits;
     use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
     assert!(key_fits(65_537, 10_001));

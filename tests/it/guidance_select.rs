@@ -436,14 +436,7 @@ fn impossible_thrust_limits_give_no_feasible_sample_and_hold() {
     p.rotor_max = ccoguide::model::vehicle::PerRotor::All(2.6);
     let vehicle = Vehicle::new(&p).unwrap();
     let params = GuidanceParams::default();
-    let mut g = Guidance::new(
-        Mode::Robust,
-        params.clone(),
-        &ControlGains::default(),
-        &vehicle,
-        0.05,
-    )
-    .unwrap();
+    let mut g = common::guidance_with(Mode::Robust, params.clone(), &vehicle);
     assert!(g.thrust_tables().impossible());
     let reference =
         ReferenceState::initial(2, Vector3::zeros(), Vector3::new(1.0, 0.0, 0.0), 0.3, 0.0);

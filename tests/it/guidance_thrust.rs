@@ -7,9 +7,9 @@ use crate::common;
 
 use std::sync::Arc;
 
-use ccoguide::control::{ControlGains, ControlParams, initial_reference};
+use ccoguide::control::{ControlParams, initial_reference};
 use ccoguide::guidance::preferred::unwrap_near;
-use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Target};
+use ccoguide::guidance::{GuidanceParams, Mode, Problem, Target};
 use ccoguide::model::disturbance::SumOfSines;
 use ccoguide::model::plant::PlantState;
 use ccoguide::model::vehicle::Vehicle;
@@ -56,14 +56,7 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
     let vehicle = Vehicle::quad_x();
     // The paper's horizon (5 s): the longest flight the promise covers.
     let params = GuidanceParams::paper();
-    let mut g = Guidance::new(
-        Mode::Robust,
-        params.clone(),
-        &ControlGains::default(),
-        &vehicle,
-        0.05,
-    )
-    .unwrap();
+    let mut g = common::guidance_with(Mode::Robust, params.clone(), &vehicle);
     let mut rng = common::rng(2024);
     let (mut feasible, mut infeasible, mut infeasible_but_flew_in_f) = (0, 0, 0);
     for case in 0..300 {

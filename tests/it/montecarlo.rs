@@ -276,7 +276,7 @@ fn gpu_lockstep_gives_the_cpu_runs_on_the_hexarotor() {
         backend,
         ..MonteCarloConfig::for_scenario(spec.clone()).unwrap()
     };
-    let Some(mut sampler) = crate::cpu_gpu_equivalence::gpu() else {
+    let Some(mut sampler) = crate::common::gpu_sampler("the GPU lockstep on the hexarotor") else {
         return;
     };
     let gpu = montecarlo(&cfg(BackendKind::Gpu), &|_, _, _| {}).unwrap();
