@@ -106,7 +106,7 @@ impl McapRuns {
 
 /// Creates the folder of `cfg`'s recordings, when it keeps any.
 fn create_mcap_dir(cfg: &MonteCarloConfig) -> Result<(), SimError> {
-    if let (Some(dir), false) = (&cfg.mcap_dir, cfg.mcap == McapRuns::None) {
+    if let Some(dir) = cfg.recording_dir() {
         std::fs::create_dir_all(dir).map_err(|source| SimError::Io {
             path: dir.display().to_string(),
             source,
@@ -117,7 +117,7 @@ fn create_mcap_dir(cfg: &MonteCarloConfig) -> Result<(), SimError> {
 
 /// Keeps or removes a run's recording (written as `….mcap.part` while it flies): renamed to
 /// `<mode>-seed<S>.mcap` when `runs` keeps the run, else removed. A recording that failed is
-/// recorded in the run's `failed` instead.
+/// logged as a warning (the run's figures stand).
 fn settle_recording(out: &mut RunOutput, runs: McapRuns) {
     let Some(recorded) = out.recorded.take() else {
         return;
@@ -189,10 +189,18 @@ impl MonteCarloConfig {
         c.control.gains = self.gains.clone();
         c.backend = BackendKind::Cpu;
         c.transport = Transport::InProcess;
-        if let (Some(dir), false) = (&self.mcap_dir, self.mcap == McapRuns::None) {
+        if let Some(dir) = self.recording_dir() {
             c.mcap = Some(dir.join(format!("{}-seed{}.mcap.part", mode.name(), c.seed)));
         }
         Ok(c)
+    }
+
+    /// Where the recordings go: `mcap_dir`, unless no run is kept.
+    #[must_use]
+    pub fn recording_dir(&self) -> Option<&Path> {
+        self.mcap_dir
+            .as_deref()
+            .filter(|_| self.mcap != McapRuns::None)
     }
 
     /// Checks what every Monte Carlo needs: runs, modes once each, the parameters and gains,

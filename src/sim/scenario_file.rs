@@ -122,11 +122,19 @@ impl TightenedBand {
         self.lower.iter().zip(&self.upper).any(|(l, u)| l > u)
     }
 
-    /// `[2.173, 3.077] N` (over the rotors: the largest lower and the smallest upper bound).
+    /// The band every rotor shares \[N\]: the largest lower and the smallest upper bound.
+    #[must_use]
+    pub fn common(&self) -> (f64, f64) {
+        (
+            self.lower.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            self.upper.iter().copied().fold(f64::INFINITY, f64::min),
+        )
+    }
+
+    /// `[2.173, 3.077] N`: [`Self::common`].
     #[must_use]
     pub fn describe_limits(&self) -> String {
-        let lo = self.lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let hi = self.upper.iter().copied().fold(f64::INFINITY, f64::min);
+        let (lo, hi) = self.common();
         format!("[{lo:.3}, {hi:.3}] N")
     }
 

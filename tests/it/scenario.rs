@@ -359,8 +359,7 @@ fn the_documented_scenario_files_load_and_say_what_the_readme_says() {
     let band = ghx.tightened_band().unwrap();
     // The band the CLI prints is the one common to the six rotors (the highest floor, the
     // lowest ceiling); tolerance 1 mN, as the README quotes it to three decimals.
-    let lo = band.lower.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let hi = band.upper.iter().copied().fold(f64::INFINITY, f64::min);
+    let (lo, hi) = band.common();
     assert!(
         (lo - 2.998).abs() < 1e-3 && (hi - 3.002).abs() < 1e-3,
         "[{lo}, {hi}]"
