@@ -256,16 +256,28 @@ fn p99(mut v: Vec<f64>) -> f64 {
     v[(0.99 * v.len() as f64).ceil() as usize - 1]
 }
 
-/// 2 000 connections to `s`, each holding half a request head.
+/// 2 000 connections to `s`, each holding half a request head, all of them accepted by the
+/// server when this returns: a fresh connection made after them is answered, and the accept
+/// loop takes connections in the order they arrived.
 fn slow_crowd(s: &Loopback) -> Vec<TcpStream> {
-    (0..2000)
+    let crowd = (0..2000)
         .map(|_| {
             let mut c = TcpStream::connect(s.addr()).unwrap();
             c.write_all(b"POST /v1/solve HTTP/1.1\r\nhost: x\r\ncontent-le")
                 .unwrap();
             c
         })
-        .collect()
+        .collect();
+    let mut last = TcpStream::connect(s.addr()).unwrap();
+    last.write_all(b"GET /v1/info HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n")
+        .unwrap();
+    let mut answer = Vec::new();
+    last.read_to_end(&mut answer).unwrap();
+    assert!(
+        answer.starts_with(b"HTTP/1.1 200"),
+        "the server answers beside the crowd"
+    );
+    crowd
 }
 
 #[test]
