@@ -8,6 +8,14 @@
 @group(0) @binding(5) var<storage, read> obstacles: array<ObstacleRow>;   // obstacle-major
 @group(0) @binding(6) var<storage, read> obstacle_start: array<u32>;      // per obstacle
 
+// Larger than any margin [m].
+const BIG: f32 = 3.0e38;
+// What the membership test's jumps (cco_groups) leave in hand for f32 rounding [m]: the
+// margins, C and E are each within about 1e-5 m of their f64 values at the 100 m scale of a
+// horizon (f32 keeps 24 bits), so 1e-3 m is a hundredfold reserve, and a jump costs at most
+// 1e-3 m of the distance it could skip.
+const CCO_SKIP_SLACK: f32 = 1e-3;
+
 // Four samples, one per vec4 component.
 struct Four {
     vx: vec4<f32>,
@@ -63,19 +71,73 @@ fn latest(a: vec4<u32>) -> u32 {
     return max(max(a.x, a.y), max(a.z, a.w));
 }
 
+// Up to sixteen samples as four groups of four. Members, not an indexed array: a CPU driver
+// (lavapipe) keeps a private array indexed in a loop in memory and gathers every access, lane
+// by lane.
+struct Groups {
+    a: Four,
+    b: Four,
+    c: Four,
+    d: Four,
+};
+
 // The largest first flagged interval of the first `n` groups.
-fn latest_of(g: ptr<function, array<Four, 4>>, n: u32) -> u32 {
-    var l = 0u;
-    for (var q = 0u; q < n; q = q + 1u) {
-        l = max(l, latest((*g)[q].first));
+fn latest_of(g: ptr<function, Groups>, n: u32) -> u32 {
+    var l = latest((*g).a.first);
+    if (n > 1u) {
+        l = max(l, latest((*g).b.first));
+    }
+    if (n > 2u) {
+        l = max(l, latest((*g).c.first));
+    }
+    if (n > 3u) {
+        l = max(l, latest((*g).d.first));
     }
     return l;
 }
 
+// The smallest margin at the current grid point of the first `n` groups' samples whose first
+// flagged interval so far lies past interval k (the others cannot change), +inf if none.
+fn nearest_open(g: ptr<function, Groups>, n: u32, k: u32) -> f32 {
+    let far = vec4<f32>(BIG);
+    let kk = vec4<u32>(k);
+    var m = select(far, (*g).a.m_prev, (*g).a.first > kk);
+    if (n > 1u) {
+        m = min(m, select(far, (*g).b.m_prev, (*g).b.first > kk));
+    }
+    if (n > 2u) {
+        m = min(m, select(far, (*g).c.m_prev, (*g).c.first > kk));
+    }
+    if (n > 3u) {
+        m = min(m, select(far, (*g).d.m_prev, (*g).d.first > kk));
+    }
+    return min(min(m.x, m.y), min(m.z, m.w));
+}
+
+// The margins of the first `n` groups at grid point `gp` (grid row `gk`, obstacle row `row`).
+fn margins_at(g: ptr<function, Groups>, n: u32, gk: vec4<f32>, row: ObstacleRow) {
+    (*g).a.m_prev = margin((*g).a, gk.x, row);
+    if (n > 1u) {
+        (*g).b.m_prev = margin((*g).b, gk.x, row);
+    }
+    if (n > 2u) {
+        (*g).c.m_prev = margin((*g).c, gk.x, row);
+    }
+    if (n > 3u) {
+        (*g).d.m_prev = margin((*g).d, gk.x, row);
+    }
+}
+
 // The CCO test of the first `n` (1 to 4) groups of four samples of problem `pr`, every table row
 // loaded once for all of them; each group's `first` ends as its first flagged intervals
-// (n_steps: outside the CCO).
-fn cco_groups(g: ptr<function, array<Four, 4>>, n: u32, pr: ProblemRow) {
+// (n_steps: outside the CCO). `n` is a constant where it is called, so its branches fold.
+//
+// Per obstacle, before each interval k the test jumps past the intervals that no open sample
+// can flag: with m the smallest margin at grid point k - 1 and C, E the obstacle's skip bound
+// (ObstacleRow.slope.yz; guidance::cco::CcoTables::skip_bound), every interval j >= k with
+// E_j < m + C_{k-1} is unflagged for every sample of the groups, and E is nondecreasing. The
+// slack CCO_SKIP_SLACK keeps the jump short of any interval whose f32 test could still flag.
+fn cco_groups(g: ptr<function, Groups>, n: u32, pr: ProblemRow) {
     let n_obstacles = pr.counts.y;
     let n_steps = pr.counts.z;
     let step = pr.consts.x;
@@ -87,18 +149,39 @@ fn cco_groups(g: ptr<function, array<Four, 4>>, n: u32, pr: ProblemRow) {
             continue;
         }
         let rows = pr.bases.y + i * n_steps;
-        let g_prev = grid[pr.bases.x + start - 1u];
         let row_prev = obstacles[rows + start - 1u];
-        for (var q = 0u; q < n; q = q + 1u) {
-            (*g)[q].m_prev = margin((*g)[q], g_prev.x, row_prev);
-        }
-        for (var k = start; k < limit; k = k + 1u) {
+        margins_at(g, n, grid[pr.bases.x + start - 1u], row_prev);
+        var c_prev = row_prev.slope.y;
+        var k = start;
+        while (k < limit) {
+            // The first interval from k on that an open sample may flag.
+            let reach = nearest_open(g, n, k) + c_prev - CCO_SKIP_SLACK;
+            var j = k;
+            while (j < limit && obstacles[rows + j].slope.z < reach) {
+                j = j + 1u;
+            }
+            if (j >= limit) {
+                break;
+            }
+            if (j > k) {
+                margins_at(g, n, grid[pr.bases.x + j - 1u], obstacles[rows + j - 1u]);
+            }
+            k = j;
             let gk = grid[pr.bases.x + k];
             let row = obstacles[rows + k];
-            for (var q = 0u; q < n; q = q + 1u) {
-                (*g)[q] = test_interval((*g)[q], gk, row, step, k);
+            (*g).a = test_interval((*g).a, gk, row, step, k);
+            if (n > 1u) {
+                (*g).b = test_interval((*g).b, gk, row, step, k);
             }
+            if (n > 2u) {
+                (*g).c = test_interval((*g).c, gk, row, step, k);
+            }
+            if (n > 3u) {
+                (*g).d = test_interval((*g).d, gk, row, step, k);
+            }
+            c_prev = row.slope.y;
             limit = latest_of(g, n);
+            k = k + 1u;
         }
     }
 }
@@ -106,7 +189,7 @@ fn cco_groups(g: ptr<function, array<Four, 4>>, n: u32, pr: ProblemRow) {
 // The CCO test of samples s0 ... s0 + 15 of problem `pr` (the exhaustive `evaluate` kernel).
 fn cco(s0: u32, pr: ProblemRow) {
     let n_steps = pr.counts.z;
-    var g = array<Four, 4>(
+    var g = Groups(
         load_four(s0, 1u, n_steps),
         load_four(s0 + 4u, 1u, n_steps),
         load_four(s0 + 8u, 1u, n_steps),
@@ -115,9 +198,10 @@ fn cco(s0: u32, pr: ProblemRow) {
     cco_groups(&g, 4u, pr);
     let n = vec4<u32>(n_steps);
     let none = vec4<u32>(NONE);
-    for (var q = 0u; q < 4u; q = q + 1u) {
-        store_four(s0 + 4u * q, select(none, g[q].first, g[q].first < n));
-    }
+    store_four(s0, select(none, g.a.first, g.a.first < n));
+    store_four(s0 + 4u, select(none, g.b.first, g.b.first < n));
+    store_four(s0 + 8u, select(none, g.c.first, g.c.first < n));
+    store_four(s0 + 12u, select(none, g.d.first, g.d.first < n));
 }
 
 fn store_four(s: u32, first: vec4<u32>) {

@@ -16,13 +16,18 @@
 //   raises BEST2 with atomicMax.
 // - finish: each problem's chosen heading next to its BEST words, for the readback.
 //
-// The thrust test of one sample: headings in chunks of 32 in heading-cost order; grid step 0
-// of a chunk's headings four at a time (most pairs fail there, where the snap and psi'' jump),
-// then the chunk's survivors in rank order, four at a time, each window walking steps 1 ... K
-// until its pairs fail or one passes every step: the sample's first feasible heading (each pair
-// stops at its first violated step; the scan stops at the first window with a feasible pair).
-// The heading-independent velocity step is computed once per sample and grid step and kept in
-// a per-invocation cache (Params.cache_steps of them, at most CACHE_STEPS; steps past it are
+// The thrust tests of a lane: its samples in groups taken in rank order — four samples per
+// group when the lane holds four or more (one per vec4 component, so that each heading row
+// loaded at grid step 0 serves four pairs, as in the exhaustive `evaluate`), else one sample
+// with four headings per test. Per group and chunk of 32 headings (in heading-cost order):
+// grid step 0 of every open sample against every heading of the chunk, in a loop whose bounds
+// are the same in every lane (most pairs fail there, where the snap and psi'' jump, so this is
+// where the work is and where a CPU driver must not diverge); then each sample's step-0
+// survivors in windows of four, each window walking steps 1 ... K until its pairs fail or one
+// passes every step: the sample's first feasible heading (each pair stops at its first
+// violated step; the sample stops at the first window with a feasible pair). The
+// heading-independent velocity step is computed once per sample and grid step and kept in a
+// per-invocation cache (Params.cache_steps of them, at most CACHE_STEPS; steps past it are
 // recomputed by each window that reaches them). Every test is feasible_four (thrust.wgsl), the
 // exhaustive kernels' own arithmetic.
 
@@ -100,23 +105,15 @@ fn low_bits(m: u32, n: u32) -> u32 {
     return out;
 }
 
-// Whether sample `i` of the lane is a candidate of `phase`: phase 1, outside the CCO; phase 2,
-// inside with a key that can still beat BEST2.
-fn candidate(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32) -> bool {
+// Whether sample s (rank `rank`) can still change the answer of `phase`: phase 1, outside the
+// CCO and ranked before BEST1; phase 2, inside with a key that can still beat BEST2.
+fn open_now(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32) -> bool {
     let k = scratch[s].x;
     if (phase == 1u) {
-        return k == NONE;
+        return k == NONE && rank < atomicLoad(&state[p * STATE_WORDS + ST_BEST1]);
     }
     return k != NONE
         && fallback_key(k, rank, pr.early.z) > atomicLoad(&state[p * STATE_WORDS + ST_BEST2]);
-}
-
-// Whether a sample of rank `rank` can still change the answer (checked at each chunk).
-fn still_open(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32) -> bool {
-    if (phase == 1u) {
-        return rank < atomicLoad(&state[p * STATE_WORDS + ST_BEST1]);
-    }
-    return candidate(2u, p, pr, s, rank);
 }
 
 // Records that sample s (rank `rank`) has first feasible heading rank `h`.
@@ -129,169 +126,147 @@ fn succeed(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32, h: u32) {
     }
 }
 
-// The next candidate of the lane from sample `first` on (n: none). Phase 1 stops at the first
-// success, so a lane past BEST1 has none.
-fn next_candidate(phase: u32, p: u32, pr: ProblemRow, r0: u32, first: u32, n: u32) -> u32 {
-    for (var i = first; i < n; i = i + 1u) {
-        let rank = r0 + i * WORKGROUP;
-        if (phase == 1u && rank >= atomicLoad(&state[p * STATE_WORDS + ST_BEST1])) {
-            return n;
-        }
-        if (candidate(phase, p, pr, pr.samples.x + rank, rank)) {
-            return i;
-        }
-    }
-    return n;
-}
-
-// The thrust tests of the lane's `n` samples (ranks r0 + i WORKGROUP), in rank order, as one
-// loop over (sample, chunk, window, step), so that the lanes of a SIMD group stay busy although
-// their samples take different numbers of steps. Each helper has one call site (the kernel is
-// inlined whole: a CPU driver's compile time grows with its size).
+// The thrust tests of the lane's `n` samples (ranks r0 + i WORKGROUP) for `phase`, as the
+// header says. Each helper has one call site per entry point (the kernel is inlined whole: a
+// CPU driver's compile time grows with its size).
 fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
     let n_heading = pr.counts.x;
     let n_steps = pr.counts.z;
     // Tightened bounds no pair meets, or no heading: nothing is feasible, and no work is done
     // (as on the CPU).
-    if (pr.samples.z == THRUST_IMPOSSIBLE || n_heading == 0u) {
+    if (pr.samples.z == THRUST_IMPOSSIBLE || n_heading == 0u || n == 0u) {
         return;
     }
-    let thrust = pr.samples.z == THRUST_TEST;
-    if (thrust) {
-        load_vehicle(pr);
-    }
-    var pairs = 0u;
-    var steps = 0u;
-    var i = 0u;       // the lane's current sample
-    var next = 0u;    // where the search for the next candidate starts
-    var rank = 0u;
-    var s = 0u;
-    var v = vec3<f32>(0.0);
-    var chunk = 0u;   // first heading rank of the chunk of 32
-    var j = 0u;       // next quad of the chunk's step-0 pass; 8: its survivors
-    var mask = 0u;    // step-0 survivors of the chunk not scanned yet (bits from `chunk`)
-    var win = 0u;     // the survivors being walked through the grid
-    var k = 0u;       // the window's next grid step
-    var reach = 0u;   // velocity steps computed for this sample
-    var fresh = true; // a new candidate is due
-    let cache = min(params.cache_steps, CACHE_STEPS);
-    let cache_base = slot * cache;
-    loop {
-        if (fresh) {
-            i = next_candidate(phase, p, pr, r0, next, n);
-            if (i >= n) {
-                break;
-            }
-            rank = r0 + i * WORKGROUP;
-            s = pr.samples.x + rank;
-            v = velocity[s].xyz;
-            chunk = 0u;
-            j = 0u;
-            mask = 0u;
-            win = 0u;
-            reach = 0u;
-            fresh = false;
-            next = i + 1u;
-            if (!thrust) {
-                // No thrust test: every pair is feasible, the first heading first.
-                succeed(phase, p, pr, s, rank, 0u);
+    if (pr.samples.z == THRUST_NONE) {
+        // No thrust test: every pair is feasible, the first heading first (phase 1: the lane's
+        // first open sample; phase 2: each one that can still beat BEST2).
+        for (var i = 0u; i < n; i = i + 1u) {
+            let rank = r0 + i * WORKGROUP;
+            if (open_now(phase, p, pr, pr.samples.x + rank, rank)) {
+                succeed(phase, p, pr, pr.samples.x + rank, rank, 0u);
                 if (phase == 1u) {
                     break;
                 }
-                fresh = true;
-                continue;
             }
         }
-        if (j == 0u && !still_open(phase, p, pr, s, rank)) {
-            // Another lane made this sample irrelevant: on to the next candidate.
-            fresh = true;
+        return;
+    }
+    load_vehicle(pr);
+    let per = select(1u, 4u, SAMPLES >= 4u);
+    let lanes = vec4<u32>(0u, 1u, 2u, 3u);
+    var pairs = 0u;   // pairs whose grid step 0 was tested
+    var steps = 0u;   // pair-steps past grid step 0
+    var done = false; // phase 1: the lane has a success (its later samples rank higher)
+    let cache = min(params.cache_steps, CACHE_STEPS);
+    let cache_base = slot * cache;
+    var cached = NONE; // the sample whose velocity steps 1 ... reach - 1 the cache holds
+    var reach = 1u;
+    for (var i0 = 0u; i0 < n && !done; i0 = i0 + per) {
+        // The group's samples, one per component (components past the group: none).
+        let i = min(vec4<u32>(i0) + lanes, vec4<u32>(n - 1u));
+        let rank = vec4<u32>(r0) + i * WORKGROUP;
+        let s = vec4<u32>(pr.samples.x) + rank;
+        var open = vec4<bool>(false);
+        for (var c = 0u; c < per; c = c + 1u) {
+            open[c] = i0 + c < n && open_now(phase, p, pr, s[c], rank[c]);
+        }
+        if (!any(open)) {
             continue;
         }
-        // Four pairs at one grid step: step 0 of the next four headings, or the window.
-        var kk = 0u;
-        var h = vec4<u32>(chunk + 4u * j) + vec4<u32>(0u, 1u, 2u, 3u);
-        var act = h < vec4<u32>(n_heading);
-        if (j >= 8u) {
-            kk = k;
-            var left = win;
-            h = vec4<u32>(firstTrailingBit(left));
-            left = left & (left - 1u);
-            act = vec4<bool>(true, false, false, false);
-            for (var c = 1u; c < 4u; c = c + 1u) {
-                if (left != 0u) {
-                    h[c] = firstTrailingBit(left);
-                    act[c] = true;
-                    left = left & (left - 1u);
+        // Grid step 0's heading-independent parts: four samples, or one in every component.
+        var q: StepFour;
+        if (per == 4u) {
+            q = step_four(pr, s, open);
+        } else {
+            q = step_splat(velocity_step(pr, velocity[s.x].xyz, pr.bases.x));
+        }
+        for (var chunk = 0u; chunk < n_heading && any(open); chunk = chunk + 32u) {
+            let end = min(chunk + 32u, n_heading);
+            // Grid step 0 of the chunk: bit r - chunk of m[c] is heading r's pair with sample c.
+            var m = vec4<u32>(0u);
+            if (per == 4u) {
+                for (var r = chunk; r < end; r = r + 1u) {
+                    let h = heading_splat(heading[pr.bases.z + r * n_steps]);
+                    let ok = feasible_four(q, h) & open;
+                    m = select(m, m | vec4<u32>(1u << (r - chunk)), ok);
+                }
+                pairs = pairs + countOneBits(bits4(open)) * (end - chunk);
+            } else {
+                for (var r = chunk; r < end; r = r + 4u) {
+                    let hr = vec4<u32>(r) + lanes;
+                    let rows = min(hr, vec4<u32>(end - 1u)) * n_steps;
+                    let ok = feasible_four(q, heading_four(pr.bases.z, rows)) & (hr < vec4<u32>(end));
+                    m.x = m.x | (bits4(ok) << (r - chunk));
+                }
+                pairs = pairs + (end - chunk);
+            }
+            // Each open sample's step-0 survivors, in rank order.
+            for (var c = 0u; c < per; c = c + 1u) {
+                if (!open[c] || m[c] == 0u) {
+                    continue;
+                }
+                if (cached != s[c]) {
+                    cached = s[c];
+                    reach = 1u;
+                }
+                let v = velocity[s[c]].xyz;
+                var left = m[c];
+                var found = NONE;
+                while (left != 0u && found == NONE) {
+                    var win = low_bits(left, 4u);
+                    left = left & ~win;
+                    for (var k = 1u; k < n_steps && win != 0u; k = k + 1u) {
+                        var st: array<vec4<f32>, 2>;
+                        if (k < min(reach, cache)) {
+                            st = vcache[cache_base + k];
+                        } else {
+                            st = velocity_step(pr, v, pr.bases.x + k);
+                            if (k < cache) {
+                                vcache[cache_base + k] = st;
+                            }
+                            reach = max(reach, k + 1u);
+                        }
+                        // The window's pairs, up to four (a missing one repeats the first).
+                        var hb = vec4<u32>(firstTrailingBit(win));
+                        var act = vec4<bool>(true, false, false, false);
+                        var more = win & (win - 1u);
+                        for (var j = 1u; j < 4u; j = j + 1u) {
+                            if (more != 0u) {
+                                hb[j] = firstTrailingBit(more);
+                                act[j] = true;
+                                more = more & (more - 1u);
+                            }
+                        }
+                        let rows = (vec4<u32>(chunk) + hb) * n_steps;
+                        let ok = feasible_four(step_splat(st), heading_four(pr.bases.z + k, rows));
+                        steps = steps + countOneBits(bits4(act));
+                        let failed = select(vec4<u32>(1u) << hb, vec4<u32>(0u), ok | !act);
+                        win = win & ~(failed.x | failed.y | failed.z | failed.w);
+                    }
+                    if (win != 0u) {
+                        found = firstTrailingBit(win);
+                    }
+                }
+                if (found != NONE) {
+                    succeed(phase, p, pr, s[c], rank[c], chunk + found);
+                    open[c] = false;
+                    if (phase == 1u) {
+                        // The group's later samples rank higher; its earlier ones go on.
+                        open = open & (lanes < vec4<u32>(c));
+                        done = true;
+                    }
                 }
             }
-            h = h + vec4<u32>(chunk);
-        }
-        h = min(h, vec4<u32>(n_heading - 1u));
-        var st: array<vec4<f32>, 2>;
-        if (kk < min(reach, cache)) {
-            st = vcache[cache_base + kk];
-        } else {
-            st = velocity_step(pr, v, pr.bases.x + kk);
-            if (kk < cache) {
-                vcache[cache_base + kk] = st;
-            }
-            reach = max(reach, kk + 1u);
-        }
-        let rows = pr.bases.z + kk;
-        let h0 = heading[rows + h.x * n_steps];
-        let h1 = heading[rows + h.y * n_steps];
-        let h2 = heading[rows + h.z * n_steps];
-        let h3 = heading[rows + h.w * n_steps];
-        let ok = feasible_four(step_splat(st), HeadingFour(
-            vec4<f32>(h0.x, h1.x, h2.x, h3.x),
-            vec4<f32>(h0.y, h1.y, h2.y, h3.y),
-            vec4<f32>(h0.z, h1.z, h2.z, h3.z),
-            vec4<f32>(h0.w, h1.w, h2.w, h3.w),
-        )) & act;
-        let tested = countOneBits(bits4(act));
-        steps = steps + tested;
-        if (j < 8u) {
-            pairs = pairs + tested;
-            mask = mask | (bits4(ok) << (4u * j));
-            j = j + 1u;
-            if (chunk + 4u * j >= n_heading) {
-                j = 8u;
-            }
-            if (j == 8u) {
-                win = low_bits(mask, 4u);
-                mask = mask & ~win;
-                k = 1u;
-            }
-        } else {
-            let failed = select(vec4<u32>(1u) << (h - vec4<u32>(chunk)), vec4<u32>(0u), ok | !act);
-            win = win & ~(failed.x | failed.y | failed.z | failed.w);
-            k = k + 1u;
-        }
-        if (j < 8u) {
-            continue;
-        }
-        if (win != 0u && k >= n_steps) {
-            // The window's lowest pair passed every step: the sample's first feasible heading.
-            succeed(phase, p, pr, s, rank, chunk + firstTrailingBit(win));
-            // Phase 1 stops at its first success (its later samples rank higher).
-            if (phase == 1u) {
-                break;
-            }
-            fresh = true;
-        } else if (win == 0u) {
-            if (mask != 0u) {
-                win = low_bits(mask, 4u);
-                mask = mask & ~win;
-                k = 1u;
-            } else {
-                chunk = chunk + 32u;
-                j = 0u;
-                fresh = chunk >= n_heading;
+            // Another lane's success may have made a sample irrelevant.
+            for (var c = 0u; c < per; c = c + 1u) {
+                if (open[c]) {
+                    open[c] = open_now(phase, p, pr, s[c], rank[c]);
+                }
             }
         }
     }
     add_wide(p * STATE_WORDS + ST_PAIRS, pairs);
-    add_wide(p * STATE_WORDS + ST_STEPS, steps);
+    add_wide(p * STATE_WORDS + ST_STEPS, pairs + steps);
 }
 
 // Samples of the lane with first rank r0 (0 when r0 is past the problem's samples).
@@ -318,6 +293,25 @@ fn problem_of_group(g: u32) -> u32 {
     return lo;
 }
 
+// Group q of the lane's `n` samples (ranks r0 + i WORKGROUP, i = 4q ... 4q + 3; past n the
+// last one repeated) before its CCO test.
+fn lane_four(pr: ProblemRow, r0: u32, n: u32, q: u32) -> Four {
+    let i = min(vec4<u32>(4u * q) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
+    let s = vec4<u32>(pr.samples.x + r0) + i * WORKGROUP;
+    return four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], pr.counts.z);
+}
+
+// Keeps the first flagged intervals of group q of the lane's samples (NONE: outside the CCO).
+fn keep_four(pr: ProblemRow, r0: u32, n: u32, q: u32, first: vec4<u32>) {
+    for (var c = 0u; c < 4u; c = c + 1u) {
+        let i = 4u * q + c;
+        if (i < n) {
+            let k = first[c];
+            scratch[pr.samples.x + r0 + i * WORKGROUP].x = select(NONE, k, k < pr.counts.z);
+        }
+    }
+}
+
 @compute @workgroup_size(WORKGROUP)
 fn phase1(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -342,22 +336,22 @@ fn phase1(
         return;
     }
     // The CCO test of the lane's samples, FOURS groups of four (the last ones repeated).
-    let n_steps = pr.counts.z;
-    var g4: array<Four, 4>;
-    for (var q = 0u; q < FOURS; q = q + 1u) {
-        let i = min(vec4<u32>(4u * q) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
-        let s = vec4<u32>(pr.samples.x + r0) + i * WORKGROUP;
-        g4[q] = four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], n_steps);
-    }
+    var g4 = Groups(
+        lane_four(pr, r0, n, 0u),
+        lane_four(pr, r0, n, 1u),
+        lane_four(pr, r0, n, 2u),
+        lane_four(pr, r0, n, 3u),
+    );
     cco_groups(&g4, FOURS, pr);
-    for (var q = 0u; q < FOURS; q = q + 1u) {
-        for (var c = 0u; c < 4u; c = c + 1u) {
-            let i = 4u * q + c;
-            if (i < n) {
-                let k = g4[q].first[c];
-                scratch[pr.samples.x + r0 + i * WORKGROUP].x = select(NONE, k, k < n_steps);
-            }
-        }
+    keep_four(pr, r0, n, 0u, g4.a.first);
+    if (FOURS > 1u) {
+        keep_four(pr, r0, n, 1u, g4.b.first);
+    }
+    if (FOURS > 2u) {
+        keep_four(pr, r0, n, 2u, g4.c.first);
+    }
+    if (FOURS > 3u) {
+        keep_four(pr, r0, n, 3u, g4.d.first);
     }
     scan_lane(1u, p, pr, r0, n, slot);
 }

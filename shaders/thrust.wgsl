@@ -95,14 +95,13 @@ struct StepFour {
     live: vec4<bool>,   // an attitude command exists, and the sample is not padding
 };
 
-fn step_four(pr: ProblemRow, s: u32) -> StepFour {
-    let a = velocity_step(pr, velocity[s].xyz, pr.bases.x);
-    let b = velocity_step(pr, velocity[s + 1u].xyz, pr.bases.x);
-    let c = velocity_step(pr, velocity[s + 2u].xyz, pr.bases.x);
-    let d = velocity_step(pr, velocity[s + 3u].xyz, pr.bases.x);
-    // Padding past the problem's samples takes no part.
-    let end = pr.samples.x + pr.samples.y;
-    let inside = vec4<u32>(s, s + 1u, s + 2u, s + 3u) < vec4<u32>(end);
+// Grid step 0's heading-independent parts of samples s.x ... s.w, one per component; a
+// component not in `take` (padding, or a sample the caller leaves out) takes no part.
+fn step_four(pr: ProblemRow, s: vec4<u32>, take: vec4<bool>) -> StepFour {
+    let a = velocity_step(pr, velocity[s.x].xyz, pr.bases.x);
+    let b = velocity_step(pr, velocity[s.y].xyz, pr.bases.x);
+    let c = velocity_step(pr, velocity[s.z].xyz, pr.bases.x);
+    let d = velocity_step(pr, velocity[s.w].xyz, pr.bases.x);
     return StepFour(
         vec4<f32>(a[0].x, b[0].x, c[0].x, d[0].x),
         vec4<f32>(a[0].y, b[0].y, c[0].y, d[0].y),
@@ -111,7 +110,7 @@ fn step_four(pr: ProblemRow, s: u32) -> StepFour {
         vec4<f32>(a[1].x, b[1].x, c[1].x, d[1].x),
         vec4<f32>(a[1].y, b[1].y, c[1].y, d[1].y),
         vec4<f32>(a[1].z, b[1].z, c[1].z, d[1].z),
-        (vec4<f32>(a[1].w, b[1].w, c[1].w, d[1].w) != vec4<f32>(0.0)) & inside,
+        (vec4<f32>(a[1].w, b[1].w, c[1].w, d[1].w) != vec4<f32>(0.0)) & take,
     );
 }
 
@@ -127,6 +126,20 @@ struct HeadingFour {
 // One heading row for all four components.
 fn heading_splat(h: vec4<f32>) -> HeadingFour {
     return HeadingFour(vec4<f32>(h.x), vec4<f32>(h.y), vec4<f32>(h.z), vec4<f32>(h.w));
+}
+
+// Heading rows base + i.x ... base + i.w, one per component.
+fn heading_four(base: u32, i: vec4<u32>) -> HeadingFour {
+    let h0 = heading[base + i.x];
+    let h1 = heading[base + i.y];
+    let h2 = heading[base + i.z];
+    let h3 = heading[base + i.w];
+    return HeadingFour(
+        vec4<f32>(h0.x, h1.x, h2.x, h3.x),
+        vec4<f32>(h0.y, h1.y, h2.y, h3.y),
+        vec4<f32>(h0.z, h1.z, h2.z, h3.z),
+        vec4<f32>(h0.w, h1.w, h2.w, h3.w),
+    );
 }
 
 // One sample's heading-independent part for all four components.
@@ -187,10 +200,13 @@ fn push_four(s: u32, base: u32, mask: vec4<u32>) {
 // of four.
 fn thrust_first(s0: u32, p: u32, pr: ProblemRow) {
     load_vehicle(pr);
-    let q0 = step_four(pr, s0);
-    let q1 = step_four(pr, s0 + 4u);
-    let q2 = step_four(pr, s0 + 8u);
-    let q3 = step_four(pr, s0 + 12u);
+    // Padding past the problem's samples takes no part.
+    let past = vec4<u32>(pr.samples.x + pr.samples.y);
+    let i = vec4<u32>(s0) + vec4<u32>(0u, 1u, 2u, 3u);
+    let q0 = step_four(pr, i, i < past);
+    let q1 = step_four(pr, i + 4u, i + 4u < past);
+    let q2 = step_four(pr, i + 8u, i + 8u < past);
+    let q3 = step_four(pr, i + 12u, i + 12u < past);
     let n_heading = pr.counts.x;
     let n_steps = pr.counts.z;
     for (var base = 0u; base < n_heading; base = base + 32u) {
@@ -251,16 +267,7 @@ fn rest(entry: vec4<u32>) {
                     left = left & (left - 1u);
                 }
             }
-            let h0 = heading[rows + b.x * n_steps];
-            let h1 = heading[rows + b.y * n_steps];
-            let h2 = heading[rows + b.z * n_steps];
-            let h3 = heading[rows + b.w * n_steps];
-            let ok = feasible_four(step, HeadingFour(
-                vec4<f32>(h0.x, h1.x, h2.x, h3.x),
-                vec4<f32>(h0.y, h1.y, h2.y, h3.y),
-                vec4<f32>(h0.z, h1.z, h2.z, h3.z),
-                vec4<f32>(h0.w, h1.w, h2.w, h3.w),
-            ));
+            let ok = feasible_four(step, heading_four(rows, b * n_steps));
             let failed = select(vec4<u32>(1u) << b, vec4<u32>(0u), ok);
             alive = alive & ~(failed.x | failed.y | failed.z | failed.w);
         }

@@ -119,13 +119,14 @@ pub const RESULTS_HEAD: u64 = 4;
 pub const MAX_ROTORS: usize = 8;
 
 /// One obstacle at one grid point (`ObstacleRow`): `offset_radius` = (d = r̂_free − r_i − δ v_i,
-/// ρ⁺) \[m\], `slope.x` = L_k without the g1‖v‖ term [m/s].
+/// ρ⁺) \[m\], `slope` = (L_k without the g1‖v‖ term [m/s], the skip bound's C_k and E_k \[m\]:
+/// `guidance::cco::CcoTables::skip_bound`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct ObstacleRow {
     /// (d.x, d.y, d.z, ρ⁺) \[m\].
     pub offset_radius: [f32; 4],
-    /// (L_k, 0, 0, 0) [m/s].
+    /// (L_k [m/s], C_k \[m\], E_k \[m\], 0).
     pub slope: [f32; 4],
 }
 

@@ -66,6 +66,8 @@ pub struct CcoTables {
     /// Per obstacle: the first interval that any sample with ‖v‖ ≤ the speed bound can flag
     /// (earlier ones are safe for all: `m ≥ ‖d‖ − g0 V − ρ⁺` there, bounded as for one sample).
     start: Vec<usize>,
+    /// The largest sample speed of the tick [m/s] (bounds ‖v‖ in the GPU's skip bound).
+    speed_max: f64,
     /// The obstacles by ascending `start` (ties by index): the scan order of the membership
     /// test. The near ones first flag early and cut every later obstacle's scan short; the
     /// first flagged interval, a minimum over the obstacles, does not depend on the order.
@@ -90,6 +92,7 @@ impl CcoTables {
     ) {
         let k1 = tables.delta.len();
         self.step = tables.step;
+        self.speed_max = speed_max;
         self.g0.clear();
         self.g0.extend(pred.position.iter().map(|a| a.gain));
         self.g1.clear();
@@ -135,9 +138,45 @@ impl CcoTables {
         self.order.sort_by_key(|&i| self.start[i]);
     }
 
+    /// The skip bound of obstacle i for samples with ‖v‖ ≤ `speed_max`: per grid point k,
+    /// (C_k, E_k) with
+    ///
+    /// ```text
+    /// C_k = Σ_{l=1..k} (|g0_l − g0_{l−1}| V + ‖d_l − d_{l−1}‖ + |ρ⁺_l − ρ⁺_{l−1}|),  C_0 = 0
+    /// E_j = max_{l ≤ j} (C_{l−1} + C_l + (L_l⁰ + max(g1_l, 0) V) Δ)/2,              E_0 = 0
+    /// ```
+    ///
+    /// (L_l⁰ the slope without its g1‖v‖ term). By the triangle inequality
+    /// `|m_l − m_{l−1}| ≤ ‖p_l − p_{l−1}‖ + |ρ⁺_l − ρ⁺_{l−1}|` is at most C_l − C_{l−1}, so for
+    /// j > k the decisive quantity of interval j, (m_{j−1} + m_j)/2 − L_j Δ/2, is at least
+    /// (m_k + C_k) − E_j: no interval j with E_j < m_k + C_k can be flagged, and E is
+    /// nondecreasing, so the GPU's membership test jumps from grid point k to the first j
+    /// with E_j ≥ m_k + C_k (less a slack for f32; `shaders/cco.wgsl`, `CCO_SKIP_SLACK`). The
+    /// CPU's test takes every interval (it rules most out without a square root instead).
+    fn skip_bound(&self, i: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let (off, rad, slope) = (&self.offset[i], &self.radius[i], &self.slope[i]);
+        let v = self.speed_max;
+        let mut c_prev = 0.0;
+        let mut e = 0.0_f64;
+        (0..self.g0.len()).map(move |k| {
+            if k == 0 {
+                return (0.0, 0.0);
+            }
+            let c = c_prev
+                + (self.g0[k] - self.g0[k - 1]).abs() * v
+                + (off[k] - off[k - 1]).norm()
+                + (rad[k] - rad[k - 1]).abs();
+            let reach = (slope[k] + self.g1[k].max(0.0) * v) * self.step;
+            e = e.max(0.5 * (c_prev + c + reach));
+            c_prev = c;
+            (c, e)
+        })
+    }
+
     /// The tables in the GPU kernels' f32 layout, into the given vectors (their allocations
-    /// kept): (g0, g1, 0, 0) per grid point, obstacle rows obstacle-major in the scan order, and
-    /// each obstacle's first interval (same order).
+    /// kept): (g0, g1, 0, 0) per grid point, obstacle rows obstacle-major in the scan order
+    /// (with their skip bound, [`Self::skip_bound`]), and each obstacle's first interval (same
+    /// order).
     pub fn gpu_rows(
         &self,
         grid: &mut Vec<[f32; 4]>,
@@ -154,11 +193,11 @@ impl CcoTables {
         );
         rows.clear();
         for &i in &self.order {
-            for k in 0..self.g0.len() {
+            for (k, (c, e)) in self.skip_bound(i).enumerate() {
                 let d = &self.offset[i][k];
                 rows.push(ObstacleRow {
                     offset_radius: [f(d.x), f(d.y), f(d.z), f(self.radius[i][k])],
-                    slope: [f(self.slope[i][k]), 0.0, 0.0, 0.0],
+                    slope: [f(self.slope[i][k]), f(c), f(e), 0.0],
                 });
             }
         }
@@ -234,5 +273,59 @@ impl CcoTables {
             (1..self.g0.len())
                 .any(|k| (self.g0[k] * v + self.offset[i][k]).norm() <= self.radius[i][k])
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::control::ControlGains;
+    use crate::guidance::backend::SyntheticTick;
+    use crate::guidance::samples::velocity_ball;
+    use crate::guidance::{Guidance, GuidanceParams, Mode};
+    use crate::model::vehicle::Vehicle;
+
+    #[test]
+    fn the_skip_bound_never_passes_over_an_interval_that_can_be_flagged() {
+        // Every interval j > k has decisive quantity (m_{j−1} + m_j)/2 − L_j Δ/2 at least
+        // (m_k + C_k) − E_j, for 200 samples within the speed bound, every obstacle and every
+        // pair k < j of the paper's grid (5 and 16 obstacles). Tolerance 1e-9 m: f64 rounding
+        // of sums of a hundred terms of at most tens of metres.
+        for n_obs in [5, 16] {
+            let tick = SyntheticTick::new(801, 50, n_obs);
+            let mut g = Guidance::new(
+                Mode::Robust,
+                GuidanceParams::paper(),
+                &ControlGains::default(),
+                &Vehicle::quad_x(),
+                0.05,
+            )
+            .unwrap();
+            g.solve(&tick.problem(), false);
+            let t = g.cco_tables();
+            let samples = velocity_ball(200, t.speed_max, 3);
+            let mut skipped = 0usize;
+            for i in 0..t.obstacles() {
+                let bound: Vec<(f64, f64)> = t.skip_bound(i).collect();
+                for v in &samples {
+                    let speed = v.norm();
+                    let m = |k: usize| (t.g0[k] * v + t.offset[i][k]).norm() - t.radius[i][k];
+                    for k in 0..t.g0.len() {
+                        let reach = m(k) + bound[k].0;
+                        for (j, &(_, e)) in bound.iter().enumerate().skip(k + 1) {
+                            let q = 0.5 * (m(j - 1) + m(j))
+                                - 0.5 * (t.slope[i][j] + t.g1[j] * speed) * t.step;
+                            assert!(
+                                q >= reach - e - 1e-9,
+                                "{n_obs} obstacles, obstacle {i}, k {k}, j {j}: {q} < {} − {e}",
+                                reach
+                            );
+                            skipped += usize::from(e < reach);
+                        }
+                    }
+                }
+            }
+            // The bound does skip (else the test would pass on any table).
+            assert!(skipped > 0, "{n_obs} obstacles: no interval skipped");
+        }
     }
 }
