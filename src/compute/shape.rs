@@ -10,12 +10,14 @@
 //!   access inside control flow into a scalar loop over the lanes. So: workgroups of one SIMD
 //!   group (8), which spreads even a small problem over every core; 16 samples per invocation
 //!   of the early exit, so that the CCO test loads each table row once for 16 samples (four vec4
-//!   groups) and a workgroup covers 128 consecutive ranks (fewer workgroups to return early);
+//!   groups), the thrust test's grid step 0 shares each heading row across four samples, and
+//!   a workgroup covers 128 consecutive ranks (fewer workgroups to return early);
 //!   256 `thrust_rest` invocations striding over the survivors keep both cores busy.
 //! - **Hardware GPU** ([`ShapeKind::Hardware`]). Thousands of lanes in flight: one sample per
 //!   invocation of the early exit (a 9 225-sample `dense` tick is 9 225 invocations; the CCO
 //!   test's vec4 group then repeats its one sample, a small cost: 19 flops per
-//!   sample-obstacle-interval against 88 per pair-step), workgroups of 64 (two warps of 32,
+//!   sample-obstacle-interval against 88 per pair-step; the thrust test then takes four
+//!   headings of the one sample per test), workgroups of 64 (two warps of 32,
 //!   one wave of 64), and 65 536 `thrust_rest` invocations. Not measured yet: no hardware GPU
 //!   was lent to this project's sessions (README, *The GPU sampler*).
 //!
