@@ -33,6 +33,7 @@ const THRUST_TEST: u32 = 1u;
 const THRUST_IMPOSSIBLE: u32 = 2u;
 
 // One obstacle at one grid point: (d, rho+) with p = g0 v + d, and slope.x = L_k - g1 |v|.
+// slope.yz: the CCO test's skip bound C_k, E_k [m] (guidance::cco::CcoTables::skip_bound).
 struct ObstacleRow {
     offset_radius: vec4<f32>,
     slope: vec4<f32>,
