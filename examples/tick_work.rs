@@ -4,10 +4,12 @@
 //! one JSON line: the pair-steps and pairs of both (`guidance::solver::Work`, summed over the
 //! ticks) and their ratio, the per-tick time p50 and p99 of both (warm: the GPU sampler is
 //! opened once, each tick's problem is uploaded and solved as a session tick would be), and the
-//! ticks on which the two chose different pairs.
+//! ticks on which the two chose different pairs; with `--kernel-time`, also the p50 of the
+//! GPU's kernel time (timestamp queries, where the adapter has them) and the ticks per outcome,
+//! which say how much of a GPU tick is the kernels and how many ticks end in phase 1.
 //!
 //! ```sh
-//! cargo run --release --example tick_work -- [--seeds 5] [--presets default,dense] [--mode robust]
+//! cargo run --release --example tick_work -- [--seeds 5] [--presets default,dense] [--mode robust] [--kernel-time]
 //! ```
 
 use std::time::Instant;
@@ -36,6 +38,9 @@ struct Args {
     /// Guidance mode flown.
     #[arg(long, value_enum, default_value = "robust")]
     mode: Mode,
+    /// Also measure the GPU's kernel time per tick (timestamp queries) and count the outcomes.
+    #[arg(long)]
+    kernel_time: bool,
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -47,10 +52,15 @@ fn main() {
     let args = Args::parse();
     let mut gpu = GpuSampler::new().expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)");
     eprintln!("adapter: {}", gpu.adapter().name);
+    gpu.set_timing(args.kernel_time);
     for preset in args.presets {
         let (mut cpu_work, mut gpu_work) = (Default::default(), Default::default());
         let (mut cpu_us, mut gpu_us) = (Vec::new(), Vec::new());
         let mut differ = 0;
+        let mut kernel_us = Vec::new();
+        // Per GPU tick: [upload, submit, wait beyond the kernels, readback, the rest] (µs).
+        let mut host_us: Vec<[f64; 5]> = Vec::new();
+        let mut outcomes = std::collections::BTreeMap::<&str, usize>::new();
         for seed in 0..args.seeds {
             let mut c = SimConfig::new(ScenarioKind::PaperMc, seed, args.mode.into());
             c.samples = run_samples(preset, seed, None);
@@ -73,6 +83,20 @@ fn main() {
                 let t0 = Instant::now();
                 let b = g.solve_gpu(&p, &mut gpu, false).expect("the GPU answers");
                 gpu_us.push(t0.elapsed().as_secs_f64() * 1e6);
+                let tm = gpu.timing();
+                if let Some(k) = tm.kernels_us.filter(|_| args.kernel_time) {
+                    kernel_us.push(k);
+                    let total = gpu_us[gpu_us.len() - 1];
+                    let parts = tm.upload_us + tm.submit_us + tm.wait_us + tm.read_us;
+                    host_us.push([
+                        tm.upload_us,
+                        tm.submit_us,
+                        tm.wait_us - k,
+                        tm.read_us,
+                        total - parts,
+                    ]);
+                }
+                *outcomes.entry(b.outcome.name()).or_default() += 1;
                 cpu_work += a.work;
                 gpu_work += b.work;
                 differ += usize::from(a.chosen != b.chosen);
@@ -84,9 +108,17 @@ fn main() {
         ) = (cpu_work, gpu_work);
         let ticks = cpu_us.len();
         let (cp50, gp50) = (percentile(&mut cpu_us, 0.5), percentile(&mut gpu_us, 0.5));
+        let kernels_p50 = (!kernel_us.is_empty()).then(|| percentile(&mut kernel_us, 0.5));
         println!(
             "{}",
             json!({
+                "gpu_kernels_p50_us": kernels_p50,
+                "gpu_host_p50_us": (!host_us.is_empty()).then(|| {
+                    let col = |c: usize| percentile(&mut host_us.iter().map(|r| r[c]).collect::<Vec<_>>(), 0.5);
+                    json!({"upload": col(0), "submit": col(1), "wait_beyond_kernels": col(2),
+                           "readback": col(3), "tables_and_selection": col(4)})
+                }),
+                "gpu_outcomes": outcomes,
                 "preset": preset.name(),
                 "mode": args.mode.name(),
                 "seeds": args.seeds,
