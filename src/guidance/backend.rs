@@ -33,7 +33,7 @@ use tracing::warn;
 use super::cco::Obstacle;
 use super::params::{GuidanceParams, Mode};
 use super::prediction::Affine;
-use super::samples::{heading_order, headings, velocity_ball};
+use super::samples::{CostOrder, heading_order, headings, velocity_ball};
 pub use super::solver::EvalJob;
 use super::solver::{Evaluation, Guidance, Problem, Solution, Work, solve_batch};
 use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
@@ -331,8 +331,8 @@ pub struct GpuScratch {
     heading_token: u64,
     rotors: Vec<RotorRow>,
     vehicle: Option<(f32, f32, [[f32; 4]; 3])>,
-    /// (cost bits, sample index) of the cost order; then rank → sample index.
-    keyed: Vec<(u64, u32)>,
+    /// The cost order's buffers; then rank → sample index.
+    cost: CostOrder,
     order: Vec<u32>,
     order_h: Vec<usize>,
     v_pref: Vector3<f64>,
@@ -425,22 +425,13 @@ impl Guidance {
         gs.order.clear();
         gs.velocity.clear();
         if early {
-            // The cost order of SPEC §2: (cost, index), exactly as the CPU's scans sort it
-            // (costs are ≥ 0, so their bits order as the values).
-            gs.keyed.clear();
-            gs.keyed.extend(
-                self.samples
+            // The cost order of SPEC §2: (cost, index), as the CPU's scans take it.
+            gs.order.extend(
+                gs.cost
+                    .sort(&self.samples, &gs.v_pref)
                     .iter()
-                    .enumerate()
-                    .map(|(i, v)| ((gs.v_pref - v).norm().to_bits(), i as u32)),
+                    .map(|&(_, i)| i),
             );
-            if gs.keyed.len() >= PARALLEL_SORT {
-                use rayon::slice::ParallelSliceMut;
-                gs.keyed.par_sort_unstable();
-            } else {
-                gs.keyed.sort_unstable();
-            }
-            gs.order.extend(gs.keyed.iter().map(|&(_, i)| i));
             gs.velocity
                 .extend(gs.order.iter().map(|&i| row(&self.samples[i as usize])));
         } else {
@@ -541,9 +532,6 @@ impl Guidance {
         self.solution(p, gs.v_pref, choice, None, Some(work), started)
     }
 }
-
-/// Samples from which the early exit's cost order is sorted on every core.
-const PARALLEL_SORT: usize = 32_768;
 
 /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) on the GPU:
 /// every tick is prepared on the CPU (in parallel), the early-exit ticks are answered in one

@@ -358,13 +358,63 @@ pub fn bridge_headings(from: f64, to: f64, steps: usize) -> Vec<f64> {
     out
 }
 
-/// Indices of `samples` in ascending cost ‖v_pref − v‖, ties by index (a stable sort).
+/// Indices of `samples` in ascending cost ‖v_pref − v‖, ties by index ([`CostOrder`]).
 #[must_use]
 pub fn velocity_order(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..samples.len()).collect();
-    let cost: Vec<f64> = samples.iter().map(|v| (v_pref - v).norm()).collect();
-    idx.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]));
-    idx
+    CostOrder::default()
+        .sort(samples, v_pref)
+        .iter()
+        .map(|&(_, i)| i as usize)
+        .collect()
+}
+
+/// The cost order of SPEC §2 (ascending ‖v_pref − v‖, ties by index), with its buffers kept
+/// between ticks. An LSD radix sort over the bytes of the f64 costs' bit patterns (costs are
+/// ≥ 0, so their bits order as their values): each pass is stable and the keys start in index
+/// order, so ties keep it, and the result is exactly the (cost, index) order; a pass whose byte
+/// every key shares is skipped. Linear in the samples, one buffer pair for every caller (the
+/// CPU's scans and the GPU's upload).
+#[derive(Clone, Debug, Default)]
+pub struct CostOrder {
+    keys: Vec<(u64, u32)>,
+    spare: Vec<(u64, u32)>,
+}
+
+impl CostOrder {
+    /// (cost bits, sample index) of `samples` in the cost order (at most 2³² samples).
+    pub fn sort(&mut self, samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> &[(u64, u32)] {
+        self.keys.clear();
+        self.keys.extend(
+            samples
+                .iter()
+                .enumerate()
+                .map(|(i, v)| ((v_pref - v).norm().to_bits(), i as u32)),
+        );
+        let n = self.keys.len();
+        let mut counts = [[0usize; 256]; 8];
+        for &(k, _) in &self.keys {
+            for (b, c) in counts.iter_mut().enumerate() {
+                c[((k >> (8 * b)) & 0xff) as usize] += 1;
+            }
+        }
+        self.spare.resize(n, (0, 0));
+        for (b, c) in counts.iter_mut().enumerate() {
+            if c.contains(&n) {
+                continue;
+            }
+            let mut at = 0;
+            for x in c.iter_mut() {
+                (*x, at) = (at, at + *x);
+            }
+            for &(k, i) in &self.keys {
+                let d = ((k >> (8 * b)) & 0xff) as usize;
+                self.spare[c[d]] = (k, i);
+                c[d] += 1;
+            }
+            std::mem::swap(&mut self.keys, &mut self.spare);
+        }
+        &self.keys
+    }
 }
 
 /// Indices of `headings` in ascending angular distance |wrap(ψ_j − ψ̌)| to the desired heading,
@@ -378,4 +428,36 @@ pub fn heading_order(headings: &[f64], desired: f64) -> Vec<usize> {
         .collect();
     idx.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]));
     idx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_radix_cost_order_is_the_cost_then_index_order() {
+        // Against a comparison sort of (cost, index), exact: random samples, repeated ones
+        // (ties), samples at v_pref (cost 0), one sample and none.
+        let v_pref = Vector3::new(1.0, -0.5, 0.25);
+        let mut ball = velocity_ball(3_000, 4.0, 11);
+        let copies: Vec<Vector3<f64>> = ball[..500].to_vec();
+        ball.extend(copies);
+        ball.extend([v_pref, v_pref]);
+        let mut order = CostOrder::default();
+        for samples in [&ball[..], &ball[..1], &ball[..0]] {
+            let mut want: Vec<(f64, usize)> = samples
+                .iter()
+                .enumerate()
+                .map(|(i, v)| ((v_pref - v).norm(), i))
+                .collect();
+            want.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let got: Vec<usize> = order
+                .sort(samples, &v_pref)
+                .iter()
+                .map(|&(_, i)| i as usize)
+                .collect();
+            let want: Vec<usize> = want.into_iter().map(|(_, i)| i).collect();
+            assert_eq!(got, want, "{} samples", samples.len());
+        }
+    }
 }

@@ -641,16 +641,8 @@ impl Guidance {
     /// of running on one.
     fn scan_parallel(&self, v_pref: &Vector3<f64>, order_h: &[usize]) -> (Choice, Work) {
         use rayon::prelude::*;
-        // The cost order of SPEC §2 (cost, then index: the order of a stable sort by cost),
-        // sorted on every core.
-        let mut keyed: Vec<(f64, usize)> = self
-            .samples
-            .par_iter()
-            .enumerate()
-            .map(|(i, v)| ((v_pref - v).norm(), i))
-            .collect();
-        keyed.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let order_v: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
+        // The cost order of SPEC §2 (cost, then index).
+        let order_v = velocity_order(&self.samples, v_pref);
         let columns = self.step_0_columns(order_h);
         let mut best: Option<(usize, usize, f64)> = None;
         let mut work = Work::default();
