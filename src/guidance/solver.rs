@@ -811,10 +811,12 @@ pub(super) type Choice = Option<(usize, usize, Option<f64>)>;
 pub const PARALLEL_PAIRS: usize = 50_000;
 
 /// Pairs from which the early-exit scan runs over every core. Lower than this the parallel
-/// scan's fixed costs (a parallel sort, a first chunk of [`FIRST_CHUNK`] samples tested in full,
-/// waking the pool) outweigh what it saves on the ticks that exit early: on `paper-mc` with
-/// the `default` preset (1 010 × 59 = 59 590 pairs), the sequential scan's tick p50 was
-/// 226–363 µs against 522–812 µs for the parallel one (seeds 3, 4, two runs each).
+/// scan's fixed costs (a parallel sort when this was measured, now
+/// [`CostOrder`](super::samples::CostOrder); a first chunk of [`FIRST_CHUNK`] samples tested
+/// in full; waking the pool) outweigh what it saves on the ticks that exit early: on
+/// `paper-mc` with the `default` preset (1 010 × 59 = 59 590 pairs), the sequential scan's
+/// tick p50 was 226–363 µs against 522–812 µs for the parallel one (seeds 3, 4, two runs
+/// each).
 pub const PARALLEL_SCAN_PAIRS: usize = 200_000;
 
 /// Samples in the first chunk of the parallel early-exit scan (the chunks double after it):
