@@ -71,9 +71,10 @@ fn latest(a: vec4<u32>) -> u32 {
     return max(max(a.x, a.y), max(a.z, a.w));
 }
 
-// Up to sixteen samples as four groups of four. Members, not an indexed array: a CPU driver
-// (lavapipe) keeps a private array indexed in a loop in memory and gathers every access, lane
-// by lane.
+// Up to sixteen samples as four groups of four. Members, not an indexed array looped over: with
+// the array the early exit took 53.0 against 42.5 ms at 16 384 x 64 with 16 obstacles on
+// lavapipe, 28.0 against 27.7 ms with 5 (`cargo bench --bench sampler -- 'sampler/gpu/16384'`,
+// 2026-12-17, one run each).
 struct Groups {
     a: Four,
     b: Four,
@@ -114,7 +115,7 @@ fn nearest_open(g: ptr<function, Groups>, n: u32, k: u32) -> f32 {
     return min(min(m.x, m.y), min(m.z, m.w));
 }
 
-// The margins of the first `n` groups at grid point `gp` (grid row `gk`, obstacle row `row`).
+// The margins of the first `n` groups at the grid point of grid row `gk` and obstacle row `row`.
 fn margins_at(g: ptr<function, Groups>, n: u32, gk: vec4<f32>, row: ObstacleRow) {
     (*g).a.m_prev = margin((*g).a, gk.x, row);
     if (n > 1u) {
@@ -154,10 +155,12 @@ fn cco_groups(g: ptr<function, Groups>, n: u32, pr: ProblemRow) {
         var c_prev = row_prev.slope.y;
         var k = start;
         while (k < limit) {
-            // The first interval from k on that an open sample may flag.
-            let reach = nearest_open(g, n, k) + c_prev - CCO_SKIP_SLACK;
+            // The first interval from k on that an open sample may flag. (The scan reads E_j
+            // alone and the row is loaded again below: on lavapipe a loaded row costs a
+            // gather per member.)
+            let bound = nearest_open(g, n, k) + c_prev - CCO_SKIP_SLACK;
             var j = k;
-            while (j < limit && obstacles[rows + j].slope.z < reach) {
+            while (j < limit && obstacles[rows + j].slope.z < bound) {
                 j = j + 1u;
             }
             if (j >= limit) {

@@ -94,17 +94,6 @@ fn bits4(b: vec4<bool>) -> u32 {
     return m.x | m.y | m.z | m.w;
 }
 
-// The lowest `n` set bits of `m`.
-fn low_bits(m: u32, n: u32) -> u32 {
-    var out = 0u;
-    var left = m;
-    for (var c = 0u; c < n && left != 0u; c = c + 1u) {
-        out = out | (left & (~left + 1u));
-        left = left & (left - 1u);
-    }
-    return out;
-}
-
 // Whether sample s (rank `rank`) can still change the answer of `phase`: phase 1, outside the
 // CCO and ranked before BEST1; phase 2, inside with a key that can still beat BEST2.
 fn open_now(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32) -> bool {
@@ -213,7 +202,7 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
                 var left = m[c];
                 var found = NONE;
                 while (left != 0u && found == NONE) {
-                    var win = low_bits(left, 4u);
+                    var win = bits_of(lowest_four(left));
                     left = left & ~win;
                     for (var k = 1u; k < n_steps && win != 0u; k = k + 1u) {
                         var st: array<vec4<f32>, 2>;
@@ -226,21 +215,12 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
                             }
                             reach = max(reach, k + 1u);
                         }
-                        // The window's pairs, up to four (a missing one repeats the first).
-                        var hb = vec4<u32>(firstTrailingBit(win));
-                        var act = vec4<bool>(true, false, false, false);
-                        var more = win & (win - 1u);
-                        for (var j = 1u; j < 4u; j = j + 1u) {
-                            if (more != 0u) {
-                                hb[j] = firstTrailingBit(more);
-                                act[j] = true;
-                                more = more & (more - 1u);
-                            }
-                        }
+                        // The window's pairs (at most four; a missing one repeats the first).
+                        let hb = lowest_four(win);
                         let rows = (vec4<u32>(chunk) + hb) * n_steps;
                         let ok = feasible_four(step_splat(st), heading_four(pr.bases.z + k, rows));
-                        steps = steps + countOneBits(bits4(act));
-                        let failed = select(vec4<u32>(1u) << hb, vec4<u32>(0u), ok | !act);
+                        steps = steps + countOneBits(win);
+                        let failed = select(vec4<u32>(1u) << hb, vec4<u32>(0u), ok);
                         win = win & ~(failed.x | failed.y | failed.z | failed.w);
                     }
                     if (win != 0u) {

@@ -184,6 +184,26 @@ fn feasible_four(p: StepFour, h: HeadingFour) -> vec4<bool> {
     return ok;
 }
 
+// The positions of the lowest four set bits of `m` (m != 0), one per component; with fewer
+// set bits the lowest repeats (a repeated pair gives the same answer).
+fn lowest_four(m: u32) -> vec4<u32> {
+    var b = vec4<u32>(firstTrailingBit(m));
+    var left = m & (m - 1u);
+    for (var j = 1u; j < 4u; j = j + 1u) {
+        if (left != 0u) {
+            b[j] = firstTrailingBit(left);
+            left = left & (left - 1u);
+        }
+    }
+    return b;
+}
+
+// The bit mask of the positions in `b`.
+fn bits_of(b: vec4<u32>) -> u32 {
+    let m = vec4<u32>(1u) << b;
+    return m.x | m.y | m.z | m.w;
+}
+
 // Appends the four samples' masks of the heading chunk at `base` that have pairs left.
 fn push_four(s: u32, base: u32, mask: vec4<u32>) {
     for (var j = 0u; j < 4u; j = j + 1u) {
@@ -259,14 +279,8 @@ fn rest(entry: vec4<u32>) {
         // Four of the pairs left per test; a missing fourth repeats the first (same answer).
         var left = alive;
         while (left != 0u) {
-            var b = vec4<u32>(firstTrailingBit(left));
-            left = left & (left - 1u);
-            for (var j = 1u; j < 4u; j = j + 1u) {
-                if (left != 0u) {
-                    b[j] = firstTrailingBit(left);
-                    left = left & (left - 1u);
-                }
-            }
+            let b = lowest_four(left);
+            left = left & ~bits_of(b);
             let ok = feasible_four(step, heading_four(rows, b * n_steps));
             let failed = select(vec4<u32>(1u) << b, vec4<u32>(0u), ok);
             alive = alive & ~(failed.x | failed.y | failed.z | failed.w);

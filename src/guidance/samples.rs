@@ -368,12 +368,12 @@ pub fn velocity_order(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<us
         .collect()
 }
 
-/// The cost order of SPEC §2 (ascending ‖v_pref − v‖, ties by index), with its buffers kept
-/// between ticks. An LSD radix sort over the bytes of the f64 costs' bit patterns (costs are
+/// The cost order of SPEC §2 (ascending ‖v_pref − v‖, ties by index), with buffers that can be
+/// kept between ticks. An LSD radix sort over the bytes of the f64 costs' bit patterns (costs are
 /// ≥ 0, so their bits order as their values): each pass is stable and the keys start in index
 /// order, so ties keep it, and the result is exactly the (cost, index) order; a pass whose byte
-/// every key shares is skipped. Linear in the samples, one buffer pair for every caller (the
-/// CPU's scans and the GPU's upload).
+/// every key shares is skipped. Linear in the samples. The one sort of the CPU's scans (through
+/// [`velocity_order`], a fresh one per tick) and the GPU's upload (which keeps its buffers).
 #[derive(Clone, Debug, Default)]
 pub struct CostOrder {
     keys: Vec<(u64, u32)>,
