@@ -1,7 +1,8 @@
 //! Guidance tick speed (one core): one paper-size tick — 801 velocity × 50 heading samples,
 //! 5 obstacles, τ = 5 s on the default grid (Δ = 0.05 s, K = 100) — with the early-exit
 //! Algorithm 1 (target: median ≤ 1 ms) and with every pair evaluated (what the GPU will do);
-//! and a whole `paper-mc` robust run, whose per-tick median and p99 are printed.
+//! and a whole `paper-mc` robust run, whose per-tick median and p99 are printed; and the cost
+//! order of a `default` and a `dense` tick's samples (`cost_order/*`).
 //!
 //! The tick problems: seed 1's `paper-mc` obstacles at t = 1 s and 2.5 s (the obstacles are
 //! crossing the path then), the reference cruising at 4 m/s along the start–goal line, the
@@ -122,5 +123,36 @@ fn paper_mc_run(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, tick, paper_mc_run);
+/// The cost order (SPEC §2) of a `default` and a `dense` tick's velocity samples
+/// (`guidance::samples::CostOrder`, buffers kept as the scans and the upload keep them), next to
+/// a comparison sort of the same (cost bits, index) keys.
+fn cost_order(c: &mut Criterion) {
+    use ccoguide::guidance::samples::{CostOrder, velocity_ball};
+    let mut group = c.benchmark_group("cost_order");
+    let v_pref = Vector3::new(3.0, 1.0, 0.5);
+    for n in [1_001, 9_217] {
+        let samples = velocity_ball(n, 6.0, 7);
+        let mut order = CostOrder::default();
+        group.bench_function(format!("bucket/{n}"), |b| {
+            b.iter(|| black_box(order.sort(black_box(&samples), &v_pref)[0]))
+        });
+        let mut keys: Vec<(u64, u32)> = Vec::with_capacity(n);
+        group.bench_function(format!("comparison/{n}"), |b| {
+            b.iter(|| {
+                keys.clear();
+                keys.extend(
+                    samples
+                        .iter()
+                        .enumerate()
+                        .map(|(i, v)| ((v_pref - v).norm().to_bits(), i as u32)),
+                );
+                keys.sort_unstable();
+                black_box(keys[0])
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, tick, paper_mc_run, cost_order);
 criterion_main!(benches);

@@ -369,49 +369,95 @@ pub fn velocity_order(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<us
 }
 
 /// The cost order of SPEC §2 (ascending ‖v_pref − v‖, ties by index), with buffers that can be
-/// kept between ticks. An LSD radix sort over the bytes of the f64 costs' bit patterns (costs are
-/// ≥ 0, so their bits order as their values): each pass is stable and the keys start in index
-/// order, so ties keep it, and the result is exactly the (cost, index) order; a pass whose byte
-/// every key shares is skipped. Linear in the samples. The one sort of the CPU's scans (through
-/// [`velocity_order`], a fresh one per tick) and the GPU's upload (which keeps its buffers).
+/// kept between ticks. Exact, and linear in the samples on every tick's distribution: a
+/// counting sort into `n` buckets of equal cost width, then each bucket sorted by (cost bits,
+/// index).
+///
+/// Why it is exact: the bucket of a cost c is ⌊(c − c_min) · n / (c_max − c_min)⌋ (the last
+/// bucket takes c_max), and subtracting a constant, multiplying by a positive one and
+/// truncating are each monotone in f64 (IEEE rounding is), so c₁ ≤ c₂ puts c₁ in the same
+/// bucket or an earlier one; the scatter is stable, and each bucket is then ordered by the
+/// exact key. Costs are ≥ 0, so their bit patterns order as their values (the key is the
+/// bits, as the GPU's rank is the position in this order). When every cost is equal or the
+/// range is not finite, every key lands in one bucket and that bucket's sort gives the order
+/// alone.
+///
+/// Why it is fast: a tick's costs spread over [c_min, c_max] (the samples fill a ball), so
+/// buckets hold a few keys each; a bucket of at most [`Self::INSERTION`] keys is insertion-sorted, a
+/// larger one (clustered costs, an outlier stretching c_max) sorted by comparison. The one
+/// sort of the CPU's scans and the GPU's upload (both keep their buffers).
 #[derive(Clone, Debug, Default)]
 pub struct CostOrder {
     keys: Vec<(u64, u32)>,
     spare: Vec<(u64, u32)>,
+    /// Per key (in index order), its bucket.
+    bucket: Vec<u32>,
+    /// Per bucket, its first position (then, during the scatter, the next free one).
+    starts: Vec<u32>,
 }
 
 impl CostOrder {
+    /// The largest bucket sorted by insertion (above it, a comparison sort).
+    const INSERTION: usize = 16;
+
     /// (cost bits, sample index) of `samples` in the cost order (at most 2³² samples).
     pub fn sort(&mut self, samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> &[(u64, u32)] {
-        self.keys.clear();
-        self.keys.extend(
+        self.spare.clear();
+        self.spare.extend(
             samples
                 .iter()
                 .enumerate()
                 .map(|(i, v)| ((v_pref - v).norm().to_bits(), i as u32)),
         );
-        let n = self.keys.len();
-        let mut counts = [[0usize; 256]; 8];
-        for &(k, _) in &self.keys {
-            for (b, c) in counts.iter_mut().enumerate() {
-                c[((k >> (8 * b)) & 0xff) as usize] += 1;
-            }
-        }
-        self.spare.resize(n, (0, 0));
-        for (b, c) in counts.iter_mut().enumerate() {
-            if c.contains(&n) {
-                continue;
-            }
-            let mut at = 0;
-            for x in c.iter_mut() {
-                (*x, at) = (at, at + *x);
-            }
-            for &(k, i) in &self.keys {
-                let d = ((k >> (8 * b)) & 0xff) as usize;
-                self.spare[c[d]] = (k, i);
-                c[d] += 1;
-            }
+        let n = self.spare.len();
+        if n < 2 {
             std::mem::swap(&mut self.keys, &mut self.spare);
+            return &self.keys;
+        }
+        let (lo, hi) = self
+            .spare
+            .iter()
+            .fold((u64::MAX, 0), |(lo, hi), &(k, _)| (lo.min(k), hi.max(k)));
+        let c_min = f64::from_bits(lo);
+        let scale = n as f64 / (f64::from_bits(hi) - c_min);
+        let scale = if scale.is_finite() { scale } else { 0.0 };
+        let bucket = |k: u64| (((f64::from_bits(k) - c_min) * scale) as usize).min(n - 1) as u32;
+        self.bucket.clear();
+        self.bucket
+            .extend(self.spare.iter().map(|&(k, _)| bucket(k)));
+        self.starts.clear();
+        self.starts.resize(n + 1, 0);
+        for &b in &self.bucket {
+            self.starts[b as usize + 1] += 1;
+        }
+        for b in 1..=n {
+            self.starts[b] += self.starts[b - 1];
+        }
+        self.keys.clear();
+        self.keys.resize(n, (0, 0));
+        for (&key, &b) in self.spare.iter().zip(&self.bucket) {
+            let at = &mut self.starts[b as usize];
+            self.keys[*at as usize] = key;
+            *at += 1;
+        }
+        // Each bucket now ends where the next begins: starts[b] is bucket b's end.
+        let mut from = 0;
+        for &end in &self.starts[..n] {
+            let run = &mut self.keys[from..end as usize];
+            if run.len() > Self::INSERTION {
+                run.sort_unstable();
+            } else {
+                for j in 1..run.len() {
+                    let x = run[j];
+                    let mut m = j;
+                    while m > 0 && run[m - 1] > x {
+                        run[m] = run[m - 1];
+                        m -= 1;
+                    }
+                    run[m] = x;
+                }
+            }
+            from = end as usize;
         }
         &self.keys
     }
@@ -435,16 +481,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_radix_cost_order_is_the_cost_then_index_order() {
+    fn the_cost_order_is_the_cost_then_index_order() {
         // Against a comparison sort of (cost, index), exact: random samples, repeated ones
-        // (ties), samples at v_pref (cost 0), one sample and none.
+        // (ties), samples at v_pref (cost 0), one sample and none; an outlier that stretches
+        // c_max so that almost every key shares the first bucket (the comparison sort of a
+        // large bucket); every sample alike (one bucket of ties); an infinite sample (c_max not
+        // finite: one bucket).
         let v_pref = Vector3::new(1.0, -0.5, 0.25);
         let mut ball = velocity_ball(3_000, 4.0, 11);
         let copies: Vec<Vector3<f64>> = ball[..500].to_vec();
         ball.extend(copies);
         ball.extend([v_pref, v_pref]);
+        let mut outlier = ball.clone();
+        outlier.push(Vector3::new(1.0e9, 0.0, 0.0));
+        let alike = vec![Vector3::new(0.5, 0.5, 0.0); 100];
+        let mut infinite = ball[..200].to_vec();
+        infinite.insert(50, Vector3::new(f64::INFINITY, 0.0, 0.0));
         let mut order = CostOrder::default();
-        for samples in [&ball[..], &ball[..1], &ball[..0]] {
+        for samples in [
+            &ball[..],
+            &ball[..1],
+            &ball[..0],
+            &outlier[..],
+            &alike[..],
+            &infinite[..],
+        ] {
             let mut want: Vec<(f64, usize)> = samples
                 .iter()
                 .enumerate()
