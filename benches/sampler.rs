@@ -15,7 +15,9 @@
 //! cruising at 2 m/s with small acceleration, obstacles within 12 m, acceleration bounds up to
 //! 2 m/s², robust mode, the paper's parameters).
 //!
-//! Also: a batch of 8 paper-size problems (801×50, 5 obstacles; e.g. 8 vehicles or 8 Monte
+//! Also: the floor of a call (`floor_1x1/0obs`: one velocity sample, one heading, no obstacle),
+//! the fixed cost every GPU tick pays on this adapter (with where it goes) against the CPU's;
+//! a batch of 8 paper-size problems (801×50, 5 obstacles; e.g. 8 vehicles or 8 Monte
 //! Carlo runs) in one GPU submission against one by one and against the CPU batch on all cores,
 //! and the selection alone over 65 536 per-sample results (the exhaustive path's host step).
 //!
@@ -71,8 +73,8 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-/// Where the GPU's paper-size tick spends its time (medians of 200 ticks).
-fn overhead(g: &mut Guidance, tick: &SyntheticTick, gpu: &mut GpuSampler) {
+/// Where the GPU's tick `what` spends its time (medians of 200 ticks).
+fn overhead(what: &str, g: &mut Guidance, tick: &SyntheticTick, gpu: &mut GpuSampler) {
     gpu.set_timing(true);
     let p = tick.problem();
     let mut rows: Vec<[f64; 6]> = Vec::new();
@@ -101,7 +103,7 @@ fn overhead(g: &mut Guidance, tick: &SyntheticTick, gpu: &mut GpuSampler) {
         .map(|r| r[2] + r[3] + (r[4] - r[1]) + r[5])
         .collect();
     eprintln!(
-        "paper-size GPU tick (801x50/5obs, medians of 200): total {:.0} us, kernels {:.0} us (timestamps), outside the kernels {:.0} us = tables and selection {:.0} us + upload {:.0} + submit {:.0} + wait beyond the kernels {:.0} + readback {:.0}; the GPU path's own host work {:.0} us",
+        "{what} GPU tick (medians of 200): total {:.0} us, kernels {:.0} us (timestamps), outside the kernels {:.0} us = tables and selection {:.0} us + upload {:.0} + submit {:.0} + wait beyond the kernels {:.0} + readback {:.0}; the GPU path's own host work {:.0} us",
         col(0),
         col(1),
         median(&mut outside.clone()),
@@ -177,8 +179,30 @@ fn sampler(c: &mut Criterion) {
                 });
             }
             if let (Some(gpu), (801, 5)) = (gpu.as_mut(), (nv, n_obs)) {
-                overhead(&mut g, &tick, gpu);
+                overhead("paper-size (801x50/5obs)", &mut g, &tick, gpu);
             }
+        }
+    }
+    // The fixed cost of a call: one velocity sample (v_pref), one heading, no obstacle.
+    {
+        let tick = SyntheticTick::new(1, 1, 0);
+        let p = tick.problem();
+        let mut g = Guidance::new(
+            Mode::Robust,
+            GuidanceParams::paper(),
+            &ControlGains::default(),
+            &vehicle,
+            0.05,
+        )
+        .unwrap();
+        group.bench_function("floor_1x1/0obs/cpu_early_exit", |b| {
+            b.iter(|| black_box(g.solve(black_box(&p), false).target))
+        });
+        if let Some(gpu) = gpu.as_mut() {
+            group.bench_function("floor_1x1/0obs/gpu", |b| {
+                b.iter(|| black_box(g.solve_gpu(black_box(&p), gpu, false).unwrap().target))
+            });
+            overhead("floor (1x1/0obs)", &mut g, &tick, gpu);
         }
     }
     // Eight paper-size ticks in one call.

@@ -33,7 +33,7 @@ use tracing::warn;
 use super::cco::Obstacle;
 use super::params::{GuidanceParams, Mode};
 use super::prediction::Affine;
-use super::samples::{CostOrder, heading_order, headings, velocity_ball};
+use super::samples::{heading_order, headings, velocity_ball};
 pub use super::solver::EvalJob;
 use super::solver::{Evaluation, Guidance, Problem, Solution, Work, solve_batch};
 use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
@@ -331,8 +331,7 @@ pub struct GpuScratch {
     heading_token: u64,
     rotors: Vec<RotorRow>,
     vehicle: Option<(f32, f32, [[f32; 4]; 3])>,
-    /// The cost order's buffers; then rank → sample index.
-    cost: CostOrder,
+    /// Rank → sample index (the cost order).
     order: Vec<u32>,
     order_h: Vec<usize>,
     v_pref: Vector3<f64>,
@@ -413,25 +412,24 @@ impl Guidance {
         let mut gs = std::mem::take(&mut self.gpu);
         gs.v_pref = v_pref;
         gs.order_h = heading_order(p.heading_samples, p.desired_heading);
+        gs.order.clear();
+        if early {
+            // The cost order of SPEC §2: (cost, index), as the CPU's scans take it.
+            let order = self.cost.sort(&self.samples, &v_pref);
+            gs.order.extend(order.iter().map(|&(_, i)| i));
+        }
         self.gpu_rows(&mut gs, early);
         self.gpu = gs;
         started
     }
 
-    /// Fills the scratch's f32 rows from the prepared tick (headings in cost order).
+    /// Fills the scratch's f32 rows from the prepared tick: the velocities in `gs.order` (the
+    /// cost order) for the early exit, else in index order; the headings in cost order.
     fn gpu_rows(&self, gs: &mut GpuScratch, early: bool) {
         let f = |x: f64| x as f32;
         let row = |v: &Vector3<f64>| [f(v.x), f(v.y), f(v.z), f(v.norm())];
-        gs.order.clear();
         gs.velocity.clear();
         if early {
-            // The cost order of SPEC §2: (cost, index), as the CPU's scans take it.
-            gs.order.extend(
-                gs.cost
-                    .sort(&self.samples, &gs.v_pref)
-                    .iter()
-                    .map(|&(_, i)| i),
-            );
             gs.velocity
                 .extend(gs.order.iter().map(|&i| row(&self.samples[i as usize])));
         } else {

@@ -26,7 +26,7 @@ use super::cco::{CcoTables, Obstacle};
 use super::params::{GuidanceParams, Mode};
 use super::prediction::{GridTables, Prediction};
 use super::preferred::{preferred_velocity, unwrap_near};
-use super::samples::{heading_order, velocity_order};
+use super::samples::{CostOrder, heading_order};
 use super::thrust::{
     ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
     pair_feasible_counted, step_feasible_columns,
@@ -340,6 +340,8 @@ pub struct Guidance {
     /// clones share it): the GPU path skips re-uploading rows it holds already.
     pub(super) heading_generation: u64,
     steps: VelocitySteps,
+    /// The cost order's buffers (SPEC §2), for the CPU's scans and the GPU's upload alike.
+    pub(super) cost: CostOrder,
     /// The GPU path's f32 rows of this guidance's tick (kept: no allocation per tick).
     pub(super) gpu: super::backend::GpuScratch,
 }
@@ -379,6 +381,7 @@ impl Guidance {
             heading_key: Vec::new(),
             heading_generation: 0,
             steps: VelocitySteps::default(),
+            cost: CostOrder::default(),
             gpu: super::backend::GpuScratch::default(),
         }
     }
@@ -598,13 +601,25 @@ impl Guidance {
     /// the lower cost, which was seen first), which leaves the answer unchanged. From
     /// [`PARALLEL_SCAN_PAIRS`] pairs the scan runs over every core ([`Self::scan_parallel`]).
     fn scan(&mut self, v_pref: &Vector3<f64>, order_h: &[usize]) -> (Choice, Work) {
-        if self.samples.len() * order_h.len().max(1) >= PARALLEL_SCAN_PAIRS {
-            return self.scan_parallel(v_pref, order_h);
-        }
-        let order_v = velocity_order(&self.samples, v_pref);
+        // The cost order of SPEC §2 (cost, then index), in the kept buffers.
+        let mut cost = std::mem::take(&mut self.cost);
+        let order_v = cost.sort(&self.samples, v_pref);
+        let out = if self.samples.len() * order_h.len().max(1) >= PARALLEL_SCAN_PAIRS {
+            self.scan_parallel(order_v, order_h)
+        } else {
+            self.scan_sequential(order_v, order_h)
+        };
+        self.cost = cost;
+        out
+    }
+
+    /// [`Self::scan`] on this thread, over the samples in cost order (`order_v`: (cost bits,
+    /// index)).
+    fn scan_sequential(&mut self, order_v: &[(u64, u32)], order_h: &[usize]) -> (Choice, Work) {
         let mut best: Option<(usize, usize, f64)> = None;
         let mut work = Work::default();
-        for &vi in &order_v {
+        for &(_, vi) in order_v {
+            let vi = vi as usize;
             let v = self.samples[vi];
             let t_col = self.cco.time_to_collision(&v);
             if let (Some(t), Some((_, _, bt))) = (t_col, best)
@@ -639,10 +654,8 @@ impl Guidance {
     /// same; the early exit comes after the first chunk that holds a collision-free pair, and
     /// when none does (every sample inside the CCO) the work is spread over every core instead
     /// of running on one.
-    fn scan_parallel(&self, v_pref: &Vector3<f64>, order_h: &[usize]) -> (Choice, Work) {
+    fn scan_parallel(&self, order_v: &[(u64, u32)], order_h: &[usize]) -> (Choice, Work) {
         use rayon::prelude::*;
-        // The cost order of SPEC §2 (cost, then index).
-        let order_v = velocity_order(&self.samples, v_pref);
         let columns = self.step_0_columns(order_h);
         let mut best: Option<(usize, usize, f64)> = None;
         let mut work = Work::default();
@@ -654,8 +667,8 @@ impl Guidance {
                 .par_iter()
                 .map_init(
                     || (VelocitySteps::default(), ColumnScratch::default()),
-                    |scratch, &vi| {
-                        let v = self.samples[vi];
+                    |scratch, &(_, vi)| {
+                        let v = self.samples[vi as usize];
                         let t_col = self.cco.time_to_collision(&v);
                         if let (Some(t), Some(bt)) = (t_col, beat)
                             && t <= bt
@@ -672,7 +685,8 @@ impl Guidance {
             for (_, _, w) in &tested {
                 work += *w;
             }
-            for (&vi, (t_col, h, _)) in chunk.iter().zip(tested) {
+            for (&(_, vi), (t_col, h, _)) in chunk.iter().zip(tested) {
+                let vi = vi as usize;
                 if let (Some(t), Some((_, _, bt))) = (t_col, best)
                     && t <= bt
                 {
@@ -811,7 +825,7 @@ pub(super) type Choice = Option<(usize, usize, Option<f64>)>;
 pub const PARALLEL_PAIRS: usize = 50_000;
 
 /// Pairs from which the early-exit scan runs over every core. Lower than this the parallel
-/// scan's fixed costs (a parallel sort when this was measured, now
+/// scan's fixed costs (when this was measured, also a parallel sort: now both scans share
 /// [`CostOrder`](super::samples::CostOrder); a first chunk of [`FIRST_CHUNK`] samples tested
 /// in full; waking the pool) outweigh what it saves on the ticks that exit early: on
 /// `paper-mc` with the `default` preset (1 010 × 59 = 59 590 pairs), the sequential scan's
