@@ -3,15 +3,16 @@
 # exit, work next to time), the closed-loop ticks of paper-mc seeds 0-4 (work and tick time of
 # both early exits, examples/tick_work.rs), the fleet load (64 `dense` sessions: GPU coalesced, GPU one
 # submission per tick, CPU) and a 20-run robust lockstep Monte Carlo on `dense` (GPU, CPU), then
-# one table with the adapter's name.
+# one table with the adapter's name; also the fixed cost of a call (the sampler bench's
+# floor_1x1 and the adapter's empty round trips, examples/round_trip.rs).
 #
-#   scripts/gpu-report.sh prepare   # here: build the three programs into .gpu-report/ (stripped)
+#   scripts/gpu-report.sh prepare   # here: build the five programs into .gpu-report/ (stripped)
 #   scripts/gpu-report.sh [run]     # there: run them (or build them first where cargo can)
 #
 # A machine without network (the `device` tool's) cannot fetch crates: build here with
 # `prepare`, then run `scripts/gpu-report.sh` there with `.gpu-report` carried. Outputs go to
 # $OUT (the device tool's folder) or out/gpu-report: report.md (the table), bench.txt,
-# ticks.jsonl, fleet-*.json, mc-*/table.json, info.json.
+# round_trip.jsonl, ticks.jsonl, fleet-*.json, mc-*/table.json, info.json.
 #
 # Environment: GPU_REPORT_BIN (the programs' folder, default .gpu-report), FLEET_S (seconds per
 # fleet run, default 20), MC_RUNS (runs per mode, default 20), BENCH_MEASURE_S (criterion
@@ -26,15 +27,16 @@ mc_runs=${MC_RUNS:-20}
 measure_s=${BENCH_MEASURE_S:-3}
 
 prepare() {
-    cargo build --release --locked --bin ccoguide --example load --example tick_work
+    cargo build --release --locked --bin ccoguide --example load --example tick_work --example round_trip
     local bench
     bench=$(cargo bench --locked --bench sampler --no-run --message-format=json 2>/dev/null |
         sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1)
     [ -x "$bench" ] || { echo "gpu-report: the sampler bench did not build" >&2; exit 1; }
     mkdir -p "$bin"
-    cp target/release/ccoguide target/release/examples/load target/release/examples/tick_work "$bin/"
+    cp target/release/ccoguide target/release/examples/load target/release/examples/tick_work \
+        target/release/examples/round_trip "$bin/"
     cp "$bench" "$bin/sampler-bench"
-    strip "$bin"/ccoguide "$bin"/load "$bin"/tick_work "$bin"/sampler-bench 2>/dev/null || true
+    strip "$bin"/ccoguide "$bin"/load "$bin"/tick_work "$bin"/round_trip "$bin"/sampler-bench 2>/dev/null || true
     du -sh "$bin"
 }
 
@@ -50,7 +52,7 @@ run) ;;
     ;;
 esac
 
-if [ ! -x "$bin/ccoguide" ]; then
+if [ ! -x "$bin/ccoguide" ] || [ ! -x "$bin/round_trip" ]; then
     command -v cargo >/dev/null || {
         echo "gpu-report: no programs in $bin and no cargo: run 'scripts/gpu-report.sh prepare' first" >&2
         exit 1
@@ -67,6 +69,9 @@ cat "$out/info.json" >&2
 echo "== sampler bench (criterion, ${measure_s} s per case)" >&2
 "$bin/sampler-bench" --bench --warm-up-time 1 --measurement-time "$measure_s" \
     --output-format bencher 2>&1 | tee "$out/bench.txt" >&2
+
+echo "== the adapter's own floor: empty round trips (examples/round_trip.rs)" >&2
+"$bin/round_trip" --dispatches 0,1,4 --copies 0,10 | tee "$out/round_trip.jsonl" >&2
 
 echo "== closed-loop ticks: paper-mc seeds 0-4, default and dense" >&2
 "$bin/tick_work" | tee "$out/ticks.jsonl" >&2
@@ -128,6 +133,17 @@ for key in sorted({k.split("/", 2)[2] for k in ns if k.startswith("sampler/cpu_e
 for k in sorted(ns):
     if "batch_8" in k:
         print(f"| {k.split('/', 1)[1]} | | {ns[k] / 1e6:.3f} | | | |")
+print("\n## Fixed cost per call\n")
+print("| what | median [µs] |")
+print("| --- | --- |")
+for k, what in [("sampler/floor_1x1/0obs/cpu_early_exit", "CPU tick, 1 × 1 sample, no obstacle"),
+                ("sampler/floor_1x1/0obs/gpu", "GPU tick, 1 × 1 sample, no obstacle")]:
+    if k in ns:
+        print(f"| {what} | {ns[k] / 1e3:.0f} |")
+for line in open(f"{out}/round_trip.jsonl"):
+    r = json.loads(line)
+    print(f"| adapter round trip: {r['dispatches']} dispatches, {r['copies']} extra copies, map | "
+          f"{r['round_trip_p50_us']:.0f} |")
 print("\n## Closed-loop ticks (`paper-mc` seeds 0–4, robust; examples/tick_work.rs)\n")
 print("| preset | ticks | pair-steps CPU | pair-steps GPU | GPU ÷ CPU | tick p50 CPU [ms] | tick p50 GPU [ms] | GPU ÷ CPU | ticks choosing differently |")
 print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")

@@ -213,6 +213,14 @@ pub fn auto_adapter() -> Option<AdapterReport> {
 }
 
 /// The adapter choice of the module docs.
+/// The adapter the GPU sampler opens (the choice these docs describe), if any.
+#[must_use]
+pub fn chosen_adapter() -> Option<wgpu::Adapter> {
+    let mut list = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::all()));
+    let i = choose(&list)?;
+    Some(list.swap_remove(i))
+}
+
 pub(super) fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
     if let Ok(want) = std::env::var("CCOGUIDE_ADAPTER") {
         let want = want.to_lowercase();

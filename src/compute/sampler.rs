@@ -27,7 +27,7 @@ use wgpu::util::DeviceExt;
 
 use super::SAMPLER_WGSL;
 use super::batch::{EarlyAnswer, GpuInput, GpuOutput, Packed, Path};
-use super::context::{AdapterReport, GpuError, choose, instance};
+use super::context::{AdapterReport, GpuError, chosen_adapter};
 use super::layout::{
     CACHE_BUDGET, CACHE_STEPS, EarlyState, GpuParams, INVOCATION_SAMPLES, MAX_ROTORS, NONE,
     ObstacleRow, PLAN_LIST, PredRow, ProblemRow, RESULTS_HEAD, RotorRow,
@@ -285,16 +285,13 @@ impl GpuSampler {
     /// Opens the adapter of the [`context`](super::context) docs' choice and builds the
     /// pipelines' shared parts.
     pub fn new() -> Result<Self, GpuError> {
-        let inst = instance();
-        let list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
-        let Some(i) = choose(&list) else {
+        let Some(adapter) = chosen_adapter() else {
             let why = match std::env::var("CCOGUIDE_ADAPTER") {
                 Ok(w) => format!(" matching CCOGUIDE_ADAPTER={w:?}"),
                 Err(_) => String::new(),
             };
             return Err(GpuError::NoAdapter(why));
         };
-        let adapter = &list[i];
         let adapter_info = adapter.get_info();
         let report = AdapterReport::of(&adapter_info);
         let limits = adapter.limits();
