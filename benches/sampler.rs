@@ -61,6 +61,18 @@ fn jobs<'a>(guidance: &'a mut [Guidance], ticks: &'a [SyntheticTick]) -> Vec<Eva
         .collect()
 }
 
+/// Robust guidance with the paper's parameters on the 0.05 s grid, every tick's guidance here.
+fn robust_paper(vehicle: &Vehicle) -> Guidance {
+    Guidance::new(
+        Mode::Robust,
+        GuidanceParams::paper(),
+        &ControlGains::default(),
+        vehicle,
+        0.05,
+    )
+    .unwrap()
+}
+
 fn work(s: &Solution) -> String {
     format!(
         "{} pairs, {} pair-steps",
@@ -135,14 +147,7 @@ fn sampler(c: &mut Criterion) {
             let tick = SyntheticTick::new(nv, nh, n_obs);
             let p = tick.problem();
             let id = format!("{nv}x{nh}/{n_obs}obs");
-            let mut g = Guidance::new(
-                Mode::Robust,
-                GuidanceParams::paper(),
-                &ControlGains::default(),
-                &vehicle,
-                0.05,
-            )
-            .unwrap();
+            let mut g = robust_paper(&vehicle);
             let all = g.solve(&p, true);
             let early = g.solve(&p, false);
             eprintln!(
@@ -187,14 +192,7 @@ fn sampler(c: &mut Criterion) {
     {
         let tick = SyntheticTick::new(1, 1, 0);
         let p = tick.problem();
-        let mut g = Guidance::new(
-            Mode::Robust,
-            GuidanceParams::paper(),
-            &ControlGains::default(),
-            &vehicle,
-            0.05,
-        )
-        .unwrap();
+        let mut g = robust_paper(&vehicle);
         group.bench_function("floor_1x1/0obs/cpu_early_exit", |b| {
             b.iter(|| black_box(g.solve(black_box(&p), false).target))
         });
@@ -207,18 +205,7 @@ fn sampler(c: &mut Criterion) {
     }
     // Eight paper-size ticks in one call.
     let ticks: Vec<SyntheticTick> = (0..8).map(|_| SyntheticTick::new(801, 50, 5)).collect();
-    let mut guidance: Vec<Guidance> = (0..8)
-        .map(|_| {
-            Guidance::new(
-                Mode::Robust,
-                GuidanceParams::paper(),
-                &ControlGains::default(),
-                &vehicle,
-                0.05,
-            )
-            .unwrap()
-        })
-        .collect();
+    let mut guidance: Vec<Guidance> = (0..8).map(|_| robust_paper(&vehicle)).collect();
     group.bench_function("batch_8x801x50/5obs/cpu_all_cores", |b| {
         b.iter(|| black_box(solve_batch(&mut jobs(&mut guidance, &ticks)).len()))
     });
