@@ -123,9 +123,10 @@ fn paper_mc_run(c: &mut Criterion) {
     group.finish();
 }
 
-/// The cost order (SPEC §2) of a `default` and a `dense` tick's velocity samples
-/// (`guidance::samples::CostOrder`, buffers kept as the scans and the upload keep them), next to
-/// a comparison sort of the same (cost bits, index) keys.
+/// The cost order (SPEC §2) of about a `default` and a `dense` tick's number of velocity
+/// samples (1 001 and 9 217, uniform in a 6 m/s ball; a tick's 1 010 and 9 225 add a local
+/// cluster and the bridge), by `guidance::samples::CostOrder` (buffers kept, as the scans and
+/// the upload keep them), next to a comparison sort of the same (cost bits, index) keys.
 fn cost_order(c: &mut Criterion) {
     use ccoguide::guidance::samples::{CostOrder, velocity_ball};
     let mut group = c.benchmark_group("cost_order");

@@ -3,9 +3,10 @@
 //! incremented in a storage buffer) in one compute pass, copies 4 bytes to a mappable buffer,
 //! submits, maps it and waits (with `--copies c`, after c small copies between two other
 //! buffers, as the sampler's upload makes), as the GPU sampler's tick does (`compute::GpuSampler`, whose
-//! early exit has four dispatches and about ten copies). Prints one JSON line per `d` with the
-//! median and p90 round trip over the iterations (after 50 warm-up ones), on the adapter the
-//! sampler would open (`compute::context::chosen_adapter`).
+//! early exit has four dispatches and about ten copies; it also writes its parameters, makes
+//! one dispatch indirect and re-maps its upload buffer, so its own floor is higher). Prints one
+//! JSON line per (d, c) with the median and p90 round trip over the iterations (after 50
+//! warm-up ones), on the adapter the sampler would open (`compute::context::chosen_adapter`).
 //!
 //! Compare with the sampler bench's `floor_1x1/0obs/gpu` (the sampler's whole tick on a problem
 //! of one sample and one heading) to see how much of a GPU tick's fixed cost is the driver's.
@@ -24,9 +25,9 @@ use serde_json::json;
 
 #[derive(Parser)]
 struct Args {
-    /// Timed round trips per dispatch count.
-    #[arg(long, default_value_t = 1000)]
-    iterations: usize,
+    /// Timed round trips per (dispatches, copies).
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..))]
+    iterations: u32,
     /// Dispatches per round trip, comma-separated (0: the copy and the map alone).
     #[arg(long, value_delimiter = ',', default_value = "0,1,4")]
     dispatches: Vec<u32>,
@@ -100,7 +101,7 @@ fn main() {
         .iter()
         .flat_map(|d| args.copies.iter().map(move |c| (d, c)))
     {
-        let mut us = Vec::with_capacity(args.iterations);
+        let mut us = Vec::new();
         for i in 0..args.iterations + 50 {
             let t0 = Instant::now();
             let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {

@@ -54,7 +54,7 @@ esac
 
 if [ ! -x "$bin/ccoguide" ] || [ ! -x "$bin/round_trip" ]; then
     command -v cargo >/dev/null || {
-        echo "gpu-report: no programs in $bin and no cargo: run 'scripts/gpu-report.sh prepare' first" >&2
+        echo "gpu-report: programs missing from $bin and no cargo: run 'scripts/gpu-report.sh prepare' first" >&2
         exit 1
     }
     prepare

@@ -212,7 +212,6 @@ pub fn auto_adapter() -> Option<AdapterReport> {
     auto_takes(&info).then(|| AdapterReport::of(&info))
 }
 
-/// The adapter choice of the module docs.
 /// The adapter the GPU sampler opens (the choice these docs describe), if any.
 #[must_use]
 pub fn chosen_adapter() -> Option<wgpu::Adapter> {
@@ -220,6 +219,8 @@ pub fn chosen_adapter() -> Option<wgpu::Adapter> {
     let i = choose(&list)?;
     Some(list.swap_remove(i))
 }
+
+/// The adapter choice of the module docs.
 
 pub(super) fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
     if let Ok(want) = std::env::var("CCOGUIDE_ADAPTER") {

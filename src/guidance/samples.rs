@@ -369,23 +369,25 @@ pub fn velocity_order(samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> Vec<us
 }
 
 /// The cost order of SPEC §2 (ascending ‖v_pref − v‖, ties by index), with buffers that can be
-/// kept between ticks. Exact, and linear in the samples on every tick's distribution: a
-/// counting sort into `n` buckets of equal cost width, then each bucket sorted by (cost bits,
-/// index).
+/// kept between ticks. Exact; linear in the samples while the buckets stay small, as on every
+/// tick's samples: a counting sort into `n` buckets of equal cost width, then each bucket
+/// sorted by (cost bits, index).
 ///
 /// Why it is exact: the bucket of a cost c is ⌊(c − c_min) · n / (c_max − c_min)⌋ (the last
-/// bucket takes c_max), and subtracting a constant, multiplying by a positive one and
+/// bucket takes c_max), and subtracting a constant, multiplying by a non-negative one and
 /// truncating are each monotone in f64 (IEEE rounding is), so c₁ ≤ c₂ puts c₁ in the same
 /// bucket or an earlier one; the scatter is stable, and each bucket is then ordered by the
 /// exact key. Costs are ≥ 0, so their bit patterns order as their values (the key is the
-/// bits, as the GPU's rank is the position in this order). When every cost is equal or the
-/// range is not finite, every key lands in one bucket and that bucket's sort gives the order
-/// alone.
+/// bits, as the GPU's rank is the position in this order; a NaN cost, which validated samples
+/// cannot give, would sort by its bits). When every cost is equal, or the range is not finite
+/// or so small that n / range overflows, the scale is 0: every key lands in one bucket and
+/// that bucket's sort gives the order alone.
 ///
 /// Why it is fast: a tick's costs spread over [c_min, c_max] (the samples fill a ball), so
-/// buckets hold a few keys each; a bucket of at most [`Self::INSERTION`] keys is insertion-sorted, a
-/// larger one (clustered costs, an outlier stretching c_max) sorted by comparison. The one
-/// sort of the CPU's scans and the GPU's upload (both keep their buffers).
+/// buckets hold a few keys each; a bucket of at most [`Self::INSERTION`] keys is
+/// insertion-sorted, a larger one (clustered costs, an outlier stretching c_max) sorted by
+/// comparison, n log n at worst. The one sort of the CPU's scans and the GPU's upload (both
+/// keep their buffers).
 #[derive(Clone, Debug, Default)]
 pub struct CostOrder {
     keys: Vec<(u64, u32)>,
@@ -400,7 +402,7 @@ impl CostOrder {
     /// The largest bucket sorted by insertion (above it, a comparison sort).
     const INSERTION: usize = 16;
 
-    /// (cost bits, sample index) of `samples` in the cost order (at most 2³² samples).
+    /// (cost bits, sample index) of `samples` in the cost order (fewer than 2³² samples).
     pub fn sort(&mut self, samples: &[Vector3<f64>], v_pref: &Vector3<f64>) -> &[(u64, u32)] {
         self.spare.clear();
         self.spare.extend(
