@@ -590,20 +590,21 @@ impl GpuSampler {
         self.readback
             .ensure(d, answer_bytes.next_multiple_of(8) + ts_bytes, u64::MAX);
 
-        // The upload: every region at its offset, in one mapped buffer.
+        // The upload: every region at its offset, then the parameters, in one mapped buffer
+        // (no `write_buffer`, whose staging would add a command buffer to the submission).
         let mut offsets = [0u64; TABLES];
         let mut total = 0;
         for (o, size) in offsets.iter_mut().zip(sizes) {
             *o = total;
             total += size;
         }
-        self.write_upload(inputs, path, &offsets, total)?;
+        let params_at = total;
+        let params_bytes = size_of::<GpuParams>() as u64;
+        self.write_upload(inputs, path, &offsets, &params, params_at)?;
         let upload_us = t0.elapsed().as_secs_f64() * 1e6;
 
         // Encode: the copies, the pass, the readback copy.
         let t1 = Instant::now();
-        self.queue
-            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
         let rotors = self.packed.rotor_rows.max(1);
         self.ensure_pipelines(rotors);
         let (bind, bind_phase2) = self.bind_groups();
@@ -613,6 +614,13 @@ impl GpuSampler {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("tick"),
             });
+        enc.copy_buffer_to_buffer(
+            &self.upload.buffer,
+            params_at,
+            &self.params,
+            0,
+            params_bytes,
+        );
         for (i, (off, size)) in offsets.iter().zip(sizes).enumerate() {
             if size == 0 {
                 continue;
@@ -752,15 +760,18 @@ impl GpuSampler {
         Ok(())
     }
 
-    /// Writes every region of the batch into the upload buffer (mapped), from `offsets`.
+    /// Writes every region of the batch into the upload buffer (mapped), from `offsets`, and
+    /// the parameters at `params_at` (past every region).
     fn write_upload(
         &mut self,
         inputs: &[GpuInput],
         path: Path,
         offsets: &[u64; TABLES],
-        total: u64,
+        params: &GpuParams,
+        params_at: u64,
     ) -> Result<(), GpuError> {
         let exhaustive = matches!(path, Path::Exhaustive);
+        let total = params_at + size_of::<GpuParams>() as u64;
         if total > self.upload.capacity {
             // A larger one, mapped at creation (the old one is dropped).
             self.upload = Upload::new(&self.device, total);
@@ -879,6 +890,7 @@ impl GpuSampler {
             self.states.resize(b.problems.len(), EarlyState::INITIAL);
             put(offsets[Table::State as usize], bytes_of(&self.states));
         }
+        put(params_at, bytemuck::bytes_of(params));
         drop(view);
         self.upload.buffer.unmap();
         self.upload.mapped.store(UNMAPPED, Ordering::Release);
