@@ -3,8 +3,8 @@
 //! incremented in a storage buffer) in one compute pass, copies 4 bytes to a mappable buffer,
 //! submits, maps it and waits (with `--copies c`, after c small copies between two other
 //! buffers, as the sampler's upload makes), as the GPU sampler's tick does (`compute::GpuSampler`, whose
-//! early exit has four dispatches and about ten copies; it also writes its parameters, makes
-//! one dispatch indirect and re-maps its upload buffer, so its own floor is higher). Prints one
+//! early exit has three or four dispatches and about ten copies; it also makes one dispatch
+//! indirect and re-maps its upload buffer, so its own floor is higher). Prints one
 //! JSON line per (d, c) with the median and p90 round trip over the iterations (after 50
 //! warm-up ones), on the adapter the sampler would open (`compute::context::chosen_adapter`).
 //!

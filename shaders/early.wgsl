@@ -3,8 +3,8 @@
 // without evaluating every pair. CPU twin: Guidance::scan (first_feasible_heading per sample).
 //
 // Each problem's velocity samples arrive in the CPU's exact f64 (cost, index) order, so that a
-// sample's rank is its position (no f32 comparison of costs anywhere). Four kernels, one
-// submission, nothing read back in between:
+// sample's rank is its position (no f32 comparison of costs anywhere). Three kernels (four
+// where a problem's headings do not pack, below), one submission, nothing read back in between:
 //
 // - phase1: the CCO test, and the thrust test of the samples outside the CCO in rank order,
 //   stopping at the first feasible heading; a success lowers the problem's BEST1 word with
@@ -14,7 +14,10 @@
 // - phase2: the fallback (77) of those problems: the samples inside the CCO, whose key
 //   (first flagged interval k, then rank) can still beat BEST2, run the thrust test; a success
 //   raises BEST2 with atomicMax.
-// - finish: each problem's chosen heading next to its BEST words, for the readback.
+// - finish (only for a batch holding a problem whose heading bits do not fit, ProblemRow.early.w
+//   == HEADING_UNPACKED): each such problem's chosen heading next to its BEST words, for the
+//   readback. Otherwise the heading rank travels in the low early.w bits of BEST1 (below the
+//   rank) and BEST2 (below the fallback key), and the host reads it there.
 //
 // The thrust tests of a lane: its samples in groups taken in rank order — four samples per
 // group when the lane holds four or more (one per vec4 component, so that each heading row
@@ -41,12 +44,17 @@ override FOURS: u32 = (SAMPLES + 3u) / 4u;
 
 // Per-problem words (STATE_WORDS of them, uploaded with their initial values, read back).
 const STATE_WORDS: u32 = 8u;
-const ST_BEST1: u32 = 0u;   // smallest rank outside the CCO with a feasible heading (NONE: none)
-const ST_BEST2: u32 = 1u;   // largest fallback key (k << rank bits | rank mask - rank; 0: none)
+const ST_BEST1: u32 = 0u;   // smallest rank outside the CCO with a feasible heading (NONE: none),
+                            // << early.w | its heading rank when packed
+const ST_BEST2: u32 = 1u;   // largest fallback key (k << rank bits | rank mask - rank; 0: none),
+                            // << early.w | its heading rank when packed
 const ST_PAIRS: u32 = 2u;   // pairs whose thrust test began (low word, high word)
 const ST_STEPS: u32 = 4u;   // pair-steps evaluated (low word, high word)
-const ST_HEAD1: u32 = 6u;   // first feasible heading rank of BEST1's sample (written by finish)
-const ST_HEAD2: u32 = 7u;   // first feasible heading rank of BEST2's sample (written by finish)
+const ST_HEAD1: u32 = 6u;   // first feasible heading rank of BEST1's sample (finish, unpacked)
+const ST_HEAD2: u32 = 7u;   // first feasible heading rank of BEST2's sample (finish, unpacked)
+
+// ProblemRow.early.w when the heading rank does not fit below BEST1's rank and BEST2's key.
+const HEADING_UNPACKED: u32 = 0xffffffffu;
 
 // The plan buffer: [0..3) unused, [PLAN_TOTAL] phase 2's workgroups, [PLAN_LISTED] problems
 // listed, then (problem, first workgroup) per listed problem. Phase 2's dispatch (x, y, z) goes
@@ -81,6 +89,24 @@ fn fallback_key(k: u32, rank: u32, bits: u32) -> u32 {
     return (k << bits) | (m - rank);
 }
 
+// The rank in a BEST1 word (NONE: none yet).
+fn best1_rank(pr: ProblemRow, b: u32) -> u32 {
+    if (b == NONE || pr.early.w == HEADING_UNPACKED) {
+        return b;
+    }
+    return b >> pr.early.w;
+}
+
+// A BEST1 or BEST2 word from a rank or fallback key and the sample's heading rank h (packed
+// below it when the problem packs headings). With h = 0 it is the smallest word of that rank
+// or key: the one the open tests compare against.
+fn best_word(pr: ProblemRow, key: u32, h: u32) -> u32 {
+    if (pr.early.w == HEADING_UNPACKED) {
+        return key;
+    }
+    return (key << pr.early.w) | h;
+}
+
 // Adds x to the 64-bit counter at state[slot], state[slot + 1].
 fn add_wide(slot: u32, x: u32) {
     if (x != 0u && carries(atomicAdd(&state[slot], x), x)) {
@@ -99,19 +125,22 @@ fn bits4(b: vec4<bool>) -> u32 {
 fn open_now(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32) -> bool {
     let k = scratch[s].x;
     if (phase == 1u) {
-        return k == NONE && rank < atomicLoad(&state[p * STATE_WORDS + ST_BEST1]);
+        return k == NONE && rank < best1_rank(pr, atomicLoad(&state[p * STATE_WORDS + ST_BEST1]));
     }
+    // Packed, the key beats BEST2's iff key << bits > BEST2 (BEST2's heading bits sit below).
     return k != NONE
-        && fallback_key(k, rank, pr.early.z) > atomicLoad(&state[p * STATE_WORDS + ST_BEST2]);
+        && best_word(pr, fallback_key(k, rank, pr.early.z), 0u)
+            > atomicLoad(&state[p * STATE_WORDS + ST_BEST2]);
 }
 
 // Records that sample s (rank `rank`) has first feasible heading rank `h`.
 fn succeed(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32, h: u32) {
     scratch[s].y = h;
     if (phase == 1u) {
-        atomicMin(&state[p * STATE_WORDS + ST_BEST1], rank);
+        atomicMin(&state[p * STATE_WORDS + ST_BEST1], best_word(pr, rank, h));
     } else {
-        atomicMax(&state[p * STATE_WORDS + ST_BEST2], fallback_key(scratch[s].x, rank, pr.early.z));
+        let key = fallback_key(scratch[s].x, rank, pr.early.z);
+        atomicMax(&state[p * STATE_WORDS + ST_BEST2], best_word(pr, key, h));
     }
 }
 
@@ -307,7 +336,7 @@ fn phase1(
     let pr = problems[p];
     let base = (g - pr.early.x) * WORKGROUP * SAMPLES;
     // A workgroup past the best collision-free rank returns at once.
-    if (base >= atomicLoad(&state[p * STATE_WORDS + ST_BEST1])) {
+    if (base >= best1_rank(pr, atomicLoad(&state[p * STATE_WORDS + ST_BEST1]))) {
         return;
     }
     let r0 = base + lane;
@@ -396,6 +425,10 @@ fn finish(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let pr = problems[p];
+    if (pr.early.w != HEADING_UNPACKED) {
+        // Its headings are in its BEST words already.
+        return;
+    }
     let w = p * STATE_WORDS;
     let best1 = atomicLoad(&state[w + ST_BEST1]);
     if (best1 != NONE) {

@@ -22,7 +22,8 @@ struct ProblemRow {
     samples: vec4<u32>,  // first sample, samples, thrust test (THRUST_*), first obstacle
     consts: vec4<f32>,   // grid step [s], gravity [m/s^2], mass [kg], unused
     inertia: array<vec4<f32>, 3>,  // rows of J_b (w unused) [kg m^2]
-    early: vec4<u32>,    // early exit: first phase-1 workgroup, its workgroups, rank bits, unused
+    early: vec4<u32>,    // early exit: first phase-1 workgroup, its workgroups, rank bits,
+                         // heading bits packed into BEST1/BEST2 (or HEADING_UNPACKED, early.wgsl)
 };
 
 // ProblemRow.samples.z: no thrust test (every pair feasible), the thrust test, or the thrust

@@ -7,8 +7,8 @@
 
 use super::context::GpuError;
 use super::layout::{
-    EarlyState, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow, ProblemRow, RotorRow,
-    THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
+    EarlyState, HEADING_UNPACKED, INVOCATION_SAMPLES, MAX_ROTORS, NONE, ObstacleRow, PredRow,
+    ProblemRow, RotorRow, THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
 };
 use super::shape::Shape;
 
@@ -129,28 +129,33 @@ pub struct EarlyAnswer {
 }
 
 impl EarlyAnswer {
-    /// The answer in a problem's read-back state, whose fallback key has `rank_bits` rank bits.
-    pub(super) fn decode(st: &EarlyState, rank_bits: u32) -> Self {
+    /// The answer in a problem's read-back state, whose fallback key has `rank_bits` rank bits
+    /// and whose BEST words hold the heading rank in their low `heading_bits` bits (or, with
+    /// [`HEADING_UNPACKED`], in HEAD1 and HEAD2).
+    pub(super) fn decode(st: &EarlyState, rank_bits: u32, heading_bits: u32) -> Self {
         let wide = |w: [u32; 2]| u64::from(w[0]) | (u64::from(w[1]) << 32);
         let mask = if rank_bits >= 32 {
             u32::MAX
         } else {
             (1 << rank_bits) - 1
         };
-        let choice = if st.best1 != NONE {
-            EarlyChoice::CollisionFree {
-                rank: st.best1,
-                heading_rank: st.head1,
+        // (rank or key, heading rank) of a BEST word.
+        let split = |word: u32, head: u32| {
+            if heading_bits == HEADING_UNPACKED {
+                (word, head)
+            } else {
+                (word >> heading_bits, word & ((1 << heading_bits) - 1))
             }
+        };
+        let choice = if st.best1 != NONE {
+            let (rank, heading_rank) = split(st.best1, st.head1);
+            EarlyChoice::CollisionFree { rank, heading_rank }
         } else if st.best2 != 0 {
+            let (key, heading_rank) = split(st.best2, st.head2);
             EarlyChoice::MaxTimeToCollision {
-                rank: mask - (st.best2 & mask),
-                heading_rank: st.head2,
-                interval: if rank_bits >= 32 {
-                    0
-                } else {
-                    st.best2 >> rank_bits
-                },
+                rank: mask - (key & mask),
+                heading_rank,
+                interval: if rank_bits >= 32 { 0 } else { key >> rank_bits },
             }
         } else {
             EarlyChoice::NoFeasibleSample
@@ -278,6 +283,23 @@ pub fn key_fits(n_v: usize, n_steps: usize) -> bool {
     bits < 32 && ((n_steps.saturating_sub(1) as u64) >> (32 - bits)) == 0
 }
 
+/// Heading bits packed below the rank in BEST1 and below the fallback key in BEST2 for a
+/// problem of `n_v` samples, `n_h` headings and `n_steps` grid points, when both words fit in 32
+/// bits (then the `finish` kernel has nothing to do for it); else [`HEADING_UNPACKED`]. BEST1 is
+/// rank << h | heading (below 2^(rank bits + h) < NONE), BEST2 is k << (rank bits + h) |
+/// (mask − rank) << h | heading: the paper's grid (K = 100, 7 bits) with 65 536 samples (16
+/// bits) leaves 9 heading bits (512 headings).
+#[must_use]
+pub fn heading_bits(n_v: usize, n_h: usize, n_steps: usize) -> u32 {
+    let h = rank_bits(n_h);
+    let used = rank_bits(n_v) + h;
+    if used < 32 && ((n_steps.saturating_sub(1) as u64) >> (32 - used)) == 0 {
+        h
+    } else {
+        HEADING_UNPACKED
+    }
+}
+
 impl Packed {
     /// Lays out `inputs` for `path` (no table is copied here: the sampler writes them into its
     /// upload buffer at the offsets these rows give).
@@ -337,7 +359,12 @@ impl Packed {
                         )));
                     }
                     let groups = n_v.div_ceil(shape.ranks_per_group() as usize);
-                    early = [self.groups, index(groups, "workgroups")?, rank_bits(n_v), 0];
+                    early = [
+                        self.groups,
+                        index(groups, "workgroups")?,
+                        rank_bits(n_v),
+                        heading_bits(n_v, n_h, n_steps),
+                    ];
                     self.groups = index(self.groups as usize + groups, "workgroups")?;
                     n_v
                 }

@@ -52,9 +52,14 @@ pub struct ProblemRow {
     /// Inertia J_b rows (w unused) [kg·m²].
     pub inertia: [[f32; 4]; 3],
     /// The early exit's (first phase-1 workgroup, phase-1 workgroups, rank bits of the fallback
-    /// key, unused).
+    /// key, heading bits packed below BEST1's rank and BEST2's key or [`HEADING_UNPACKED`]).
     pub early: [u32; 4],
 }
+
+/// `ProblemRow.early[3]` when a problem's heading rank does not fit below the rank in BEST1 and
+/// the fallback key in BEST2 (`HEADING_UNPACKED` in WGSL): the `finish` kernel then writes
+/// HEAD1 and HEAD2 (`compute::batch::heading_bits` says when it fits).
+pub const HEADING_UNPACKED: u32 = u32::MAX;
 
 /// `ProblemRow.samples[2]`: no thrust test (every pair is feasible).
 pub const THRUST_NONE: u32 = 0;

@@ -29,8 +29,8 @@ use super::SAMPLER_WGSL;
 use super::batch::{EarlyAnswer, GpuInput, GpuOutput, Packed, Path};
 use super::context::{AdapterReport, GpuError, chosen_adapter};
 use super::layout::{
-    CACHE_BUDGET, CACHE_STEPS, EarlyState, GpuParams, INVOCATION_SAMPLES, MAX_ROTORS, NONE,
-    ObstacleRow, PLAN_LIST, PredRow, ProblemRow, RESULTS_HEAD, RotorRow,
+    CACHE_BUDGET, CACHE_STEPS, EarlyState, GpuParams, HEADING_UNPACKED, INVOCATION_SAMPLES,
+    MAX_ROTORS, NONE, ObstacleRow, PLAN_LIST, PredRow, ProblemRow, RESULTS_HEAD, RotorRow,
 };
 use super::shape::Shape;
 
@@ -680,9 +680,18 @@ impl GpuSampler {
                     pass.set_pipeline(&pipes.phase2);
                     pass.set_bind_group(0, &bind_phase2, &[]);
                     pass.dispatch_workgroups_indirect(&self.dispatch, 0);
-                    pass.set_bind_group(0, &bind, &[]);
-                    pass.set_pipeline(&pipes.finish);
-                    pass.dispatch_workgroups(n_p.div_ceil(u64::from(w)) as u32, 1, 1);
+                    // Only problems whose heading bits do not fit need `finish`: the others
+                    // carry their headings in their BEST words (a dispatch saved per tick).
+                    let unpacked = self
+                        .packed
+                        .problems
+                        .iter()
+                        .any(|r| r.early[3] == HEADING_UNPACKED);
+                    if unpacked {
+                        pass.set_bind_group(0, &bind, &[]);
+                        pass.set_pipeline(&pipes.finish);
+                        pass.dispatch_workgroups(n_p.div_ceil(u64::from(w)) as u32, 1, 1);
+                    }
                 }
             }
         }
@@ -745,7 +754,7 @@ impl GpuSampler {
                     states
                         .iter()
                         .zip(&self.packed.problems)
-                        .map(|(st, row)| EarlyAnswer::decode(st, row.early[2])),
+                        .map(|(st, row)| EarlyAnswer::decode(st, row.early[2], row.early[3])),
                 );
             }
         }

@@ -426,3 +426,66 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     let (_, used) = eval.solve(&mut small, &problem(&q), false);
     assert_eq!(used.backend, Backend::Gpu);
 }
+
+#[test]
+fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_ones() {
+    // Given a problem whose heading rank does not fit below the rank and the fallback key (2 049
+    // samples take 12 rank bits, 256 headings 8, a grid of K = 5 000 steps 13: 33 bits) in one
+    // batch with a small one that packs: the unpacked one is answered through the `finish`
+    // kernel (HEAD1, HEAD2), the packed one from its BEST words, each as it is alone and as the
+    // CPU chooses (near a boundary aside).
+    use ccoguide::compute::batch::heading_bits;
+    use ccoguide::compute::layout::HEADING_UNPACKED;
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
+    assert_eq!(heading_bits(9_225, 73, 101), 7);
+    assert_eq!(heading_bits(65_536, 512, 101), 9);
+    assert_eq!(heading_bits(65_536, 513, 101), HEADING_UNPACKED);
+    assert_eq!(heading_bits(1, 1, 1), 0);
+    let params = GuidanceParams {
+        horizon: 5.0,
+        ..GuidanceParams::default()
+    };
+    let vehicle = Vehicle::quad_x();
+    let wide = Guidance::new(
+        Mode::Robust,
+        params,
+        &ControlGains::default(),
+        &vehicle,
+        0.001,
+    )
+    .unwrap();
+    assert_eq!(wide.grid().delta.len(), 5_001);
+    assert_eq!(heading_bits(2_049, 256, 5_001), HEADING_UNPACKED);
+    let mut guidance = vec![wide, common::default_guidance(Mode::Robust, &vehicle)];
+    let mut rng = common::rng(4242);
+    let mut problems = Vec::new();
+    for (nv, nh, n_obs) in [(2_048, 256, 3), (1_000, 200, 2)] {
+        // The sampler adds v_pref: 2 049 samples in the first.
+        problems.push(random_problem_with(&mut rng, Mode::Robust, nv, nh, n_obs));
+    }
+    let (alone, batch, cpu) = common::alone_and_batched(&mut guidance, &problems, &mut gpu, false);
+    for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
+        assert_eq!(batch[i].chosen, alone[i].chosen, "problem {i}");
+        assert_eq!(batch[i].outcome, alone[i].outcome, "problem {i}");
+        let again = g.solve(&problem(p), false);
+        assert_eq!(again.chosen, cpu[i].chosen, "problem {i}");
+        assert!(
+            explained(g, p, &batch[i], &cpu[i]),
+            "problem {i}: GPU {:?} {:?} vs CPU {:?} {:?}",
+            batch[i].outcome,
+            batch[i].chosen,
+            cpu[i].outcome,
+            cpu[i].chosen
+        );
+        // Both choose a pair (the seeded problems: max_time_to_collision through HEAD2 in the
+        // wide one, collision_free from BEST1's low bits in the small one), so the headings
+        // are decoded, not absent.
+        assert!(
+            batch[i].chosen.is_some(),
+            "problem {i}: {:?}",
+            batch[i].outcome
+        );
+    }
+}

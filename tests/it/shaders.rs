@@ -118,8 +118,8 @@ fn wgsl_constants_match_the_rust_ones() {
     // The constants both sides index with: a mismatch would shift every result.
     use ccoguide::compute::SAMPLER_WGSL;
     use ccoguide::compute::layout::{
-        CACHE_STEPS, INVOCATION_SAMPLES, MAX_ROTORS, NONE, PLAN_LIST, RESULTS_HEAD, STATE_WORDS,
-        THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
+        CACHE_STEPS, HEADING_UNPACKED, INVOCATION_SAMPLES, MAX_ROTORS, NONE, PLAN_LIST,
+        RESULTS_HEAD, STATE_WORDS, THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
     };
     let module = naga::front::wgsl::parse_str(SAMPLER_WGSL).unwrap();
     let value = |name: &str| -> u64 {
@@ -137,6 +137,7 @@ fn wgsl_constants_match_the_rust_ones() {
     assert_eq!(value("INVOCATION_SAMPLES"), INVOCATION_SAMPLES as u64);
     assert_eq!(value("MAX_ROTORS"), MAX_ROTORS as u64);
     assert_eq!(value("NONE"), u64::from(NONE));
+    assert_eq!(value("HEADING_UNPACKED"), u64::from(HEADING_UNPACKED));
     assert_eq!(value("STATE_WORDS"), STATE_WORDS as u64);
     assert_eq!(value("PLAN_LIST"), PLAN_LIST as u64);
     assert_eq!(value("CACHE_STEPS"), CACHE_STEPS as u64);
