@@ -320,6 +320,35 @@ fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
     assert!(ties_resolved > 0);
 }
 
+/// Problem `i` of a batch (`batch`) chose as it does alone on the GPU (`alone`: the same
+/// kernels, exact) and as the CPU (`cpu`, near a boundary aside).
+fn decides_as_alone_and_cpu(
+    i: usize,
+    g: &mut Guidance,
+    p: &RandomProblem,
+    batch: &Solution,
+    alone: &Solution,
+    cpu: &Solution,
+) {
+    assert_eq!(batch.chosen, alone.chosen, "problem {i}");
+    assert_eq!(batch.outcome, alone.outcome, "problem {i}");
+    assert_eq!(
+        batch.time_to_collision, alone.time_to_collision,
+        "problem {i}"
+    );
+    // Re-prepare the tick for the judge's margins.
+    let again = g.solve(&problem(p), false);
+    assert_eq!(again.chosen, cpu.chosen, "problem {i}");
+    assert!(
+        explained(g, p, batch, cpu),
+        "problem {i}: GPU {:?} {:?} vs CPU {:?} {:?}",
+        batch.outcome,
+        batch.chosen,
+        cpu.outcome,
+        cpu.chosen
+    );
+}
+
 #[test]
 fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
     // Given one batch of 30 problems: collision-free ones (answered in phase 1), every sample
@@ -359,23 +388,7 @@ fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
     let (alone, batch, cpu) = common::alone_and_batched(&mut guidance, &problems, &mut gpu, false);
     let mut outcomes = [0; 3];
     for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
-        assert_eq!(batch[i].chosen, alone[i].chosen, "problem {i}");
-        assert_eq!(batch[i].outcome, alone[i].outcome, "problem {i}");
-        assert_eq!(
-            batch[i].time_to_collision, alone[i].time_to_collision,
-            "problem {i}"
-        );
-        // Re-prepare the tick for the judge's margins.
-        let again = g.solve(&problem(p), false);
-        assert_eq!(again.chosen, cpu[i].chosen, "problem {i}");
-        assert!(
-            explained(g, p, &batch[i], &cpu[i]),
-            "problem {i}: GPU {:?} {:?} vs CPU {:?} {:?}",
-            batch[i].outcome,
-            batch[i].chosen,
-            cpu[i].outcome,
-            cpu[i].chosen
-        );
+        decides_as_alone_and_cpu(i, g, p, &batch[i], &alone[i], &cpu[i]);
         outcomes[outcome_index(batch[i].outcome)] += 1;
     }
     eprintln!("batch of 30: outcomes {outcomes:?}");
@@ -467,18 +480,7 @@ fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_
     }
     let (alone, batch, cpu) = common::alone_and_batched(&mut guidance, &problems, &mut gpu, false);
     for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
-        assert_eq!(batch[i].chosen, alone[i].chosen, "problem {i}");
-        assert_eq!(batch[i].outcome, alone[i].outcome, "problem {i}");
-        let again = g.solve(&problem(p), false);
-        assert_eq!(again.chosen, cpu[i].chosen, "problem {i}");
-        assert!(
-            explained(g, p, &batch[i], &cpu[i]),
-            "problem {i}: GPU {:?} {:?} vs CPU {:?} {:?}",
-            batch[i].outcome,
-            batch[i].chosen,
-            cpu[i].outcome,
-            cpu[i].chosen
-        );
+        decides_as_alone_and_cpu(i, g, p, &batch[i], &alone[i], &cpu[i]);
         // Both choose a pair (the seeded problems: max_time_to_collision through HEAD2 in the
         // wide one, collision_free from BEST1's low bits in the small one), so the headings
         // are decoded, not absent.
