@@ -89,42 +89,36 @@ fn median(v: &mut [f64]) -> f64 {
 fn overhead(what: &str, g: &mut Guidance, tick: &SyntheticTick, gpu: &mut GpuSampler) {
     gpu.set_timing(true);
     let p = tick.problem();
-    let mut rows: Vec<[f64; 6]> = Vec::new();
+    // Per tick: total, kernels, then `Timing::split` (upload, submit, wait beyond the kernels,
+    // readback, tables and selection) [µs].
+    let mut rows: Vec<[f64; 7]> = Vec::new();
     for i in 0..220 {
         let t0 = Instant::now();
         let s = g.solve_gpu(&p, gpu, false).unwrap();
         let total = t0.elapsed().as_secs_f64() * 1e6;
         black_box(s.target);
         let t = gpu.timing();
-        if i >= 20 {
-            rows.push([
-                total,
-                t.kernels_us.unwrap_or(f64::NAN),
-                t.upload_us,
-                t.submit_us,
-                t.wait_us,
-                t.read_us,
-            ]);
+        if let (Some(k), Some(split), true) = (t.kernels_us, t.split(total), i >= 20) {
+            rows.push([total, k, split[0], split[1], split[2], split[3], split[4]]);
         }
     }
     gpu.set_timing(false);
-    let col = |c: usize| median(&mut rows.iter().map(|r| r[c]).collect::<Vec<_>>());
-    let outside: Vec<f64> = rows.iter().map(|r| r[0] - r[1]).collect();
-    let gpu_host: Vec<f64> = rows
-        .iter()
-        .map(|r| r[2] + r[3] + (r[4] - r[1]) + r[5])
-        .collect();
+    if rows.is_empty() {
+        eprintln!("{what} GPU tick: no timestamp queries on this adapter, no breakdown");
+        return;
+    }
+    let med = |f: &dyn Fn(&[f64; 7]) -> f64| median(&mut rows.iter().map(f).collect::<Vec<_>>());
     eprintln!(
         "{what} GPU tick (medians of 200): total {:.0} us, kernels {:.0} us (timestamps), outside the kernels {:.0} us = tables and selection {:.0} us + upload {:.0} + submit {:.0} + wait beyond the kernels {:.0} + readback {:.0}; the GPU path's own host work {:.0} us",
-        col(0),
-        col(1),
-        median(&mut outside.clone()),
-        col(0) - col(2) - col(3) - col(4) - col(5),
-        col(2),
-        col(3),
-        col(4) - col(1),
-        col(5),
-        median(&mut gpu_host.clone()),
+        med(&|r| r[0]),
+        med(&|r| r[1]),
+        med(&|r| r[0] - r[1]),
+        med(&|r| r[6]),
+        med(&|r| r[2]),
+        med(&|r| r[3]),
+        med(&|r| r[4]),
+        med(&|r| r[5]),
+        med(&|r| r[2] + r[3] + r[4] + r[5]),
     );
 }
 

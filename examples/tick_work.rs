@@ -58,7 +58,7 @@ fn main() {
         let (mut cpu_us, mut gpu_us) = (Vec::new(), Vec::new());
         let mut differ = 0;
         let mut kernel_us = Vec::new();
-        // Per GPU tick: [upload, submit, wait beyond the kernels, readback, the rest] (µs).
+        // Per GPU tick: `Timing::split` (µs).
         let mut host_us: Vec<[f64; 5]> = Vec::new();
         let mut outcomes = std::collections::BTreeMap::<&str, usize>::new();
         for seed in 0..args.seeds {
@@ -84,17 +84,11 @@ fn main() {
                 let b = g.solve_gpu(&p, &mut gpu, false).expect("the GPU answers");
                 gpu_us.push(t0.elapsed().as_secs_f64() * 1e6);
                 let tm = gpu.timing();
-                if let Some(k) = tm.kernels_us.filter(|_| args.kernel_time) {
+                if let (Some(k), Some(split)) = (tm.kernels_us, tm.split(gpu_us[gpu_us.len() - 1]))
+                    && args.kernel_time
+                {
                     kernel_us.push(k);
-                    let total = gpu_us[gpu_us.len() - 1];
-                    let parts = tm.upload_us + tm.submit_us + tm.wait_us + tm.read_us;
-                    host_us.push([
-                        tm.upload_us,
-                        tm.submit_us,
-                        tm.wait_us - k,
-                        tm.read_us,
-                        total - parts,
-                    ]);
+                    host_us.push(split);
                 }
                 *outcomes.entry(b.outcome.name()).or_default() += 1;
                 cpu_work += a.work;

@@ -221,7 +221,6 @@ pub fn chosen_adapter() -> Option<wgpu::Adapter> {
 }
 
 /// The adapter choice of the module docs.
-
 pub(super) fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
     if let Ok(want) = std::env::var("CCOGUIDE_ADAPTER") {
         let want = want.to_lowercase();

@@ -164,6 +164,23 @@ pub struct Timing {
     pub kernels_us: Option<f64>,
 }
 
+impl Timing {
+    /// Where a GPU tick of `total_us` went, when the kernels were timed: [upload, submit, wait
+    /// beyond the kernels, readback, the rest of the tick (the tables and the selection)] \[µs\].
+    #[must_use]
+    pub fn split(&self, total_us: f64) -> Option<[f64; 5]> {
+        let k = self.kernels_us?;
+        let parts = self.upload_us + self.submit_us + self.wait_us + self.read_us;
+        Some([
+            self.upload_us,
+            self.submit_us,
+            self.wait_us - k,
+            self.read_us,
+            total_us - parts,
+        ])
+    }
+}
+
 /// Timestamp queries of the compute pass.
 struct Timestamps {
     set: wgpu::QuerySet,
