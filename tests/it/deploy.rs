@@ -285,11 +285,13 @@ fn two_thousand_slow_connections_do_not_stop_a_vehicle() {
     // Given a server whose header timeout outlasts the test (so that an attack holds all its
     // connections), a vehicle's ticks in blocks of 200, every other block while 2 000
     // connections each hold half a request head: every tick is answered 200, and the ticks'
-    // p99 under the attack (the median of its three blocks' p99s) stays within 2× of their p99
-    // without it (the worst of its three blocks). On a loaded 2-core machine a block's p99
+    // p99 under the attack (the median of its five blocks' p99s) stays within 2× of their p99
+    // without it (the worst of its five blocks). On a loaded 2-core machine a block's p99
     // flips between ~0.7 ms and ~9 ms with the other processes (measured with and without the
     // attack alike), so the quiet side is taken at its worst block: the machine's own stalls
-    // in this run. A server that the crowd slowed down would lose by far more (or time out).
+    // in this run. Five blocks each, not three: in a full-suite run two of three attack blocks
+    // once fell on the other tests' load and none of the quiet ones (0.83, 4.25, 3.24 against
+    // 0.97 ms). A server that the crowd slowed down would lose by far more (or time out).
     let limits = Limits {
         header_timeout: Duration::from_secs(120),
         ..Limits::default()
@@ -302,7 +304,7 @@ fn two_thousand_slow_connections_do_not_stop_a_vehicle() {
     }
     let (mut without, mut with) = (Vec::new(), Vec::new());
     let mut all_ok = true;
-    for block in 0..6 {
+    for block in 0..10 {
         let attack = (block % 2 == 1).then(|| slow_crowd(&s));
         let mut times = Vec::with_capacity(200);
         for _ in 0..200 {
