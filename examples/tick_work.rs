@@ -9,14 +9,14 @@
 //! which say how much of a GPU tick is the kernels and how many ticks end in phase 1.
 //!
 //! ```sh
-//! cargo run --release --example tick_work -- [--seeds 5] [--presets default,dense] [--mode robust] [--kernel-time]
+//! cargo run --release --example tick_work -- [--seeds 5] [--presets default,dense] [--mode robust] [--kernel-time] [--cco-first after-fallback]
 //! ```
 
 use std::time::Instant;
 
 use ccoguide::compute::GpuSampler;
 use ccoguide::guidance::samples::SamplePreset;
-use ccoguide::guidance::{Guidance, Mode};
+use ccoguide::guidance::{CcoFirst, Guidance, Mode};
 use ccoguide::sim::closed_loop::{SimConfig, run, run_samples};
 use ccoguide::sim::scenario::ScenarioKind;
 use clap::Parser;
@@ -41,6 +41,9 @@ struct Args {
     /// Also measure the GPU's kernel time per tick (timestamp queries) and count the outcomes.
     #[arg(long)]
     kernel_time: bool,
+    /// When the GPU's ticks run the CCO test first, in a spatial order.
+    #[arg(long, value_enum, default_value = "after-fallback")]
+    cco_first: CcoFirst,
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
@@ -75,6 +78,7 @@ fn main() {
                 c.samples.time_step,
             )
             .expect("valid parameters");
+            g.set_gpu_cco_first(args.cco_first);
             for rec in &out.ticks {
                 let p = rec.problem();
                 let t0 = Instant::now();
@@ -116,6 +120,7 @@ fn main() {
                 "preset": preset.name(),
                 "mode": args.mode.name(),
                 "seeds": args.seeds,
+                "cco_first": format!("{:?}", args.cco_first),
                 "ticks": ticks,
                 "cpu": {"pair_steps": cw.pair_steps, "pairs": cw.pairs_evaluated,
                         "tick_p50_us": cp50, "tick_p99_us": percentile(&mut cpu_us, 0.99)},

@@ -4,9 +4,19 @@
 //
 // Each problem's velocity samples arrive in the CPU's exact f64 (cost, index) order, so that a
 // sample's rank is its position (no f32 comparison of costs anywhere). Three kernels (four
-// where a problem's headings do not pack, below), one submission, nothing read back in between:
+// where a problem's headings do not pack, five where a problem runs its CCO test first, below),
+// one submission, nothing read back in between:
 //
-// - phase1: the CCO test, and the thrust test of the samples outside the CCO in rank order,
+// - cco_first (only for a batch holding a problem with a CCO-first list, ProblemRow.cco): the
+//   CCO test of each such problem's samples in a spatial order (the host's Morton order of the
+//   ranks, sample_problem), so that the samples a SIMD group holds are neighbours in velocity
+//   and leave the interval loop together; their first flagged intervals go to the scratch, and
+//   phase 1 skips its own CCO test for them. The host lists a problem when it expects the
+//   fallback (its guidance's last early-exit answer was not collision-free): then phase 1
+//   returns early nowhere and would test every sample in rank order, where a SIMD group holds
+//   a shell of equal cost scattered around v_pref. The decision is the same either way (the
+//   CCO test gives each sample the same first flagged interval in any grouping).
+// - phase1: the CCO test (unless cco_first ran it), and the thrust test of the samples outside the CCO in rank order,
 //   stopping at the first feasible heading; a success lowers the problem's BEST1 word with
 //   atomicMin, and invocations and workgroups whose ranks lie past it return at once.
 // - plan_fallback: lists the problems phase 1 left unanswered and writes phase 2's workgroup
@@ -321,6 +331,84 @@ fn keep_four(pr: ProblemRow, r0: u32, n: u32, q: u32, first: vec4<u32>) {
     }
 }
 
+// The problem whose CCO-first list holds row `row` (the last whose first row is <= row).
+fn problem_of_row(row: u32) -> u32 {
+    var lo = 0u;
+    var hi = params.n_problems;
+    while (hi - lo > 1u) {
+        let mid = (lo + hi) / 2u;
+        if (problems[mid].cco.x <= row) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return lo;
+}
+
+// The rank in row r0 + i of a CCO-first list, i < SAMPLES (a padding row: the invocation's first
+// rank, which is never padding).
+fn listed_rank(r0: u32, i: u32) -> u32 {
+    let rank = sample_problem[r0 + min(i, SAMPLES - 1u)];
+    return select(rank, sample_problem[r0], rank == NONE);
+}
+
+// Group q of the samples in rows r0 ... r0 + SAMPLES - 1 of a CCO-first list before their CCO
+// test.
+fn listed_four(pr: ProblemRow, r0: u32, q: u32) -> Four {
+    let s = vec4<u32>(pr.samples.x) + vec4<u32>(
+        listed_rank(r0, 4u * q),
+        listed_rank(r0, 4u * q + 1u),
+        listed_rank(r0, 4u * q + 2u),
+        listed_rank(r0, 4u * q + 3u),
+    );
+    return four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], pr.counts.z);
+}
+
+// Keeps the first flagged intervals of group q of rows r0 ... of a CCO-first list (padding
+// rows aside).
+fn keep_listed(pr: ProblemRow, r0: u32, q: u32, first: vec4<u32>) {
+    for (var c = 0u; c < 4u; c = c + 1u) {
+        let i = 4u * q + c;
+        if (i < SAMPLES) {
+            let rank = sample_problem[r0 + i];
+            if (rank != NONE) {
+                let k = first[c];
+                scratch[pr.samples.x + rank].x = select(NONE, k, k < pr.counts.z);
+            }
+        }
+    }
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn cco_first(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+) {
+    let r0 = invocation(gid, groups) * SAMPLES;
+    if (r0 >= params.cco_rows) {
+        return;
+    }
+    let pr = problems[problem_of_row(r0)];
+    var g4 = Groups(
+        listed_four(pr, r0, 0u),
+        listed_four(pr, r0, 1u),
+        listed_four(pr, r0, 2u),
+        listed_four(pr, r0, 3u),
+    );
+    cco_groups(&g4, FOURS, pr);
+    keep_listed(pr, r0, 0u, g4.a.first);
+    if (FOURS > 1u) {
+        keep_listed(pr, r0, 1u, g4.b.first);
+    }
+    if (FOURS > 2u) {
+        keep_listed(pr, r0, 2u, g4.c.first);
+    }
+    if (FOURS > 3u) {
+        keep_listed(pr, r0, 3u, g4.d.first);
+    }
+}
+
 @compute @workgroup_size(WORKGROUP)
 fn phase1(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -344,23 +432,26 @@ fn phase1(
     if (n == 0u) {
         return;
     }
-    // The CCO test of the lane's samples, FOURS groups of four (the last ones repeated).
-    var g4 = Groups(
-        lane_four(pr, r0, n, 0u),
-        lane_four(pr, r0, n, 1u),
-        lane_four(pr, r0, n, 2u),
-        lane_four(pr, r0, n, 3u),
-    );
-    cco_groups(&g4, FOURS, pr);
-    keep_four(pr, r0, n, 0u, g4.a.first);
-    if (FOURS > 1u) {
-        keep_four(pr, r0, n, 1u, g4.b.first);
-    }
-    if (FOURS > 2u) {
-        keep_four(pr, r0, n, 2u, g4.c.first);
-    }
-    if (FOURS > 3u) {
-        keep_four(pr, r0, n, 3u, g4.d.first);
+    // The CCO test of the lane's samples, FOURS groups of four (the last ones repeated),
+    // unless cco_first ran it.
+    if (pr.cco.y == 0u) {
+        var g4 = Groups(
+            lane_four(pr, r0, n, 0u),
+            lane_four(pr, r0, n, 1u),
+            lane_four(pr, r0, n, 2u),
+            lane_four(pr, r0, n, 3u),
+        );
+        cco_groups(&g4, FOURS, pr);
+        keep_four(pr, r0, n, 0u, g4.a.first);
+        if (FOURS > 1u) {
+            keep_four(pr, r0, n, 1u, g4.b.first);
+        }
+        if (FOURS > 2u) {
+            keep_four(pr, r0, n, 2u, g4.c.first);
+        }
+        if (FOURS > 3u) {
+            keep_four(pr, r0, n, 3u, g4.d.first);
+        }
     }
     scan_lane(1u, p, pr, r0, n, slot);
 }

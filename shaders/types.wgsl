@@ -10,7 +10,7 @@ struct Params {
     capacity: u32,       // entries the survivor list holds
     groups: u32,         // workgroups of the early exit's phase 1 (early.wgsl)
     cache_steps: u32,    // velocity steps cached per invocation of the early exit
-    unused_0: u32,
+    cco_rows: u32,       // rows of the batch's CCO-first lists (early.wgsl, cco_first)
     unused_1: u32,
     unused_2: u32,
 };
@@ -24,6 +24,8 @@ struct ProblemRow {
     inertia: array<vec4<f32>, 3>,  // rows of J_b (w unused) [kg m^2]
     early: vec4<u32>,    // early exit: first phase-1 workgroup, its workgroups, rank bits,
                          // heading bits packed into BEST1/BEST2 (or HEADING_UNPACKED, early.wgsl)
+    cco: vec4<u32>,      // early exit: first row of its CCO-first list, its rows (0: phase 1
+                         // runs the CCO test), unused, unused
 };
 
 // ProblemRow.samples.z: no thrust test (every pair feasible), the thrust test, or the thrust
@@ -77,7 +79,9 @@ fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
 // Bindings every kernel shares.
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> problems: array<ProblemRow>;
-@group(0) @binding(2) var<storage, read> sample_problem: array<u32>;     // per sample
+// Per sample: its problem (the exhaustive kernels); the early exit: the CCO-first lists
+// (ProblemRow.cco), ranks in a spatial order (NONE: padding).
+@group(0) @binding(2) var<storage, read> sample_problem: array<u32>;
 @group(0) @binding(3) var<storage, read> velocity: array<vec4<f32>>;      // (v, |v|)
 // Every result, read back in one copy: [0] survivor entries, [RESULTS_HEAD + s] the first
 // flagged interval of sample s (NONE: outside), [RESULTS_HEAD + n + s] NONE minus the first

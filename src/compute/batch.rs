@@ -74,6 +74,10 @@ pub struct GpuInput<'a> {
     pub rotors: &'a [RotorRow],
     /// The thrust test.
     pub thrust: ThrustTest,
+    /// Early exit: run the CCO test of every sample first, in a spatial order (the `cco_first`
+    /// kernel), instead of in phase 1 in rank order. Worth it where the tick is expected to end
+    /// in the fallback, which tests every sample; the answer is the same either way.
+    pub cco_first: bool,
 }
 
 /// What the exhaustive kernels return for one problem.
@@ -188,7 +192,9 @@ pub(super) struct Packed {
     /// Exhaustive path: survivor entries the thrust kernels may append, (sample, chunk of 32
     /// headings); 0 when no problem has pairs to test for thrust.
     pub(super) chunks: u64,
-    /// Exhaustive path: per problem, the input sample at each uploaded position.
+    /// Per problem, a spatial order of its samples (the input sample at each position): the
+    /// exhaustive path's upload order; the early exit's CCO-first list (empty for a problem
+    /// without one).
     pub(super) order: Vec<Vec<u32>>,
     /// Rotor rows per problem (the thrust pipelines' `ROTORS`).
     pub(super) rotor_rows: usize,
@@ -205,6 +211,8 @@ pub(super) struct Rows {
     pub(super) obstacle_start: usize,
     pub(super) heading: usize,
     pub(super) rotors: usize,
+    /// Early exit: CCO-first list rows (each problem's padded to the samples per invocation).
+    pub(super) cco: usize,
 }
 
 /// Cells per axis of the spatial order.
@@ -214,8 +222,8 @@ const CELLS: usize = 16;
 /// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box (into
 /// `order`, reusing its allocation).
 ///
-/// The exhaustive kernels process samples in SIMD groups that run until their slowest member is
-/// done (the CCO scan until the latest first flagged interval, the thrust scan until the longest
+/// The exhaustive kernels and the early exit's `cco_first` process samples in SIMD groups that
+/// run until their slowest member is done (the CCO scan until the latest first flagged interval, the thrust scan until the longest
 /// survivor); samples drawn uniformly at random put far-apart velocities in one group, sorted
 /// ones put similar velocities there, which decide after similar numbers of steps.
 fn spatial_order(velocity: &[[f32; 4]], order: &mut Vec<u32>) {
@@ -316,9 +324,7 @@ impl Packed {
             .max()
             .unwrap_or(0);
         let exhaustive = matches!(path, Path::Exhaustive);
-        if exhaustive {
-            self.order.resize_with(inputs.len(), Vec::new);
-        }
+        self.order.resize_with(inputs.len(), Vec::new);
         for (p, inp) in inputs.iter().enumerate() {
             let n_steps = inp.grid.len();
             let n_h = inp.n_heading as usize;
@@ -345,6 +351,7 @@ impl Packed {
                 )));
             }
             let mut early = [0; 4];
+            let mut cco = [0; 4];
             let padded = match path {
                 Path::Exhaustive => {
                     spatial_order(inp.velocity, &mut self.order[p]);
@@ -366,6 +373,20 @@ impl Packed {
                         heading_bits(n_v, n_h, n_steps),
                     ];
                     self.groups = index(self.groups as usize + groups, "workgroups")?;
+                    let listed = if inp.cco_first {
+                        spatial_order(inp.velocity, &mut self.order[p]);
+                        n_v.next_multiple_of(shape.samples as usize)
+                    } else {
+                        self.order[p].clear();
+                        0
+                    };
+                    cco = [
+                        index(self.rows.cco, "CCO-first rows")?,
+                        index(listed, "CCO-first rows")?,
+                        0,
+                        0,
+                    ];
+                    self.rows.cco += listed;
                     n_v
                 }
             };
@@ -393,6 +414,7 @@ impl Packed {
                 consts: [inp.step, inp.gravity, inp.mass, 0.0],
                 inertia: inp.inertia,
                 early,
+                cco,
             });
             r.velocity += padded;
             r.grid += n_steps;
@@ -407,6 +429,7 @@ impl Packed {
             }
         }
         index(self.rows.velocity, "samples")?;
+        index(self.rows.cco, "CCO-first rows")?;
         if self.chunks > 0 && self.rotor_rows == 0 {
             return Err(GpuError::Unsupported(
                 "a thrust test without rotor rows".into(),

@@ -27,9 +27,10 @@ pub struct GpuParams {
     pub groups: u32,
     /// Velocity steps the early exit caches per invocation (at most [`CACHE_STEPS`]).
     pub cache_steps: u32,
+    /// Rows of the batch's CCO-first lists (`ProblemRow::cco`; the `cco_first` kernel's
+    /// invocations take `SAMPLES` rows each).
+    pub cco_rows: u32,
     /// Unused (padding to 32 bytes).
-    pub unused_0: u32,
-    /// Unused.
     pub unused_1: u32,
     /// Unused.
     pub unused_2: u32,
@@ -54,6 +55,10 @@ pub struct ProblemRow {
     /// The early exit's (first phase-1 workgroup, phase-1 workgroups, rank bits of the fallback
     /// key, heading bits packed below BEST1's rank and BEST2's key or [`HEADING_UNPACKED`]).
     pub early: [u32; 4],
+    /// The early exit's CCO-first list: (its first row, its rows — 0 when phase 1 runs the
+    /// problem's CCO test —, unused, unused). Its rows are the problem's ranks in a spatial
+    /// order, padded with [`NONE`] to a multiple of the shape's samples per invocation.
+    pub cco: [u32; 4],
 }
 
 /// `ProblemRow.early[3]` when a problem's heading rank does not fit below the rank in BEST1 and
@@ -159,7 +164,7 @@ pub struct RotorRow {
 }
 
 const _: () = assert!(size_of::<GpuParams>() == 32);
-const _: () = assert!(size_of::<ProblemRow>() == 128);
+const _: () = assert!(size_of::<ProblemRow>() == 144);
 const _: () = assert!(size_of::<EarlyState>() == 4 * STATE_WORDS);
 const _: () = assert!(size_of::<ObstacleRow>() == 32);
 const _: () = assert!(size_of::<PredRow>() == 48);

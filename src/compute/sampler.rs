@@ -137,7 +137,7 @@ const TABLES: usize = 10;
 
 const TABLE_NAMES: [&str; TABLES] = [
     "problem rows",
-    "sample problem indices",
+    "sample indices",
     "velocity samples",
     "grid rows",
     "obstacle rows",
@@ -240,6 +240,7 @@ pub struct GpuSampler {
 struct Pipelines {
     evaluate: wgpu::ComputePipeline,
     rest: wgpu::ComputePipeline,
+    cco_first: wgpu::ComputePipeline,
     phase1: wgpu::ComputePipeline,
     plan: wgpu::ComputePipeline,
     phase2: wgpu::ComputePipeline,
@@ -518,7 +519,11 @@ impl GpuSampler {
         }
         let sizes: [u64; TABLES] = [
             n_p * size_of::<ProblemRow>() as u64,
-            if exhaustive { 4 * n_s } else { 0 },
+            if exhaustive {
+                4 * n_s
+            } else {
+                4 * b.rows.cco as u64
+            },
             16 * n_s,
             16 * b.rows.grid as u64,
             (b.rows.obstacles * size_of::<ObstacleRow>()) as u64,
@@ -580,6 +585,7 @@ impl GpuSampler {
                 .map_err(|_| GpuError::Unsupported("survivor entries past u32".into()))?,
             groups: b.groups,
             cache_steps: cache_steps as u32,
+            cco_rows: b.rows.cco as u32,
             ..GpuParams::default()
         };
 
@@ -689,6 +695,14 @@ impl GpuSampler {
                         pass.dispatch_workgroups(x, y, 1);
                     }
                 } else {
+                    // The CCO-first lists, where the batch has any (each invocation takes
+                    // `SAMPLES` rows).
+                    if self.packed.rows.cco > 0 {
+                        pass.set_pipeline(&pipes.cco_first);
+                        let n = (self.packed.rows.cco / self.shape.samples as usize) as u64;
+                        let (x, y) = groups(n, w);
+                        pass.dispatch_workgroups(x, y, 1);
+                    }
                     pass.set_pipeline(&pipes.phase1);
                     let (x, y) = split(u64::from(self.packed.groups));
                     pass.dispatch_workgroups(x, y, 1);
@@ -855,6 +869,13 @@ impl GpuSampler {
                     offsets[Table::Velocity as usize] + 16 * sample_base,
                     bytes_of(inp.velocity),
                 );
+                // The CCO-first list, padded to the rows its problem row counts.
+                let listed = &b.order[p];
+                if !listed.is_empty() {
+                    self.sample_problem.extend_from_slice(listed);
+                    let end = (row.cco[0] + row.cco[1]) as usize;
+                    self.sample_problem.resize(end, NONE);
+                }
             }
             put(
                 offsets[Table::Grid as usize] + 16 * grid_base,
@@ -906,12 +927,11 @@ impl GpuSampler {
                 bytes_of(&self.rotor_pad),
             );
         }
-        if exhaustive {
-            put(
-                offsets[Table::SampleProblem as usize],
-                bytes_of(&self.sample_problem),
-            );
-        } else {
+        put(
+            offsets[Table::SampleProblem as usize],
+            bytes_of(&self.sample_problem),
+        );
+        if !exhaustive {
             self.states.clear();
             self.states.resize(b.problems.len(), EarlyState::INITIAL);
             put(offsets[Table::State as usize], bytes_of(&self.states));
@@ -953,6 +973,7 @@ impl GpuSampler {
             Pipelines {
                 evaluate: pipeline("evaluate"),
                 rest: pipeline("thrust_rest"),
+                cco_first: pipeline("cco_first"),
                 phase1: pipeline("phase1"),
                 plan: pipeline("plan_fallback"),
                 phase2: pipeline("phase2"),

@@ -315,6 +315,23 @@ fn call_pairs(jobs: &[EvalJob<'_>]) -> u64 {
         .sum()
 }
 
+/// When a GPU early-exit tick runs the CCO test of every sample first, in a spatial order
+/// ([`GpuInput::cco_first`]), rather than in phase 1 in cost order. Only the time changes: the
+/// decision is the same in every case.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum CcoFirst {
+    /// When this guidance's last GPU early-exit answer was not collision-free: the fallback
+    /// ran, which tests every sample, and the next tick is likely to end there too (a vehicle
+    /// hemmed in stays so for a while).
+    #[default]
+    AfterFallback,
+    /// Never: phase 1 tests the samples in cost order and stops at the first collision-free
+    /// pair.
+    Never,
+    /// Every tick.
+    Always,
+}
+
 /// The f32 rows of a guidance's tick for the GPU kernels, kept in the guidance between ticks
 /// (cleared and refilled: no allocation once warm).
 #[derive(Clone, Debug, Default)]
@@ -335,6 +352,10 @@ pub struct GpuScratch {
     order: Vec<u32>,
     order_h: Vec<usize>,
     v_pref: Vector3<f64>,
+    /// When the CCO test runs first.
+    cco_first: CcoFirst,
+    /// Whether the last GPU early-exit answer was not collision-free.
+    after_fallback: bool,
 }
 
 impl GpuScratch {
@@ -362,6 +383,11 @@ impl GpuScratch {
             } else {
                 ThrustTest::Run
             },
+            cco_first: match self.cco_first {
+                CcoFirst::AfterFallback => self.after_fallback,
+                CcoFirst::Never => false,
+                CcoFirst::Always => true,
+            },
         }
     }
 }
@@ -374,6 +400,18 @@ fn next_token() -> u64 {
 }
 
 impl Guidance {
+    /// Sets when this guidance's GPU early-exit ticks run the CCO test first
+    /// ([`CcoFirst::AfterFallback`] unless set).
+    pub fn set_gpu_cco_first(&mut self, when: CcoFirst) {
+        self.gpu.cco_first = when;
+    }
+
+    /// Whether this guidance's next GPU early-exit tick runs the CCO test first.
+    #[must_use]
+    pub fn gpu_cco_first_next(&self) -> bool {
+        self.gpu.input(self).cco_first
+    }
+
     /// Solves one tick on the GPU (f32 kernels over the f64 tables of this tick): the early
     /// exit, or with `exhaustive` every pair and the per-sample results, then the same selection
     /// as [`Self::solve`]. On an error the caller falls back to the CPU.
@@ -505,7 +543,8 @@ impl Guidance {
     }
 
     /// The solution of an early-exit GPU tick from its answer (ranks back to indices).
-    fn gpu_finish_early(&self, p: &Problem, started: Instant, a: &EarlyAnswer) -> Solution {
+    fn gpu_finish_early(&mut self, p: &Problem, started: Instant, a: &EarlyAnswer) -> Solution {
+        self.gpu.after_fallback = !matches!(a.choice, EarlyChoice::CollisionFree { .. });
         let gs = &self.gpu;
         let sample = |rank: u32| gs.order[rank as usize] as usize;
         let choice = match a.choice {
@@ -561,7 +600,7 @@ pub fn solve_gpu_batch(
             .collect();
         let answers = gpu.select_batch(&inputs)?;
         for (&i, a) in early.iter().zip(answers) {
-            let j = &jobs[i];
+            let j = &mut jobs[i];
             out[i] = Some(j.guidance.gpu_finish_early(&j.problem, started[i], a));
         }
     }

@@ -26,7 +26,7 @@ pub mod session;
 pub mod solver;
 pub mod thrust;
 
-pub use backend::{Backend, BackendKind, Evaluator, Used, solve_gpu_batch};
+pub use backend::{Backend, BackendKind, CcoFirst, Evaluator, Used, solve_gpu_batch};
 pub use params::{GuidanceParams, Mode};
 pub use solver::{EvalJob, GuidanceTables};
 pub use solver::{Guidance, Outcome, OwnedProblem, Problem, Solution, Target, solve_batch};

@@ -478,6 +478,7 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
         heading_token: 0,
         rotors: &rotors,
         thrust: ThrustTest::Run,
+        cco_first: false,
     };
     let batch = vec![input; problems];
     match gpu.evaluate_batch(&batch) {

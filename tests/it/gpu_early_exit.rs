@@ -17,7 +17,7 @@ use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::heading_order;
 use ccoguide::guidance::thrust::pair_margins;
-use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Outcome, Solution};
+use ccoguide::guidance::{CcoFirst, Guidance, GuidanceParams, Mode, Outcome, Solution};
 use ccoguide::model::vehicle::{PerRotor, Vehicle};
 use common::{RandomProblem, problem, random_problem_with};
 use nalgebra::Vector3;
@@ -490,4 +490,83 @@ fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_
             batch[i].outcome
         );
     }
+}
+
+#[test]
+fn the_cco_test_run_first_in_a_spatial_order_decides_exactly_as_in_phase_1() {
+    // Given 120 seeded random problems (three modes, quad-x and a hexarotor, 64 to 3 000
+    // velocity samples, 8 to 64 headings; a third with 0 to 16 random obstacles, a third with an
+    // obstacle touching the vehicle, a third surrounded: the fallback), each solved on the GPU
+    // with its CCO test in phase 1 (cost order) and run first (`cco_first`, a spatial order),
+    // alone and in batches of 12 mixing both: the same choice, outcome and t_col, exactly (the
+    // same kernels' f32 arithmetic: the CCO test gives a sample the same first flagged interval
+    // in any grouping), and as the CPU chooses (near a boundary aside). By default a guidance
+    // runs the CCO test first after a fallback answer and not after a collision-free one.
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
+    let vehicles = [
+        Vehicle::quad_x(),
+        Vehicle::new(&common::multirotor(6)).unwrap(),
+    ];
+    let mut rng = common::rng(4242);
+    let mut switched = [0; 2];
+    for batch in 0..10 {
+        let mut guidance = Vec::new();
+        let mut problems = Vec::new();
+        for i in 0..12 {
+            let mode = Mode::ALL[(batch + i) % 3];
+            guidance.push(common::default_guidance(mode, &vehicles[i % 2]));
+            let nv = common::uniform(&mut rng, 64.0, 3_000.0) as usize;
+            let nh = common::uniform(&mut rng, 8.0, 65.0) as usize;
+            problems.push(match (batch + i) % 3 {
+                0 => touching(&mut rng, nv, nh),
+                1 => surrounded(&mut rng, nv, nh),
+                _ => {
+                    let n_obs = common::uniform(&mut rng, 0.0, 17.0) as usize;
+                    random_problem_with(&mut rng, mode, nv, nh, n_obs)
+                }
+            });
+        }
+        let mut in_phase_1 = Vec::new();
+        for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
+            // The default follows the last answer.
+            let first = g.solve_gpu(&problem(p), &mut gpu, false).unwrap();
+            let fallback = first.outcome != Outcome::CollisionFree;
+            assert_eq!(
+                g.gpu_cco_first_next(),
+                fallback,
+                "batch {batch} problem {i}"
+            );
+            switched[usize::from(fallback)] += 1;
+            g.set_gpu_cco_first(CcoFirst::Never);
+            assert!(!g.gpu_cco_first_next());
+            let never = g.solve_gpu(&problem(p), &mut gpu, false).unwrap();
+            g.set_gpu_cco_first(CcoFirst::Always);
+            assert!(g.gpu_cco_first_next());
+            let always = g.solve_gpu(&problem(p), &mut gpu, false).unwrap();
+            let what = format!("batch {batch} problem {i}");
+            for s in [&first, &always] {
+                assert_eq!(s.chosen, never.chosen, "{what}");
+                assert_eq!(s.outcome, never.outcome, "{what}");
+                assert_eq!(s.time_to_collision, never.time_to_collision, "{what}");
+            }
+            // Half of the batch runs the CCO test first, half in phase 1.
+            if i % 2 == 0 {
+                g.set_gpu_cco_first(CcoFirst::Never);
+            }
+            in_phase_1.push(never);
+        }
+        let (alone, batched, cpu) =
+            common::alone_and_batched(&mut guidance, &problems, &mut gpu, false);
+        for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
+            assert_eq!(
+                alone[i].chosen, in_phase_1[i].chosen,
+                "batch {batch} problem {i}"
+            );
+            decides_as_alone_and_cpu(i, g, p, &batched[i], &in_phase_1[i], &cpu[i]);
+        }
+    }
+    eprintln!("answers before the switch (collision-free, fallback): {switched:?}");
+    assert!(switched.iter().all(|&n| n > 10), "{switched:?}");
 }

@@ -55,7 +55,7 @@ fn wgsl_member_offsets_match_the_rust_layouts() {
                 ("capacity", offset_of!(GpuParams, capacity)),
                 ("groups", offset_of!(GpuParams, groups)),
                 ("cache_steps", offset_of!(GpuParams, cache_steps)),
-                ("unused_0", offset_of!(GpuParams, unused_0)),
+                ("cco_rows", offset_of!(GpuParams, cco_rows)),
                 ("unused_1", offset_of!(GpuParams, unused_1)),
                 ("unused_2", offset_of!(GpuParams, unused_2)),
             ],
@@ -69,6 +69,7 @@ fn wgsl_member_offsets_match_the_rust_layouts() {
                 ("consts", offset_of!(ProblemRow, consts)),
                 ("inertia", offset_of!(ProblemRow, inertia)),
                 ("early", offset_of!(ProblemRow, early)),
+                ("cco", offset_of!(ProblemRow, cco)),
             ],
         ),
         (
