@@ -66,21 +66,28 @@ const ST_HEAD2: u32 = 7u;   // first feasible heading rank of BEST2's sample (fi
 // ProblemRow.early.w when the heading rank does not fit below BEST1's rank and BEST2's key.
 const HEADING_UNPACKED: u32 = 0xffffffffu;
 
-// The plan buffer: [0..3) unused, [PLAN_TOTAL] phase 2's workgroups, [PLAN_LISTED] problems
-// listed, then (problem, first workgroup) per listed problem. Phase 2's dispatch (x, y, z) goes
-// to its own buffer (`fallback_dispatch`): a buffer an indirect dispatch reads may not be bound
-// for writing in that dispatch.
+// The plan buffer: [0..3) unused, [PLAN_TOTAL] the fallback's workgroups, [PLAN_LISTED]
+// problems listed, then (problem, first workgroup, samples inside the CCO) per listed problem
+// (PLAN_ENTRY words). The fallback's dispatch (x, y, z), the same for fallback_order and
+// phase2, goes to its own buffer (`fallback_dispatch`): a buffer an indirect dispatch reads may
+// not be bound for writing in that dispatch.
 const PLAN_TOTAL: u32 = 3u;
 const PLAN_LISTED: u32 = 4u;
 const PLAN_LIST: u32 = 5u;
+const PLAN_ENTRY: u32 = 3u;
 
 // The most velocity steps an invocation keeps (the paper's grid has 101 points); the host
 // gives fewer (Params.cache_steps) when the cache would outgrow its budget.
 const CACHE_STEPS: u32 = 128u;
 
+// STATE_WORDS per problem, then each problem's histogram of first flagged intervals (n_steps
+// words from its grid row, hist_slot): counts after phase 1, then (plan_fallback) the first
+// position of each interval in the fallback's key order, raised as fallback_order fills it.
 @group(0) @binding(12) var<storage, read_write> state: array<atomic<u32>>;
-// Per batch sample: (first flagged interval k, NONE outside; first feasible heading rank).
-@group(0) @binding(13) var<storage, read_write> scratch: array<vec2<u32>>;
+// Per batch sample: (first flagged interval k, NONE outside; first feasible heading rank; the
+// fallback's key order: the rank at this position of the problem's inside samples, by k
+// descending; unused).
+@group(0) @binding(13) var<storage, read_write> scratch: array<vec4<u32>>;
 @group(0) @binding(14) var<storage, read_write> fallback_plan: array<u32>;
 @group(0) @binding(15) var<storage, read_write> fallback_dispatch: array<u32, 3>;
 // The velocity steps of each invocation's current sample, Params.cache_steps per invocation
@@ -115,6 +122,21 @@ fn best_word(pr: ProblemRow, key: u32, h: u32) -> u32 {
         return key;
     }
     return (key << pr.early.w) | h;
+}
+
+// The histogram word of first flagged interval k of problem pr.
+fn hist_slot(pr: ProblemRow, k: u32) -> u32 {
+    return params.n_problems * STATE_WORDS + pr.bases.x + k;
+}
+
+// Records sample s's first flagged interval (n_steps or more: outside the CCO), counting the
+// samples inside per interval.
+fn keep_interval(pr: ProblemRow, s: u32, k: u32) {
+    let inside = k < pr.counts.z;
+    scratch[s].x = select(NONE, k, inside);
+    if (inside) {
+        atomicAdd(&state[hist_slot(pr, k)], 1u);
+    }
 }
 
 // Adds x to the 64-bit counter at state[slot], state[slot + 1].
@@ -154,7 +176,17 @@ fn succeed(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32, h: u32) {
     }
 }
 
-// The thrust tests of the lane's `n` samples (ranks r0 + i WORKGROUP) for `phase`, as the
+// The rank at position r of phase `phase`'s order: phase 1, the rank itself (the cost order);
+// phase 2, the fallback's key order (fallback_order).
+fn rank_at(phase: u32, pr: ProblemRow, r: u32) -> u32 {
+    if (phase == 2u) {
+        return scratch[pr.samples.x + r].z;
+    }
+    return r;
+}
+
+// The thrust tests of the lane's `n` samples (positions r0 + i WORKGROUP of the phase's order,
+// rank_at) for `phase`, as the
 // header says. Each helper has one call site per entry point (the kernel is inlined whole: a
 // CPU driver's compile time grows with its size).
 fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
@@ -169,7 +201,7 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         // No thrust test: every pair is feasible, the first heading first (phase 1: the lane's
         // first open sample; phase 2: each one that can still beat BEST2).
         for (var i = 0u; i < n; i = i + 1u) {
-            let rank = r0 + i * WORKGROUP;
+            let rank = rank_at(phase, pr, r0 + i * WORKGROUP);
             if (open_now(phase, p, pr, pr.samples.x + rank, rank)) {
                 succeed(phase, p, pr, pr.samples.x + rank, rank, 0u);
                 if (phase == 1u) {
@@ -192,7 +224,13 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
     for (var i0 = 0u; i0 < n && !done; i0 = i0 + per) {
         // The group's samples, one per component (components past the group: none).
         let i = min(vec4<u32>(i0) + lanes, vec4<u32>(n - 1u));
-        let rank = vec4<u32>(r0) + i * WORKGROUP;
+        let at = vec4<u32>(r0) + i * WORKGROUP;
+        let rank = vec4<u32>(
+            rank_at(phase, pr, at.x),
+            rank_at(phase, pr, at.y),
+            rank_at(phase, pr, at.z),
+            rank_at(phase, pr, at.w),
+        );
         let s = vec4<u32>(pr.samples.x) + rank;
         var open = vec4<bool>(false);
         for (var c = 0u; c < per; c = c + 1u) {
@@ -288,13 +326,17 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
     add_wide(p * STATE_WORDS + ST_STEPS, pairs + steps);
 }
 
-// Samples of the lane with first rank r0 (0 when r0 is past the problem's samples).
-fn lane_samples(pr: ProblemRow, r0: u32) -> u32 {
-    let n_v = pr.samples.y;
-    if (r0 >= n_v) {
+// Positions of the lane with first position r0 in an order of `total` (0 when r0 is past it).
+fn lane_count(total: u32, r0: u32) -> u32 {
+    if (r0 >= total) {
         return 0u;
     }
-    return min(SAMPLES, (n_v - r0 + WORKGROUP - 1u) / WORKGROUP);
+    return min(SAMPLES, (total - r0 + WORKGROUP - 1u) / WORKGROUP);
+}
+
+// Samples of the lane with first rank r0 (0 when r0 is past the problem's samples).
+fn lane_samples(pr: ProblemRow, r0: u32) -> u32 {
+    return lane_count(pr.samples.y, r0);
 }
 
 // The problem whose phase-1 workgroups hold workgroup g (the last with first workgroup <= g).
@@ -325,8 +367,7 @@ fn keep_four(pr: ProblemRow, r0: u32, n: u32, q: u32, first: vec4<u32>) {
     for (var c = 0u; c < 4u; c = c + 1u) {
         let i = 4u * q + c;
         if (i < n) {
-            let k = first[c];
-            scratch[pr.samples.x + r0 + i * WORKGROUP].x = select(NONE, k, k < pr.counts.z);
+            keep_interval(pr, pr.samples.x + r0 + i * WORKGROUP, first[c]);
         }
     }
 }
@@ -373,8 +414,7 @@ fn keep_listed(pr: ProblemRow, r0: u32, q: u32, first: vec4<u32>) {
         if (i < SAMPLES) {
             let rank = sample_problem[r0 + i];
             if (rank != NONE) {
-                let k = first[c];
-                scratch[pr.samples.x + rank].x = select(NONE, k, k < pr.counts.z);
+                keep_interval(pr, pr.samples.x + rank, first[c]);
             }
         }
     }
@@ -466,8 +506,18 @@ fn plan_fallback() {
         // Without a heading, or with bounds no pair meets, there is nothing to find.
         let possible = pr.counts.x > 0u && pr.samples.z != THRUST_IMPOSSIBLE;
         if (open && possible && pr.early.y > 0u) {
-            fallback_plan[PLAN_LIST + 2u * listed] = p;
-            fallback_plan[PLAN_LIST + 2u * listed + 1u] = total;
+            // The histogram becomes each interval's first position in the key order (k
+            // descending).
+            var at = 0u;
+            for (var k = pr.counts.z; k > 0u; k = k - 1u) {
+                let n = atomicLoad(&state[hist_slot(pr, k - 1u)]);
+                atomicStore(&state[hist_slot(pr, k - 1u)], at);
+                at = at + n;
+            }
+            let e = PLAN_LIST + PLAN_ENTRY * listed;
+            fallback_plan[e] = p;
+            fallback_plan[e + 1u] = total;
+            fallback_plan[e + 2u] = at;
             total = total + pr.early.y;
             listed = listed + 1u;
         }
@@ -478,6 +528,50 @@ fn plan_fallback() {
     fallback_dispatch[0] = x;
     fallback_dispatch[1] = select(0u, (total + x - 1u) / max(x, 1u), x > 0u);
     fallback_dispatch[2] = 1u;
+}
+
+// The plan entry of the listed problem holding fallback workgroup g (the last whose first
+// workgroup is <= g).
+fn plan_entry(g: u32) -> u32 {
+    var lo = 0u;
+    var hi = fallback_plan[PLAN_LISTED];
+    while (hi - lo > 1u) {
+        let mid = (lo + hi) / 2u;
+        if (fallback_plan[PLAN_LIST + PLAN_ENTRY * mid + 1u] <= g) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    return PLAN_LIST + PLAN_ENTRY * lo;
+}
+
+// The fallback's key order of each listed problem: every sample inside the CCO takes the next
+// position of its interval (whose first position plan_fallback wrote), so that positions run
+// by k descending (within one k in any order: the fallback key holds the rank, and the
+// atomicMax on it decides exactly in any order). Its workgroups are phase 1's (ranks).
+@compute @workgroup_size(WORKGROUP)
+fn fallback_order(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let g = wid.y * groups.x + wid.x;
+    if (g >= fallback_plan[PLAN_TOTAL]) {
+        return;
+    }
+    let e = plan_entry(g);
+    let pr = problems[fallback_plan[e]];
+    let r0 = (g - fallback_plan[e + 1u]) * WORKGROUP * SAMPLES + lane;
+    let n = lane_samples(pr, r0);
+    for (var i = 0u; i < n; i = i + 1u) {
+        let rank = r0 + i * WORKGROUP;
+        let k = scratch[pr.samples.x + rank].x;
+        if (k != NONE) {
+            let at = atomicAdd(&state[hist_slot(pr, k)], 1u);
+            scratch[pr.samples.x + at].z = rank;
+        }
+    }
 }
 
 @compute @workgroup_size(WORKGROUP)
@@ -492,21 +586,25 @@ fn phase2(
     }
     // Phase 2 has at most phase 1's invocations: their cache slots are free again.
     let slot = g * WORKGROUP + lane;
-    // The listed problem holding workgroup g (the last whose first workgroup is <= g).
-    var lo = 0u;
-    var hi = fallback_plan[PLAN_LISTED];
-    while (hi - lo > 1u) {
-        let mid = (lo + hi) / 2u;
-        if (fallback_plan[PLAN_LIST + 2u * mid + 1u] <= g) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let p = fallback_plan[PLAN_LIST + 2u * lo];
+    let e = plan_entry(g);
+    let p = fallback_plan[e];
     let pr = problems[p];
-    let r0 = (g - fallback_plan[PLAN_LIST + 2u * lo + 1u]) * WORKGROUP * SAMPLES + lane;
-    scan_lane(2u, p, pr, r0, lane_samples(pr, r0), slot);
+    // Positions in the key order (as many workgroups as phase 1's: the ones past the samples
+    // inside return here).
+    let inside = fallback_plan[e + 2u];
+    let base = (g - fallback_plan[e + 1u]) * WORKGROUP * SAMPLES;
+    if (base >= inside) {
+        return;
+    }
+    // A workgroup whose first position (the largest k it holds) cannot beat BEST2 even at rank
+    // 0 returns at once: nor can any of its samples.
+    let k_first = scratch[pr.samples.x + rank_at(2u, pr, base)].x;
+    let most = best_word(pr, fallback_key(k_first, 0u, pr.early.z), 0u);
+    if (most <= atomicLoad(&state[p * STATE_WORDS + ST_BEST2])) {
+        return;
+    }
+    let r0 = base + lane;
+    scan_lane(2u, p, pr, r0, lane_count(inside, r0), slot);
 }
 
 @compute @workgroup_size(WORKGROUP)

@@ -111,6 +111,10 @@ impl EarlyState {
 /// indirect dispatch (x, y, z), the workgroups, the problems listed.
 pub const PLAN_LIST: usize = 5;
 
+/// Words per listed problem in the phase-2 plan (`PLAN_ENTRY` in WGSL): the problem, its first
+/// workgroup, its samples inside the CCO.
+pub const PLAN_ENTRY: usize = 3;
+
 /// The most velocity steps an invocation of the early exit caches (`CACHE_STEPS` in WGSL).
 pub const CACHE_STEPS: usize = 128;
 

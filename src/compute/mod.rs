@@ -37,12 +37,13 @@ pub const SAMPLER_WGSL: &str = concat!(
 );
 
 /// Every kernel: (name, entry point, source).
-pub const KERNELS: [(&str, &str, &str); 7] = [
+pub const KERNELS: [(&str, &str, &str); 8] = [
     ("evaluate", "evaluate", SAMPLER_WGSL),
     ("thrust_rest", "thrust_rest", SAMPLER_WGSL),
     ("cco_first", "cco_first", SAMPLER_WGSL),
     ("phase1", "phase1", SAMPLER_WGSL),
     ("plan_fallback", "plan_fallback", SAMPLER_WGSL),
+    ("fallback_order", "fallback_order", SAMPLER_WGSL),
     ("phase2", "phase2", SAMPLER_WGSL),
     ("finish", "finish", SAMPLER_WGSL),
 ];

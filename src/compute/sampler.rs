@@ -30,7 +30,8 @@ use super::batch::{EarlyAnswer, GpuInput, GpuOutput, Packed, Path};
 use super::context::{AdapterReport, GpuError, chosen_adapter};
 use super::layout::{
     CACHE_BUDGET, CACHE_STEPS, EarlyState, GpuParams, HEADING_UNPACKED, INVOCATION_SAMPLES,
-    MAX_ROTORS, NONE, ObstacleRow, PLAN_LIST, PredRow, ProblemRow, RESULTS_HEAD, RotorRow,
+    MAX_ROTORS, NONE, ObstacleRow, PLAN_ENTRY, PLAN_LIST, PredRow, ProblemRow, RESULTS_HEAD,
+    RotorRow, STATE_WORDS,
 };
 use super::shape::Shape;
 
@@ -243,6 +244,7 @@ struct Pipelines {
     cco_first: wgpu::ComputePipeline,
     phase1: wgpu::ComputePipeline,
     plan: wgpu::ComputePipeline,
+    order: wgpu::ComputePipeline,
     phase2: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
 }
@@ -531,10 +533,12 @@ impl GpuSampler {
             (b.rows.grid * size_of::<PredRow>()) as u64,
             16 * b.rows.heading as u64,
             (b.rows.rotors * size_of::<RotorRow>()) as u64,
+            // The states, then the histograms of first flagged intervals (one word per grid
+            // point of each problem).
             if exhaustive {
                 0
             } else {
-                n_p * size_of::<EarlyState>() as u64
+                n_p * size_of::<EarlyState>() as u64 + 4 * b.rows.grid as u64
             },
         ];
         let survivor_bytes = 16 * b.chunks;
@@ -543,11 +547,11 @@ impl GpuSampler {
         } else {
             0
         };
-        let scratch_bytes = if exhaustive { 0 } else { 8 * n_s };
+        let scratch_bytes = if exhaustive { 0 } else { 16 * n_s };
         let plan_bytes = if exhaustive {
             0
         } else {
-            4 * (PLAN_LIST as u64 + 2 * n_p)
+            4 * (PLAN_LIST + PLAN_ENTRY * n_p as usize) as u64
         };
         // The velocity-step cache: per phase-1 invocation, up to the batch's grid points, within
         // the budget.
@@ -564,7 +568,7 @@ impl GpuSampler {
         let answer_bytes = if exhaustive {
             result_bytes
         } else {
-            sizes[Table::State as usize]
+            n_p * size_of::<EarlyState>() as u64
         };
         for (what, size) in TABLE_NAMES.iter().zip(sizes).chain([
             (&"survivor entries", survivor_bytes),
@@ -708,8 +712,11 @@ impl GpuSampler {
                     pass.dispatch_workgroups(x, y, 1);
                     pass.set_pipeline(&pipes.plan);
                     pass.dispatch_workgroups(1, 1, 1);
-                    pass.set_pipeline(&pipes.phase2);
+                    // The fallback's key order, then phase 2 in it, over the same workgroups.
                     pass.set_bind_group(0, &bind_phase2, &[]);
+                    pass.set_pipeline(&pipes.order);
+                    pass.dispatch_workgroups_indirect(&self.dispatch, 0);
+                    pass.set_pipeline(&pipes.phase2);
                     pass.dispatch_workgroups_indirect(&self.dispatch, 0);
                     // Only problems whose heading bits do not fit need `finish`: the others
                     // carry their headings in their BEST words (a dispatch saved per tick).
@@ -937,6 +944,11 @@ impl GpuSampler {
             put(offsets[Table::State as usize], bytes_of(&self.states));
         }
         put(params_at, bytemuck::bytes_of(params));
+        if !exhaustive {
+            // The histograms after the states, zero.
+            let at = offsets[Table::State as usize] as usize + 4 * STATE_WORDS * b.problems.len();
+            view.slice(at..at + 4 * b.rows.grid).fill(0);
+        }
         drop(view);
         self.upload.buffer.unmap();
         self.upload.mapped.store(UNMAPPED, Ordering::Release);
@@ -976,6 +988,7 @@ impl GpuSampler {
                 cco_first: pipeline("cco_first"),
                 phase1: pipeline("phase1"),
                 plan: pipeline("plan_fallback"),
+                order: pipeline("fallback_order"),
                 phase2: pipeline("phase2"),
                 finish: pipeline("finish"),
             }

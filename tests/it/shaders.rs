@@ -119,7 +119,7 @@ fn wgsl_constants_match_the_rust_ones() {
     // The constants both sides index with: a mismatch would shift every result.
     use ccoguide::compute::SAMPLER_WGSL;
     use ccoguide::compute::layout::{
-        CACHE_STEPS, HEADING_UNPACKED, INVOCATION_SAMPLES, MAX_ROTORS, NONE, PLAN_LIST,
+        CACHE_STEPS, HEADING_UNPACKED, INVOCATION_SAMPLES, MAX_ROTORS, NONE, PLAN_ENTRY, PLAN_LIST,
         RESULTS_HEAD, STATE_WORDS, THRUST_IMPOSSIBLE, THRUST_NONE, THRUST_TEST,
     };
     let module = naga::front::wgsl::parse_str(SAMPLER_WGSL).unwrap();
@@ -141,6 +141,7 @@ fn wgsl_constants_match_the_rust_ones() {
     assert_eq!(value("HEADING_UNPACKED"), u64::from(HEADING_UNPACKED));
     assert_eq!(value("STATE_WORDS"), STATE_WORDS as u64);
     assert_eq!(value("PLAN_LIST"), PLAN_LIST as u64);
+    assert_eq!(value("PLAN_ENTRY"), PLAN_ENTRY as u64);
     assert_eq!(value("CACHE_STEPS"), CACHE_STEPS as u64);
     assert_eq!(value("THRUST_NONE"), u64::from(THRUST_NONE));
     assert_eq!(value("THRUST_TEST"), u64::from(THRUST_TEST));
