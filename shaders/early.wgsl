@@ -185,6 +185,73 @@ fn rank_at(phase: u32, pr: ProblemRow, r: u32) -> u32 {
     return r;
 }
 
+// No thrust test: every pair is feasible, the first heading first (phase 1: the lane's first
+// open sample; phase 2: each one that can still beat BEST2).
+fn no_thrust(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32) {
+    for (var i = 0u; i < n; i = i + 1u) {
+        let rank = rank_at(phase, pr, r0 + i * WORKGROUP);
+        if (open_now(phase, p, pr, pr.samples.x + rank, rank)) {
+            succeed(phase, p, pr, pr.samples.x + rank, rank, 0u);
+            if (phase == 1u) {
+                break;
+            }
+        }
+    }
+}
+
+// The first feasible heading of sample s among its grid-step-0 survivors `mask` in the chunk
+// of 32 headings from `chunk` (bit j: heading rank chunk + j), NONE if none: the survivors in
+// windows of four, in heading-cost order, each window walking steps 1 ... K until its pairs
+// fail or one passes every step. The sample's velocity steps go to the invocation's cache
+// (`cache` slots from `cache_base`; *cached is the sample whose steps 1 ... *reach - 1 it
+// holds); *steps counts the pair-steps.
+fn walk(
+    pr: ProblemRow,
+    s: u32,
+    chunk: u32,
+    mask: u32,
+    cache_base: u32,
+    cache: u32,
+    cached: ptr<function, u32>,
+    reach: ptr<function, u32>,
+    steps: ptr<function, u32>,
+) -> u32 {
+    let n_steps = pr.counts.z;
+    if (*cached != s) {
+        *cached = s;
+        *reach = 1u;
+    }
+    let v = velocity[s].xyz;
+    var left = mask;
+    while (left != 0u) {
+        var win = bits_of(lowest_four(left));
+        left = left & ~win;
+        for (var k = 1u; k < n_steps && win != 0u; k = k + 1u) {
+            var st: array<vec4<f32>, 2>;
+            if (k < min(*reach, cache)) {
+                st = vcache[cache_base + k];
+            } else {
+                st = velocity_step(pr, v, pr.bases.x + k);
+                if (k < cache) {
+                    vcache[cache_base + k] = st;
+                }
+                *reach = max(*reach, k + 1u);
+            }
+            // The window's pairs (at most four; a missing one repeats the first).
+            let hb = lowest_four(win);
+            let rows = (vec4<u32>(chunk) + hb) * n_steps;
+            let ok = feasible_four(step_splat(st), heading_four(pr.bases.z + k, rows));
+            *steps = *steps + countOneBits(win);
+            let failed = select(vec4<u32>(1u) << hb, vec4<u32>(0u), ok);
+            win = win & ~(failed.x | failed.y | failed.z | failed.w);
+        }
+        if (win != 0u) {
+            return firstTrailingBit(win);
+        }
+    }
+    return NONE;
+}
+
 // The thrust tests of the lane's `n` samples (positions r0 + i WORKGROUP of the phase's order,
 // rank_at) for `phase`, as the
 // header says. Each helper has one call site per entry point (the kernel is inlined whole: a
@@ -198,17 +265,7 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         return;
     }
     if (pr.samples.z == THRUST_NONE) {
-        // No thrust test: every pair is feasible, the first heading first (phase 1: the lane's
-        // first open sample; phase 2: each one that can still beat BEST2).
-        for (var i = 0u; i < n; i = i + 1u) {
-            let rank = rank_at(phase, pr, r0 + i * WORKGROUP);
-            if (open_now(phase, p, pr, pr.samples.x + rank, rank)) {
-                succeed(phase, p, pr, pr.samples.x + rank, rank, 0u);
-                if (phase == 1u) {
-                    break;
-                }
-            }
-        }
+        no_thrust(phase, p, pr, r0, n);
         return;
     }
     load_vehicle(pr);
@@ -271,39 +328,7 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
                 if (!open[c] || m[c] == 0u) {
                     continue;
                 }
-                if (cached != s[c]) {
-                    cached = s[c];
-                    reach = 1u;
-                }
-                let v = velocity[s[c]].xyz;
-                var left = m[c];
-                var found = NONE;
-                while (left != 0u && found == NONE) {
-                    var win = bits_of(lowest_four(left));
-                    left = left & ~win;
-                    for (var k = 1u; k < n_steps && win != 0u; k = k + 1u) {
-                        var st: array<vec4<f32>, 2>;
-                        if (k < min(reach, cache)) {
-                            st = vcache[cache_base + k];
-                        } else {
-                            st = velocity_step(pr, v, pr.bases.x + k);
-                            if (k < cache) {
-                                vcache[cache_base + k] = st;
-                            }
-                            reach = max(reach, k + 1u);
-                        }
-                        // The window's pairs (at most four; a missing one repeats the first).
-                        let hb = lowest_four(win);
-                        let rows = (vec4<u32>(chunk) + hb) * n_steps;
-                        let ok = feasible_four(step_splat(st), heading_four(pr.bases.z + k, rows));
-                        steps = steps + countOneBits(win);
-                        let failed = select(vec4<u32>(1u) << hb, vec4<u32>(0u), ok);
-                        win = win & ~(failed.x | failed.y | failed.z | failed.w);
-                    }
-                    if (win != 0u) {
-                        found = firstTrailingBit(win);
-                    }
-                }
+                let found = walk(pr, s[c], chunk, m[c], cache_base, cache, &cached, &reach, &steps);
                 if (found != NONE) {
                     succeed(phase, p, pr, s[c], rank[c], chunk + found);
                     open[c] = false;
@@ -332,6 +357,177 @@ fn lane_count(total: u32, r0: u32) -> u32 {
         return 0u;
     }
     return min(SAMPLES, (total - r0 + WORKGROUP - 1u) / WORKGROUP);
+}
+
+// Group q of a lane's samples in the fallback (positions r0 + i WORKGROUP of the key order, i =
+// 4q ... 4q + 3; past n closed): their samples, ranks, whether each can still beat BEST2, and
+// their grid-step-0 masks of the current chunk.
+struct FallbackFour {
+    s: vec4<u32>,
+    rank: vec4<u32>,
+    open: vec4<bool>,
+    m: vec4<u32>,
+};
+
+fn fallback_four(p: u32, pr: ProblemRow, r0: u32, n: u32, q: u32) -> FallbackFour {
+    let i = min(vec4<u32>(4u * q) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
+    let at = vec4<u32>(r0) + i * WORKGROUP;
+    let rank = vec4<u32>(
+        rank_at(2u, pr, at.x),
+        rank_at(2u, pr, at.y),
+        rank_at(2u, pr, at.z),
+        rank_at(2u, pr, at.w),
+    );
+    let s = vec4<u32>(pr.samples.x) + rank;
+    var open = vec4<bool>(false);
+    for (var c = 0u; c < 4u; c = c + 1u) {
+        open[c] = 4u * q + c < n && open_now(2u, p, pr, s[c], rank[c]);
+    }
+    return FallbackFour(s, rank, open, vec4<u32>(0u));
+}
+
+// The survivors of one group in the fallback: each open sample's first feasible heading in the
+// chunk (walk), a success raising BEST2; then which samples can still beat BEST2.
+fn fallback_survivors(
+    p: u32,
+    pr: ProblemRow,
+    f: ptr<function, FallbackFour>,
+    chunk: u32,
+    cache_base: u32,
+    cache: u32,
+    cached: ptr<function, u32>,
+    reach: ptr<function, u32>,
+    steps: ptr<function, u32>,
+) {
+    for (var c = 0u; c < 4u; c = c + 1u) {
+        if ((*f).open[c] && (*f).m[c] != 0u) {
+            let found = walk(pr, (*f).s[c], chunk, (*f).m[c], cache_base, cache, cached, reach, steps);
+            if (found != NONE) {
+                succeed(2u, p, pr, (*f).s[c], (*f).rank[c], chunk + found);
+                (*f).open[c] = false;
+            }
+        }
+    }
+    for (var c = 0u; c < 4u; c = c + 1u) {
+        if ((*f).open[c]) {
+            (*f).open[c] = open_now(2u, p, pr, (*f).s[c], (*f).rank[c]);
+        }
+    }
+}
+
+// The fallback's thrust tests of the lane's `n` samples (positions r0 + i WORKGROUP of the key
+// order) where an invocation holds four or more (SAMPLES >= 4; below, scan_lane): all of them
+// at once, FOURS groups of four, so that each heading row of a chunk is loaded once for up to
+// 16 samples, as in the exhaustive thrust_first (on lavapipe phase 2's step-0 loop, a row per
+// four samples, held most of its time); then each group's survivors.
+fn fallback_lane(p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
+    let n_heading = pr.counts.x;
+    let n_steps = pr.counts.z;
+    if (pr.samples.z == THRUST_IMPOSSIBLE || n_heading == 0u || n == 0u) {
+        return;
+    }
+    if (pr.samples.z == THRUST_NONE) {
+        no_thrust(2u, p, pr, r0, n);
+        return;
+    }
+    load_vehicle(pr);
+    var a = fallback_four(p, pr, r0, n, 0u);
+    var b = a;
+    var c = a;
+    var d = a;
+    if (FOURS > 1u) {
+        b = fallback_four(p, pr, r0, n, 1u);
+    }
+    if (FOURS > 2u) {
+        c = fallback_four(p, pr, r0, n, 2u);
+    }
+    if (FOURS > 3u) {
+        d = fallback_four(p, pr, r0, n, 3u);
+    }
+    let qa = step_four(pr, a.s, a.open);
+    var qb = qa;
+    var qc = qa;
+    var qd = qa;
+    if (FOURS > 1u) {
+        qb = step_four(pr, b.s, b.open);
+    }
+    if (FOURS > 2u) {
+        qc = step_four(pr, c.s, c.open);
+    }
+    if (FOURS > 3u) {
+        qd = step_four(pr, d.s, d.open);
+    }
+    var pairs = 0u;
+    var steps = 0u;
+    let cache = min(params.cache_steps, CACHE_STEPS);
+    let cache_base = slot * cache;
+    var cached = NONE;
+    var reach = 1u;
+    for (var chunk = 0u; chunk < n_heading; chunk = chunk + 32u) {
+        var open = a.open;
+        if (FOURS > 1u) {
+            open = open | b.open;
+        }
+        if (FOURS > 2u) {
+            open = open | c.open;
+        }
+        if (FOURS > 3u) {
+            open = open | d.open;
+        }
+        if (!any(open)) {
+            break;
+        }
+        let end = min(chunk + 32u, n_heading);
+        a.m = vec4<u32>(0u);
+        b.m = vec4<u32>(0u);
+        c.m = vec4<u32>(0u);
+        d.m = vec4<u32>(0u);
+        for (var r = chunk; r < end; r = r + 1u) {
+            let h = heading_splat(heading[pr.bases.z + r * n_steps]);
+            let bit = vec4<u32>(1u << (r - chunk));
+            a.m = select(a.m, a.m | bit, feasible_four(qa, h) & a.open);
+            if (FOURS > 1u) {
+                b.m = select(b.m, b.m | bit, feasible_four(qb, h) & b.open);
+            }
+            if (FOURS > 2u) {
+                c.m = select(c.m, c.m | bit, feasible_four(qc, h) & c.open);
+            }
+            if (FOURS > 3u) {
+                d.m = select(d.m, d.m | bit, feasible_four(qd, h) & d.open);
+            }
+        }
+        var tested = countOneBits(bits4(a.open));
+        if (FOURS > 1u) {
+            tested = tested + countOneBits(bits4(b.open));
+        }
+        if (FOURS > 2u) {
+            tested = tested + countOneBits(bits4(c.open));
+        }
+        if (FOURS > 3u) {
+            tested = tested + countOneBits(bits4(d.open));
+        }
+        pairs = pairs + tested * (end - chunk);
+        // The groups' survivors, one group at a time (one call site: the kernel is inlined
+        // whole).
+        for (var q = 0u; q < FOURS; q = q + 1u) {
+            var f: FallbackFour;
+            switch q {
+                case 0u: { f = a; }
+                case 1u: { f = b; }
+                case 2u: { f = c; }
+                default: { f = d; }
+            }
+            fallback_survivors(p, pr, &f, chunk, cache_base, cache, &cached, &reach, &steps);
+            switch q {
+                case 0u: { a = f; }
+                case 1u: { b = f; }
+                case 2u: { c = f; }
+                default: { d = f; }
+            }
+        }
+    }
+    add_wide(p * STATE_WORDS + ST_PAIRS, pairs);
+    add_wide(p * STATE_WORDS + ST_STEPS, pairs + steps);
 }
 
 // Samples of the lane with first rank r0 (0 when r0 is past the problem's samples).
@@ -604,7 +800,11 @@ fn phase2(
         return;
     }
     let r0 = base + lane;
-    scan_lane(2u, p, pr, r0, lane_count(inside, r0), slot);
+    if (SAMPLES >= 4u) {
+        fallback_lane(p, pr, r0, lane_count(inside, r0), slot);
+    } else {
+        scan_lane(2u, p, pr, r0, lane_count(inside, r0), slot);
+    }
 }
 
 @compute @workgroup_size(WORKGROUP)
