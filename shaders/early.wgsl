@@ -3,9 +3,9 @@
 // without evaluating every pair. CPU twin: Guidance::scan (first_feasible_heading per sample).
 //
 // Each problem's velocity samples arrive in the CPU's exact f64 (cost, index) order, so that a
-// sample's rank is its position (no f32 comparison of costs anywhere). Three kernels (four
-// where a problem's headings do not pack, five where a problem runs its CCO test first, below),
-// one submission, nothing read back in between:
+// sample's rank is its position (no f32 comparison of costs anywhere). Four kernels (five where
+// a problem's headings do not pack or where a problem runs its CCO test first, six where both,
+// below), one submission, nothing read back in between:
 //
 // - cco_first (only for a batch holding a problem with a CCO-first list, ProblemRow.cco): the
 //   CCO test of each such problem's samples in a spatial order (the host's Morton order of the
@@ -16,21 +16,29 @@
 //   returns early nowhere and would test every sample in rank order, where a SIMD group holds
 //   a shell of equal cost scattered around v_pref. The decision is the same either way (the
 //   CCO test gives each sample the same first flagged interval in any grouping).
-// - phase1: the CCO test (unless cco_first ran it), and the thrust test of the samples outside the CCO in rank order,
-//   stopping at the first feasible heading; a success lowers the problem's BEST1 word with
-//   atomicMin, and invocations and workgroups whose ranks lie past it return at once.
-// - plan_fallback: lists the problems phase 1 left unanswered and writes phase 2's workgroup
-//   counts for its indirect dispatch (0: nothing to do).
-// - phase2: the fallback (77) of those problems: the samples inside the CCO, whose key
-//   (first flagged interval k, then rank) can still beat BEST2, run the thrust test; a success
-//   raises BEST2 with atomicMax.
+// - phase1: the CCO test (unless cco_first ran it; either counts the samples inside per first
+//   flagged interval, hist_slot), and the thrust test of the samples outside the CCO in rank
+//   order, stopping at the first feasible heading; a success lowers the problem's BEST1 word
+//   with atomicMin, and invocations and workgroups whose ranks lie past it return at once.
+// - plan_fallback: lists the problems phase 1 left unanswered, turns each one's histogram into
+//   the first position of each interval in the fallback's key order, and writes the fallback's
+//   workgroup counts for its indirect dispatches (0: nothing to do).
+// - fallback_order: each sample inside the CCO of a listed problem takes the next position of
+//   its interval (scratch.z), so that the key order runs by first flagged interval, largest
+//   first.
+// - phase2: the fallback (77) of those problems in the key order: the samples inside the CCO
+//   whose key (first flagged interval k, then rank) can still beat BEST2 run the thrust test
+//   (all of an invocation's samples at once where it holds four or more, fallback_lane); a
+//   success raises BEST2 with atomicMax, and a workgroup whose largest key cannot beat BEST2
+//   returns at once.
 // - finish (only for a batch holding a problem whose heading bits do not fit, ProblemRow.early.w
 //   == HEADING_UNPACKED): each such problem's chosen heading next to its BEST words, for the
 //   readback. Otherwise the heading rank travels in the low early.w bits of BEST1 (below the
 //   rank) and BEST2 (below the fallback key), and the host reads it there.
 //
-// The thrust tests of a lane: its samples in groups taken in rank order — four samples per
-// group when the lane holds four or more (one per vec4 component, so that each heading row
+// The thrust tests of a lane in phase 1 (and in phase 2 with fewer than four samples per
+// invocation; fallback_lane otherwise): its samples in groups taken in rank order — four
+// samples per group when the lane holds four or more (one per vec4 component, so that each heading row
 // loaded at grid step 0 serves four pairs, as in the exhaustive `evaluate`), else one sample
 // with four headings per test. Per group and chunk of 32 headings (in heading-cost order):
 // grid step 0 of every open sample against every heading of the chunk, in a loop whose bounds
@@ -535,13 +543,15 @@ fn lane_samples(pr: ProblemRow, r0: u32) -> u32 {
     return lane_count(pr.samples.y, r0);
 }
 
-// The problem whose phase-1 workgroups hold workgroup g (the last with first workgroup <= g).
-fn problem_of_group(g: u32) -> u32 {
+// The last problem whose first phase-1 workgroup (`lists` false: ProblemRow.early.x) or first
+// CCO-first row (`lists` true: ProblemRow.cco.x) is <= x: the problem holding workgroup or row x
+// (the firsts do not decrease; a problem with none shares the next one's first).
+fn problem_at(x: u32, lists: bool) -> u32 {
     var lo = 0u;
     var hi = params.n_problems;
     while (hi - lo > 1u) {
         let mid = (lo + hi) / 2u;
-        if (problems[mid].early.x <= g) {
+        if (select(problems[mid].early.x, problems[mid].cco.x, lists) <= x) {
             lo = mid;
         } else {
             hi = mid;
@@ -566,21 +576,6 @@ fn keep_four(pr: ProblemRow, r0: u32, n: u32, q: u32, first: vec4<u32>) {
             keep_interval(pr, pr.samples.x + r0 + i * WORKGROUP, first[c]);
         }
     }
-}
-
-// The problem whose CCO-first list holds row `row` (the last whose first row is <= row).
-fn problem_of_row(row: u32) -> u32 {
-    var lo = 0u;
-    var hi = params.n_problems;
-    while (hi - lo > 1u) {
-        let mid = (lo + hi) / 2u;
-        if (problems[mid].cco.x <= row) {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    return lo;
 }
 
 // The rank in row r0 + i of a CCO-first list, i < SAMPLES (a padding row: the invocation's first
@@ -625,7 +620,7 @@ fn cco_first(
     if (r0 >= params.cco_rows) {
         return;
     }
-    let pr = problems[problem_of_row(r0)];
+    let pr = problems[problem_at(r0, true)];
     var g4 = Groups(
         listed_four(pr, r0, 0u),
         listed_four(pr, r0, 1u),
@@ -656,7 +651,7 @@ fn phase1(
     if (g >= params.groups) {
         return;
     }
-    let p = problem_of_group(g);
+    let p = problem_at(g, false);
     let pr = problems[p];
     let base = (g - pr.early.x) * WORKGROUP * SAMPLES;
     // A workgroup past the best collision-free rank returns at once.

@@ -10,7 +10,8 @@
 //!   access inside control flow into a scalar loop over the lanes. So: workgroups of one SIMD
 //!   group (8), which spreads even a small problem over every core; 16 samples per invocation
 //!   of the early exit, so that the CCO test loads each table row once for 16 samples (four vec4
-//!   groups), the thrust test's grid step 0 shares each heading row across four samples, and
+//!   groups), the thrust test's grid step 0 shares each heading row across four samples in
+//!   phase 1 (which stops at its first feasible one) and all 16 in phase 2, and
 //!   a workgroup covers 128 consecutive ranks (fewer workgroups to return early);
 //!   256 `thrust_rest` invocations striding over the survivors keep both cores busy.
 //! - **Hardware GPU** ([`ShapeKind::Hardware`]). Thousands of lanes in flight: one sample per
