@@ -737,6 +737,12 @@ fn plan_entry(g: u32) -> u32 {
     return PLAN_LIST + PLAN_ENTRY * lo;
 }
 
+// The fallback's workgroup of this invocation (NONE past the plan's workgroups).
+fn fallback_workgroup(wid: vec3<u32>, groups: vec3<u32>) -> u32 {
+    let g = wid.y * groups.x + wid.x;
+    return select(NONE, g, g < fallback_plan[PLAN_TOTAL]);
+}
+
 // The fallback's key order of each listed problem: every sample inside the CCO takes the next
 // position of its interval (whose first position plan_fallback wrote), so that positions run
 // by k descending (within one k in any order: the fallback key holds the rank, and the
@@ -747,8 +753,8 @@ fn fallback_order(
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    let g = wid.y * groups.x + wid.x;
-    if (g >= fallback_plan[PLAN_TOTAL]) {
+    let g = fallback_workgroup(wid, groups);
+    if (g == NONE) {
         return;
     }
     let e = plan_entry(g);
@@ -771,8 +777,8 @@ fn phase2(
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    let g = wid.y * groups.x + wid.x;
-    if (g >= fallback_plan[PLAN_TOTAL]) {
+    let g = fallback_workgroup(wid, groups);
+    if (g == NONE) {
         return;
     }
     // Phase 2 has at most phase 1's invocations: their cache slots are free again.
