@@ -37,9 +37,9 @@
 //   rank) and BEST2 (below the fallback key), and the host reads it there.
 //
 // The thrust tests of a lane in phase 1 (and in phase 2 with fewer than four samples per
-// invocation; fallback_lane otherwise): its samples in groups taken in rank order — four
-// samples per group when the lane holds four or more (one per vec4 component, so that each heading row
-// loaded at grid step 0 serves four pairs, as in the exhaustive `evaluate`), else one sample
+// invocation, in the key order; fallback_lane otherwise): its samples in groups taken in the
+// phase's order — four samples per group when the lane holds four or more (one per vec4
+// component, so that each heading row loaded at grid step 0 serves four pairs, as in the exhaustive `evaluate`), else one sample
 // with four headings per test. Per group and chunk of 32 headings (in heading-cost order):
 // grid step 0 of every open sample against every heading of the chunk, in a loop whose bounds
 // are the same in every lane (most pairs fail there, where the snap and psi'' jump, so this is
@@ -55,7 +55,8 @@
 // Samples per invocation (1 to 16), set per adapter type when the pipeline is created
 // (src/compute/shape.rs says why). An invocation of workgroup g of a problem takes the ranks
 // g WORKGROUP SAMPLES + lane + i WORKGROUP, i = 0 ... SAMPLES - 1: a workgroup's ranks are
-// consecutive, and its lanes go through them in rank order.
+// consecutive, and its lanes go through them in rank order. fallback_order and phase 2 take
+// positions of the key order the same way; cco_first takes SAMPLES consecutive list rows.
 override SAMPLES: u32 = 1u;
 // Groups of four samples the CCO test of an invocation holds.
 override FOURS: u32 = (SAMPLES + 3u) / 4u;
@@ -261,8 +262,7 @@ fn walk(
 }
 
 // The thrust tests of the lane's `n` samples (positions r0 + i WORKGROUP of the phase's order,
-// rank_at) for `phase`, as the
-// header says. Each helper has one call site per entry point (the kernel is inlined whole: a
+// rank_at) for `phase`, as the header says. Each helper has one call site per entry point (the kernel is inlined whole: a
 // CPU driver's compile time grows with its size).
 fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
     let n_heading = pr.counts.x;

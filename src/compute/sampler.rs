@@ -10,8 +10,9 @@
 //! command encoder, the kernels dispatched, and the answer copied into a persistent readback
 //! buffer; after the wait both buffers are mapped again for the next tick.
 //!
-//! - [`GpuSampler::select_batch`], the early exit (`shaders/early.wgsl`): phase 1, the plan,
-//!   phase 2 by an indirect dispatch the plan wrote, and `finish`; the readback is
+//! - [`GpuSampler::select_batch`], the early exit (`shaders/early.wgsl`): `cco_first` where a
+//!   problem has a CCO-first list, phase 1, the plan, `fallback_order` and phase 2 by indirect
+//!   dispatches the plan wrote, and `finish` where headings do not pack; the readback is
 //!   [`STATE_WORDS`] words per problem.
 //! - [`GpuSampler::evaluate_batch`], every pair (diagnostics, and the tests that compare every
 //!   sample): `evaluate` (CCO test and thrust step 0) and `thrust_rest` (the survivors'
@@ -204,10 +205,10 @@ pub struct GpuSampler {
     pipeline_layout: wgpu::PipelineLayout,
     module: wgpu::ShaderModule,
     /// The bind groups over the current buffers (rebuilt when one is replaced): every kernel's,
-    /// and phase 2's (which reads its indirect dispatch buffer, so that buffer may not be bound
-    /// for writing: a placeholder takes its binding).
+    /// and the fallback's (`fallback_order` and phase 2 read their indirect dispatch buffer, so
+    /// that buffer may not be bound for writing: a placeholder takes its binding).
     bound: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
-    /// Phase 2's indirect dispatch (x, y, z), written by the plan kernel.
+    /// The fallback's indirect dispatch (x, y, z), written by the plan kernel.
     dispatch: wgpu::Buffer,
     placeholder: wgpu::Buffer,
     params: wgpu::Buffer,

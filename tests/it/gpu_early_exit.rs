@@ -542,6 +542,10 @@ fn the_cco_test_run_first_in_a_spatial_order_decides_exactly_as_in_phase_1() {
             g.set_gpu_cco_first(CcoFirst::Never);
             assert!(!g.gpu_cco_first_next());
             let never = g.solve_gpu(&problem(p), &mut gpu, false).unwrap();
+            // Another problem in between, so that nothing of this one's is left in the
+            // sampler's buffers.
+            let other = random_problem_with(&mut rng, g.mode(), 97, 9, 3);
+            g.solve_gpu(&problem(&other), &mut gpu, false).unwrap();
             g.set_gpu_cco_first(CcoFirst::Always);
             assert!(g.gpu_cco_first_next());
             let always = g.solve_gpu(&problem(p), &mut gpu, false).unwrap();
