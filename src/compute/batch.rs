@@ -438,3 +438,62 @@ impl Packed {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compute::shape::ShapeKind;
+
+    #[test]
+    fn a_cco_first_problem_gets_its_ranks_in_a_padded_list_and_the_others_none() {
+        // Given four early-exit problems of 21 samples, the second and fourth asking for the CCO
+        // test first, on lavapipe's shape (16 samples per invocation): each of those two gets
+        // a list of 32 rows (21 ranks, a permutation, then padding) after the one before, the
+        // others none.
+        let velocity: Vec<[f32; 4]> = (0..21)
+            .map(|i| {
+                let x = i as f32;
+                [x.sin(), x.cos(), 0.1 * x, 1.0]
+            })
+            .collect();
+        let grid = vec![[0.0f32; 4]; 3];
+        let input = |cco_first| GpuInput {
+            n_heading: 0,
+            step: 0.05,
+            gravity: 9.81,
+            mass: 1.0,
+            inertia: [[0.0; 4]; 3],
+            velocity: &velocity,
+            grid: &grid,
+            obstacles: &[],
+            obstacle_start: &[],
+            pred: &[],
+            heading: &[],
+            heading_token: 0,
+            rotors: &[],
+            thrust: ThrustTest::Skip,
+            cco_first,
+        };
+        let shape = Shape {
+            kind: ShapeKind::CpuDriver,
+            workgroup: 8,
+            samples: 16,
+            rest_invocations: 256,
+        };
+        let mut packed = Packed::default();
+        let inputs = [input(false), input(true), input(false), input(true)];
+        packed.pack(&inputs, Path::Early(shape)).unwrap();
+        assert_eq!(packed.rows.cco, 64);
+        let lists: Vec<[u32; 4]> = packed.problems.iter().map(|r| r.cco).collect();
+        assert_eq!(
+            lists,
+            [[0, 0, 0, 0], [0, 32, 0, 0], [32, 0, 0, 0], [32, 32, 0, 0]]
+        );
+        for p in [1, 3] {
+            let mut ranks = packed.order[p].clone();
+            ranks.sort_unstable();
+            assert_eq!(ranks, (0..21).collect::<Vec<u32>>());
+        }
+        assert!(packed.order[0].is_empty() && packed.order[2].is_empty());
+    }
+}
