@@ -29,7 +29,9 @@ measure_s=${BENCH_MEASURE_S:-3}
 prepare() {
     cargo build --release --locked --bin ccoguide --example load --example tick_work --example round_trip
     local bench
+    # The sampler bench's own artifact (cargo may report the library's binary after it).
     bench=$(cargo bench --locked --bench sampler --no-run --message-format=json 2>/dev/null |
+        grep '"kind":\["bench"\]' | grep '"name":"sampler"' |
         sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1)
     [ -x "$bench" ] || { echo "gpu-report: the sampler bench did not build" >&2; exit 1; }
     mkdir -p "$bin"
