@@ -224,7 +224,8 @@ const CELLS: usize = 16;
 ///
 /// The exhaustive kernels and the early exit's `cco_first` process samples in SIMD groups that
 /// run until their slowest member is done (the CCO scan until the latest first flagged
-/// interval, the thrust scan until the longest survivor); samples drawn uniformly at random put far-apart velocities in one group, sorted
+/// interval, the thrust scan until the longest survivor); samples drawn uniformly at random put
+/// far-apart velocities in one group, sorted
 /// ones put similar velocities there, which decide after similar numbers of steps.
 fn spatial_order(velocity: &[[f32; 4]], order: &mut Vec<u32>) {
     let mut lo = [f32::INFINITY; 3];

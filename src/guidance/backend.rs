@@ -383,11 +383,16 @@ impl GpuScratch {
             } else {
                 ThrustTest::Run
             },
-            cco_first: match self.cco_first {
-                CcoFirst::AfterFallback => self.after_fallback,
-                CcoFirst::Never => false,
-                CcoFirst::Always => true,
-            },
+            cco_first: self.cco_first_now(),
+        }
+    }
+
+    /// Whether this tick runs the CCO test first.
+    fn cco_first_now(&self) -> bool {
+        match self.cco_first {
+            CcoFirst::AfterFallback => self.after_fallback,
+            CcoFirst::Never => false,
+            CcoFirst::Always => true,
         }
     }
 }
@@ -409,7 +414,7 @@ impl Guidance {
     /// Whether this guidance's next GPU early-exit tick runs the CCO test first.
     #[must_use]
     pub fn gpu_cco_first_next(&self) -> bool {
-        self.gpu.input(self).cco_first
+        self.gpu.cco_first_now()
     }
 
     /// Solves one tick on the GPU (f32 kernels over the f64 tables of this tick): the early
