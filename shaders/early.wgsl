@@ -75,11 +75,19 @@ const ST_HEAD2: u32 = 7u;   // first feasible heading rank of BEST2's sample (fi
 // ProblemRow.early.w when the heading rank does not fit below BEST1's rank and BEST2's key.
 const HEADING_UNPACKED: u32 = 0xffffffffu;
 
-// The plan buffer: [0..3) unused, [PLAN_TOTAL] the fallback's workgroups, [PLAN_LISTED]
-// problems listed, then (problem, first workgroup, samples inside the CCO) per listed problem
-// (PLAN_ENTRY words). The fallback's dispatch (x, y, z), the same for fallback_order and
-// phase2, goes to its own buffer (`fallback_dispatch`): a buffer an indirect dispatch reads may
-// not be bound for writing in that dispatch.
+// The plan buffer: [PLAN_X] the x of the fallback's dispatch, [1..3) unused, [PLAN_TOTAL] the
+// fallback's workgroups, [PLAN_LISTED] problems listed, then (problem, first workgroup, samples
+// inside the CCO) per listed problem (PLAN_ENTRY words). The fallback's dispatch (x, y, z), the
+// same for fallback_order and phase2, goes to its own buffer (`fallback_dispatch`): a buffer an
+// indirect dispatch reads may not be bound for writing in that dispatch.
+//
+// wgpu's check of indirect arguments is off (compute::context::instance: it costs a dispatch
+// per indirect dispatch), so these kernels must keep to the rules it enforced, and do:
+// plan_fallback's x is at most 65 535 (WebGPU's least max_compute_workgroups_per_dimension),
+// and its y, ceil(total / x), at most the y of the host's phase-1 dispatch, which the host
+// splits the same way over at least as many workgroups. And they read the dispatch's x from
+// the plan, not @builtin(num_workgroups), which D3D12 reports as 0 without that check.
+const PLAN_X: u32 = 0u;
 const PLAN_TOTAL: u32 = 3u;
 const PLAN_LISTED: u32 = 4u;
 const PLAN_LIST: u32 = 5u;
@@ -716,6 +724,7 @@ fn plan_fallback() {
     fallback_plan[PLAN_TOTAL] = total;
     fallback_plan[PLAN_LISTED] = listed;
     let x = min(total, 65535u);
+    fallback_plan[PLAN_X] = x;
     fallback_dispatch[0] = x;
     fallback_dispatch[1] = select(0u, (total + x - 1u) / max(x, 1u), x > 0u);
     fallback_dispatch[2] = 1u;
@@ -738,8 +747,8 @@ fn plan_entry(g: u32) -> u32 {
 }
 
 // The fallback's workgroup of this invocation (NONE past the plan's workgroups).
-fn fallback_workgroup(wid: vec3<u32>, groups: vec3<u32>) -> u32 {
-    let g = wid.y * groups.x + wid.x;
+fn fallback_workgroup(wid: vec3<u32>) -> u32 {
+    let g = wid.y * fallback_plan[PLAN_X] + wid.x;
     return select(NONE, g, g < fallback_plan[PLAN_TOTAL]);
 }
 
@@ -750,10 +759,9 @@ fn fallback_workgroup(wid: vec3<u32>, groups: vec3<u32>) -> u32 {
 @compute @workgroup_size(WORKGROUP)
 fn fallback_order(
     @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    let g = fallback_workgroup(wid, groups);
+    let g = fallback_workgroup(wid);
     if (g == NONE) {
         return;
     }
@@ -774,10 +782,9 @@ fn fallback_order(
 @compute @workgroup_size(WORKGROUP)
 fn phase2(
     @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    let g = fallback_workgroup(wid, groups);
+    let g = fallback_workgroup(wid);
     if (g == NONE) {
         return;
     }

@@ -63,7 +63,29 @@ pub(super) fn instance() -> wgpu::Instance {
         // prints EGL noise on machines without a display).
         desc.backends = wgpu::Backends::PRIMARY;
     }
+    desc.flags = without_indirect_check(desc.flags, std::env::var_os(INDIRECT_CHECK_VAR).is_some());
     wgpu::Instance::new(desc)
+}
+
+/// The environment variable that turns wgpu's check of indirect arguments back on (`1`).
+const INDIRECT_CHECK_VAR: &str = "WGPU_VALIDATION_INDIRECT_CALL";
+
+/// The instance flags less wgpu's check of indirect dispatch arguments, unless the environment
+/// asked for it (`WGPU_VALIDATION_INDIRECT_CALL`, which `flags` then already reflects).
+///
+/// wgpu (release builds) runs that check as a one-workgroup dispatch of its own before each
+/// indirect dispatch, with barriers and a rebinding around it; the early exit makes two
+/// (fallback_order, phase2) every tick, and on lavapipe the check cost about 190 µs of a
+/// `default` closed-loop tick (`WGPU_VALIDATION_INDIRECT_CALL=0 cargo run --release --example
+/// tick_work`, alternating with the check on, two runs each, 2026-12-17: GPU tick p50 1 318 and
+/// 1 335 µs against 1 515 and 1 520). The arguments are the device's own, and early.wgsl
+/// (`PLAN_X`) says why they always keep to the rules the check enforces.
+fn without_indirect_check(flags: wgpu::InstanceFlags, asked: bool) -> wgpu::InstanceFlags {
+    if asked {
+        flags
+    } else {
+        flags - wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL
+    }
 }
 
 /// Every adapter the instance finds, with the one `auto` would pick (index), if any.
@@ -242,4 +264,18 @@ pub(super) fn choose(list: &[wgpu::Adapter]) -> Option<usize> {
                 .position(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)
         })
         .or(if list.is_empty() { None } else { Some(0) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::without_indirect_check;
+    use wgpu::InstanceFlags as F;
+
+    #[test]
+    fn the_indirect_check_is_off_unless_the_environment_asks_for_it() {
+        let with = F::VALIDATION_INDIRECT_CALL | F::VALIDATION;
+        assert_eq!(without_indirect_check(with, false), F::VALIDATION);
+        assert_eq!(without_indirect_check(with, true), with);
+        assert_eq!(without_indirect_check(F::empty(), false), F::empty());
+    }
 }

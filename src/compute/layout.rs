@@ -107,8 +107,8 @@ impl EarlyState {
     };
 }
 
-/// Words at the head of the phase-2 plan buffer before its list (`PLAN_LIST` in WGSL): the
-/// indirect dispatch (x, y, z), the workgroups, the problems listed.
+/// Words at the head of the phase-2 plan buffer before its list (`PLAN_LIST` in WGSL): the x of
+/// the fallback's indirect dispatch, two unused, the workgroups, the problems listed.
 pub const PLAN_LIST: usize = 5;
 
 /// Words per listed problem in the phase-2 plan (`PLAN_ENTRY` in WGSL): the problem, its first
