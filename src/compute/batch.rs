@@ -196,6 +196,8 @@ pub(super) struct Packed {
     /// exhaustive path's upload order; the early exit's CCO-first list (empty for a problem
     /// without one).
     pub(super) order: Vec<Vec<u32>>,
+    /// The Morton cell of each sample while `spatial_order` sorts (kept: no allocation per tick).
+    cells: Vec<u16>,
     /// Rotor rows per problem (the thrust pipelines' `ROTORS`).
     pub(super) rotor_rows: usize,
     /// Early exit: phase-1 workgroups of the batch.
@@ -218,16 +220,37 @@ pub(super) struct Rows {
 /// Cells per axis of the spatial order.
 const CELLS: usize = 16;
 
+/// The bits of a cell index (0 … 15) spread three apart, for interleaving three axes.
+const SPREAD: [u16; CELLS] = {
+    let mut t = [0u16; CELLS];
+    let mut c = 0;
+    while c < CELLS {
+        let mut bit = 0;
+        while bit < 4 {
+            t[c] |= (((c >> bit) & 1) << (3 * bit)) as u16;
+            bit += 1;
+        }
+        c += 1;
+    }
+    t
+};
+
 /// An order of the velocity samples in which neighbours in the list are neighbours in velocity
-/// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box (into
-/// `order`, reusing its allocation).
+/// space: a counting sort by the Morton code of a 16³ grid over the samples' bounding box,
+/// samples of one cell in input order (into `order`, with `cells` as scratch, both reusing
+/// their allocations).
 ///
 /// The exhaustive kernels and the early exit's `cco_first` process samples in SIMD groups that
 /// run until their slowest member is done (the CCO scan until the latest first flagged
 /// interval, the thrust scan until the longest survivor); samples drawn uniformly at random put
 /// far-apart velocities in one group, sorted
 /// ones put similar velocities there, which decide after similar numbers of steps.
-fn spatial_order(velocity: &[[f32; 4]], order: &mut Vec<u32>) {
+///
+/// Each sample's cell is computed once (kept in `cells`) and its code is a table look-up per
+/// axis: computing it twice, bit by bit, took about 0.5 ms of a `dense` tick with the CCO test
+/// first (`cargo run --release --example tick_work -- --presets dense --seeds 3 --kernel-time
+/// --cco-first always`: upload p50 567 against 38 µs with `--cco-first never`, 2026-12-17).
+fn spatial_order(velocity: &[[f32; 4]], cells: &mut Vec<u16>, order: &mut Vec<u32>) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
     for v in velocity {
@@ -243,27 +266,26 @@ fn spatial_order(velocity: &[[f32; 4]], order: &mut Vec<u32>) {
             0.0
         }
     });
-    let cell = |v: &[f32; 4]| -> usize {
-        let c: [usize; 3] =
-            std::array::from_fn(|a| (((v[a] - lo[a]) * scale[a]) as usize).min(CELLS - 1));
-        // Interleave the 4 bits of each axis.
-        (0..4).fold(0, |m, bit| {
-            m | (0..3).fold(0, |acc, a| acc | (((c[a] >> bit) & 1) << (3 * bit + a)))
-        })
-    };
+    let axis = |v: &[f32; 4], a: usize| (((v[a] - lo[a]) * scale[a]) as usize).min(CELLS - 1);
     let mut start = [0u32; CELLS * CELLS * CELLS + 1];
-    for v in velocity {
-        start[cell(v) + 1] += 1;
+    cells.clear();
+    cells.extend(
+        velocity
+            .iter()
+            .map(|v| SPREAD[axis(v, 0)] | (SPREAD[axis(v, 1)] << 1) | (SPREAD[axis(v, 2)] << 2)),
+    );
+    for &k in cells.iter() {
+        start[usize::from(k) + 1] += 1;
     }
     for i in 1..start.len() {
         start[i] += start[i - 1];
     }
     order.clear();
     order.resize(velocity.len(), 0);
-    for (i, v) in velocity.iter().enumerate() {
-        let k = cell(v);
-        order[start[k] as usize] = i as u32;
-        start[k] += 1;
+    for (i, &k) in cells.iter().enumerate() {
+        let at = &mut start[usize::from(k)];
+        order[*at as usize] = i as u32;
+        *at += 1;
     }
 }
 
@@ -355,7 +377,7 @@ impl Packed {
             let mut cco = [0; 4];
             let padded = match path {
                 Path::Exhaustive => {
-                    spatial_order(inp.velocity, &mut self.order[p]);
+                    spatial_order(inp.velocity, &mut self.cells, &mut self.order[p]);
                     n_v.next_multiple_of(INVOCATION_SAMPLES)
                 }
                 Path::Early(shape) => {
@@ -375,7 +397,7 @@ impl Packed {
                     ];
                     self.groups = index(self.groups as usize + groups, "workgroups")?;
                     let listed = if inp.cco_first {
-                        spatial_order(inp.velocity, &mut self.order[p]);
+                        spatial_order(inp.velocity, &mut self.cells, &mut self.order[p]);
                         n_v.next_multiple_of(shape.samples as usize)
                     } else {
                         self.order[p].clear();
@@ -496,5 +518,60 @@ mod tests {
             assert_eq!(ranks, (0..21).collect::<Vec<u32>>());
         }
         assert!(packed.order[0].is_empty() && packed.order[2].is_empty());
+    }
+
+    #[test]
+    fn the_spatial_order_sorts_by_morton_cell_and_keeps_input_order_within_a_cell() {
+        // Given 3 000 scattered samples (and a flat set: one axis without extent), the order is
+        // a permutation that sorts them by the Morton code of their cell, ties in input order,
+        // as a comparison sort by (code, index) with the code built bit by bit does. Exact:
+        // both compute the same f32 cell coordinates.
+        let scattered: Vec<[f32; 4]> = (0..3000)
+            .map(|i| {
+                let x = i as f32;
+                [
+                    7.0 * (0.37 * x).sin(),
+                    5.0 * (0.11 * x).cos(),
+                    (0.73 * x).sin(),
+                    1.0,
+                ]
+            })
+            .collect();
+        let flat: Vec<[f32; 4]> = scattered.iter().map(|v| [v[0], v[1], 2.0, 1.0]).collect();
+        let (mut cells, mut order) = (Vec::new(), Vec::new());
+        for velocity in [&scattered, &flat] {
+            spatial_order(velocity, &mut cells, &mut order);
+            let lo: Vec<f32> = (0..3)
+                .map(|a| velocity.iter().map(|v| v[a]).fold(f32::INFINITY, f32::min))
+                .collect();
+            let hi: Vec<f32> = (0..3)
+                .map(|a| {
+                    velocity
+                        .iter()
+                        .map(|v| v[a])
+                        .fold(f32::NEG_INFINITY, f32::max)
+                })
+                .collect();
+            let code = |v: &[f32; 4]| {
+                let mut m = 0usize;
+                for a in 0..3 {
+                    let scale = if hi[a] > lo[a] {
+                        CELLS as f32 / (hi[a] - lo[a])
+                    } else {
+                        0.0
+                    };
+                    let c = (((v[a] - lo[a]) * scale) as usize).min(CELLS - 1);
+                    for bit in 0..4 {
+                        m |= ((c >> bit) & 1) << (3 * bit + a);
+                    }
+                }
+                m
+            };
+            let mut expected: Vec<u32> = (0..velocity.len() as u32).collect();
+            expected.sort_by_key(|&i| (code(&velocity[i as usize]), i));
+            assert_eq!(order, expected);
+        }
+        // The scattered set spreads over many cells (the test would pass vacuously on one).
+        assert!(cells.iter().collect::<std::collections::HashSet<_>>().len() > 100);
     }
 }
