@@ -248,8 +248,9 @@ const SPREAD: [u16; CELLS] = {
 ///
 /// Each sample's cell is computed once (kept in `cells`) and its code is a table look-up per
 /// axis: computing it twice, bit by bit, took about 0.5 ms of a `dense` tick with the CCO test
-/// first (`cargo run --release --example tick_work -- --presets dense --seeds 3 --kernel-time
-/// --cco-first always`: upload p50 567 against 38 µs with `--cco-first never`, 2026-12-17).
+/// first, this about 0.25 ms (`cargo run --release --example tick_work -- --presets dense
+/// --seeds 3 --kernel-time --cco-first always`: upload p50 567 µs before, 308 µs after, 38 µs
+/// with `--cco-first never`; 9 225 samples, 2026-12-17).
 fn spatial_order(velocity: &[[f32; 4]], cells: &mut Vec<u16>, order: &mut Vec<u32>) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
