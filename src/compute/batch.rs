@@ -540,6 +540,9 @@ mod tests {
             .collect();
         let flat: Vec<[f32; 4]> = scattered.iter().map(|v| [v[0], v[1], 2.0, 1.0]).collect();
         let (mut cells, mut order) = (Vec::new(), Vec::new());
+        spatial_order(&scattered, &mut cells, &mut order);
+        // The scattered set spreads over many cells (the test would pass vacuously on one).
+        assert!(cells.iter().collect::<std::collections::HashSet<_>>().len() > 100);
         for velocity in [&scattered, &flat] {
             spatial_order(velocity, &mut cells, &mut order);
             let lo: Vec<f32> = (0..3)
@@ -572,7 +575,5 @@ mod tests {
             expected.sort_by_key(|&i| (code(&velocity[i as usize]), i));
             assert_eq!(order, expected);
         }
-        // The scattered set spreads over many cells (the test would pass vacuously on one).
-        assert!(cells.iter().collect::<std::collections::HashSet<_>>().len() > 100);
     }
 }
