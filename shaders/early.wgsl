@@ -216,28 +216,34 @@ fn no_thrust(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32) {
     }
 }
 
+// An invocation's velocity-step cache and the walks' pair-step count.
+struct StepCache {
+    base: u32,    // the invocation's first slot in vcache
+    slots: u32,   // its slots (steps 0 ... slots - 1)
+    sample: u32,  // the sample whose steps 1 ... reach - 1 it holds (NONE: none)
+    reach: u32,
+    steps: u32,   // pair-steps past grid step 0 so far
+};
+
+// The empty cache of the invocation with cache slot `slot`.
+fn step_cache(slot: u32) -> StepCache {
+    let slots = min(params.cache_steps, CACHE_STEPS);
+    return StepCache(slot * slots, slots, NONE, 1u, 0u);
+}
+
 // The first feasible heading of sample s among its grid-step-0 survivors `mask` in the chunk
 // of 32 headings from `chunk` (bit j: heading rank chunk + j), NONE if none: the survivors in
 // windows of four, in heading-cost order, each window walking steps 1 ... K until its pairs
 // fail or one passes every step. The sample's velocity steps go to the invocation's cache
-// (`cache` slots from `cache_base`; *cached is the sample whose steps 1 ... *reach - 1 it
-// holds); *steps counts the pair-steps.
-fn walk(
-    pr: ProblemRow,
-    s: u32,
-    chunk: u32,
-    mask: u32,
-    cache_base: u32,
-    cache: u32,
-    cached: ptr<function, u32>,
-    reach: ptr<function, u32>,
-    steps: ptr<function, u32>,
-) -> u32 {
+// `sc`, which also counts the pair-steps.
+fn walk(pr: ProblemRow, s: u32, chunk: u32, mask: u32, sc: ptr<function, StepCache>) -> u32 {
     let n_steps = pr.counts.z;
-    if (*cached != s) {
-        *cached = s;
-        *reach = 1u;
+    if ((*sc).sample != s) {
+        (*sc).sample = s;
+        (*sc).reach = 1u;
     }
+    let cache = (*sc).slots;
+    let cache_base = (*sc).base;
     let v = velocity[s].xyz;
     var left = mask;
     while (left != 0u) {
@@ -245,20 +251,20 @@ fn walk(
         left = left & ~win;
         for (var k = 1u; k < n_steps && win != 0u; k = k + 1u) {
             var st: array<vec4<f32>, 2>;
-            if (k < min(*reach, cache)) {
+            if (k < min((*sc).reach, cache)) {
                 st = vcache[cache_base + k];
             } else {
                 st = velocity_step(pr, v, pr.bases.x + k);
                 if (k < cache) {
                     vcache[cache_base + k] = st;
                 }
-                *reach = max(*reach, k + 1u);
+                (*sc).reach = max((*sc).reach, k + 1u);
             }
             // The window's pairs (at most four; a missing one repeats the first).
             let hb = lowest_four(win);
             let rows = (vec4<u32>(chunk) + hb) * n_steps;
             let ok = feasible_four(step_splat(st), heading_four(pr.bases.z + k, rows));
-            *steps = *steps + countOneBits(win);
+            (*sc).steps = (*sc).steps + countOneBits(win);
             let failed = select(vec4<u32>(1u) << hb, vec4<u32>(0u), ok);
             win = win & ~(failed.x | failed.y | failed.z | failed.w);
         }
@@ -267,6 +273,34 @@ fn walk(
         }
     }
     return NONE;
+}
+
+// A group of a lane's samples (positions r0 + i WORKGROUP of `phase`'s order, i = i0 ... i0 +
+// 3, one per component; past n, or past the `per` components the caller takes, closed): their
+// samples, ranks, whether each can still change the answer (open_now), and their
+// grid-step-0 masks of the current chunk.
+struct LaneFour {
+    s: vec4<u32>,
+    rank: vec4<u32>,
+    open: vec4<bool>,
+    m: vec4<u32>,
+};
+
+fn lane_group(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, i0: u32, per: u32) -> LaneFour {
+    let i = min(vec4<u32>(i0) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
+    let at = vec4<u32>(r0) + i * WORKGROUP;
+    let rank = vec4<u32>(
+        rank_at(phase, pr, at.x),
+        rank_at(phase, pr, at.y),
+        rank_at(phase, pr, at.z),
+        rank_at(phase, pr, at.w),
+    );
+    let s = vec4<u32>(pr.samples.x) + rank;
+    var open = vec4<bool>(false);
+    for (var c = 0u; c < per; c = c + 1u) {
+        open[c] = i0 + c < n && open_now(phase, p, pr, s[c], rank[c]);
+    }
+    return LaneFour(s, rank, open, vec4<u32>(0u));
 }
 
 // The thrust tests of the lane's `n` samples (positions r0 + i WORKGROUP of the phase's order,
@@ -288,27 +322,13 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
     let per = select(1u, 4u, SAMPLES >= 4u);
     let lanes = vec4<u32>(0u, 1u, 2u, 3u);
     var pairs = 0u;   // pairs whose grid step 0 was tested
-    var steps = 0u;   // pair-steps past grid step 0
     var done = false; // phase 1: the lane has a success (its later samples rank higher)
-    let cache = min(params.cache_steps, CACHE_STEPS);
-    let cache_base = slot * cache;
-    var cached = NONE; // the sample whose velocity steps 1 ... reach - 1 the cache holds
-    var reach = 1u;
+    var sc = step_cache(slot);
     for (var i0 = 0u; i0 < n && !done; i0 = i0 + per) {
-        // The group's samples, one per component (components past the group: none).
-        let i = min(vec4<u32>(i0) + lanes, vec4<u32>(n - 1u));
-        let at = vec4<u32>(r0) + i * WORKGROUP;
-        let rank = vec4<u32>(
-            rank_at(phase, pr, at.x),
-            rank_at(phase, pr, at.y),
-            rank_at(phase, pr, at.z),
-            rank_at(phase, pr, at.w),
-        );
-        let s = vec4<u32>(pr.samples.x) + rank;
-        var open = vec4<bool>(false);
-        for (var c = 0u; c < per; c = c + 1u) {
-            open[c] = i0 + c < n && open_now(phase, p, pr, s[c], rank[c]);
-        }
+        let group = lane_group(phase, p, pr, r0, n, i0, per);
+        let s = group.s;
+        let rank = group.rank;
+        var open = group.open;
         if (!any(open)) {
             continue;
         }
@@ -344,7 +364,7 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
                 if (!open[c] || m[c] == 0u) {
                     continue;
                 }
-                let found = walk(pr, s[c], chunk, m[c], cache_base, cache, &cached, &reach, &steps);
+                let found = walk(pr, s[c], chunk, m[c], &sc);
                 if (found != NONE) {
                     succeed(phase, p, pr, s[c], rank[c], chunk + found);
                     open[c] = false;
@@ -364,7 +384,7 @@ fn scan_lane(phase: u32, p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         }
     }
     add_wide(p * STATE_WORDS + ST_PAIRS, pairs);
-    add_wide(p * STATE_WORDS + ST_STEPS, pairs + steps);
+    add_wide(p * STATE_WORDS + ST_STEPS, pairs + sc.steps);
 }
 
 // Positions of the lane with first position r0 in an order of `total` (0 when r0 is past it).
@@ -375,49 +395,18 @@ fn lane_count(total: u32, r0: u32) -> u32 {
     return min(SAMPLES, (total - r0 + WORKGROUP - 1u) / WORKGROUP);
 }
 
-// Group q of a lane's samples in the fallback (positions r0 + i WORKGROUP of the key order, i =
-// 4q ... 4q + 3; past n closed): their samples, ranks, whether each can still beat BEST2, and
-// their grid-step-0 masks of the current chunk.
-struct FallbackFour {
-    s: vec4<u32>,
-    rank: vec4<u32>,
-    open: vec4<bool>,
-    m: vec4<u32>,
-};
-
-fn fallback_four(p: u32, pr: ProblemRow, r0: u32, n: u32, q: u32) -> FallbackFour {
-    let i = min(vec4<u32>(4u * q) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
-    let at = vec4<u32>(r0) + i * WORKGROUP;
-    let rank = vec4<u32>(
-        rank_at(2u, pr, at.x),
-        rank_at(2u, pr, at.y),
-        rank_at(2u, pr, at.z),
-        rank_at(2u, pr, at.w),
-    );
-    let s = vec4<u32>(pr.samples.x) + rank;
-    var open = vec4<bool>(false);
-    for (var c = 0u; c < 4u; c = c + 1u) {
-        open[c] = 4u * q + c < n && open_now(2u, p, pr, s[c], rank[c]);
-    }
-    return FallbackFour(s, rank, open, vec4<u32>(0u));
-}
-
 // The survivors of one group in the fallback: each open sample's first feasible heading in the
 // chunk (walk), a success raising BEST2; then which samples can still beat BEST2.
 fn fallback_survivors(
     p: u32,
     pr: ProblemRow,
-    f: ptr<function, FallbackFour>,
+    f: ptr<function, LaneFour>,
     chunk: u32,
-    cache_base: u32,
-    cache: u32,
-    cached: ptr<function, u32>,
-    reach: ptr<function, u32>,
-    steps: ptr<function, u32>,
+    sc: ptr<function, StepCache>,
 ) {
     for (var c = 0u; c < 4u; c = c + 1u) {
         if ((*f).open[c] && (*f).m[c] != 0u) {
-            let found = walk(pr, (*f).s[c], chunk, (*f).m[c], cache_base, cache, cached, reach, steps);
+            let found = walk(pr, (*f).s[c], chunk, (*f).m[c], sc);
             if (found != NONE) {
                 succeed(2u, p, pr, (*f).s[c], (*f).rank[c], chunk + found);
                 (*f).open[c] = false;
@@ -447,18 +436,18 @@ fn fallback_lane(p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         return;
     }
     load_vehicle(pr);
-    var a = fallback_four(p, pr, r0, n, 0u);
+    var a = lane_group(2u, p, pr, r0, n, 0u, 4u);
     var b = a;
     var c = a;
     var d = a;
     if (FOURS > 1u) {
-        b = fallback_four(p, pr, r0, n, 1u);
+        b = lane_group(2u, p, pr, r0, n, 4u, 4u);
     }
     if (FOURS > 2u) {
-        c = fallback_four(p, pr, r0, n, 2u);
+        c = lane_group(2u, p, pr, r0, n, 8u, 4u);
     }
     if (FOURS > 3u) {
-        d = fallback_four(p, pr, r0, n, 3u);
+        d = lane_group(2u, p, pr, r0, n, 12u, 4u);
     }
     let qa = step_four(pr, a.s, a.open);
     var qb = qa;
@@ -474,11 +463,7 @@ fn fallback_lane(p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         qd = step_four(pr, d.s, d.open);
     }
     var pairs = 0u;
-    var steps = 0u;
-    let cache = min(params.cache_steps, CACHE_STEPS);
-    let cache_base = slot * cache;
-    var cached = NONE;
-    var reach = 1u;
+    var sc = step_cache(slot);
     for (var chunk = 0u; chunk < n_heading; chunk = chunk + 32u) {
         var open = a.open;
         if (FOURS > 1u) {
@@ -526,14 +511,14 @@ fn fallback_lane(p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         // The groups' survivors, one group at a time (one call site: the kernel is inlined
         // whole).
         for (var q = 0u; q < FOURS; q = q + 1u) {
-            var f: FallbackFour;
+            var f: LaneFour;
             switch q {
                 case 0u: { f = a; }
                 case 1u: { f = b; }
                 case 2u: { f = c; }
                 default: { f = d; }
             }
-            fallback_survivors(p, pr, &f, chunk, cache_base, cache, &cached, &reach, &steps);
+            fallback_survivors(p, pr, &f, chunk, &sc);
             switch q {
                 case 0u: { a = f; }
                 case 1u: { b = f; }
@@ -543,7 +528,7 @@ fn fallback_lane(p: u32, pr: ProblemRow, r0: u32, n: u32, slot: u32) {
         }
     }
     add_wide(p * STATE_WORDS + ST_PAIRS, pairs);
-    add_wide(p * STATE_WORDS + ST_STEPS, pairs + steps);
+    add_wide(p * STATE_WORDS + ST_STEPS, pairs + sc.steps);
 }
 
 // Samples of the lane with first rank r0 (0 when r0 is past the problem's samples).
