@@ -2,7 +2,8 @@
 //! 5 obstacles, τ = 5 s on the default grid (Δ = 0.05 s, K = 100) — with the early-exit
 //! Algorithm 1 (target: median ≤ 1 ms) and with every pair evaluated (what the GPU will do);
 //! and a whole `paper-mc` robust run, whose per-tick median and p99 are printed; and the cost
-//! order of a `default` and a `dense` tick's samples (`cost_order/*`).
+//! order of a `default` and a `dense` tick's samples (`cost_order/*`), and the drawing of those
+//! samples (`tick_samples/*`: every session tick draws its own, SPEC §4 *Sample sets*).
 //!
 //! The tick problems: seed 1's `paper-mc` obstacles at t = 1 s and 2.5 s (the obstacles are
 //! crossing the path then), the reference cruising at 4 m/s along the start–goal line, the
@@ -155,5 +156,30 @@ fn cost_order(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, tick, paper_mc_run, cost_order);
+/// The samples of one tick of the `default` and `dense` presets (`SampleSpec::tick_samples`: the
+/// uniform set drawn from the tick's seed, the local cluster around the held target, the
+/// bridge toward v_pref), as a session draws them every tick; the sample ball of radius
+/// 4.9 m/s. A different tick each iteration, so each draws from a fresh seed.
+fn tick_samples(c: &mut Criterion) {
+    let mut group = c.benchmark_group("tick_samples");
+    let hold = Target {
+        velocity_r: Vector3::new(2.0, 1.0, 0.3),
+        heading: 0.2,
+    };
+    let v_pref = Vector3::new(3.0, 1.0, 0.5);
+    for preset in [SamplePreset::Default, SamplePreset::Dense] {
+        let spec = preset.spec();
+        let mut tick = 0_u64;
+        group.bench_function(preset.name(), |b| {
+            b.iter(|| {
+                tick += 1;
+                let (v, h) = spec.tick_samples(tick, 4.9, &hold, &v_pref, 0.3);
+                black_box((v.len(), h.len()))
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, tick, paper_mc_run, cost_order, tick_samples);
 criterion_main!(benches);
