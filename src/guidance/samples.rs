@@ -32,21 +32,8 @@ pub const MAX_BRIDGE: usize = 64;
 /// of [`CubeDraws`] inside the unit ball, scaled by `radius`.
 #[must_use]
 pub fn velocity_ball(n: usize, radius: f64, seed: u64) -> Vec<Vector3<f64>> {
-    let mut draws = CubeDraws::new(ChaCha8Rng::seed_from_u64(seed));
-    let mut out = Vec::with_capacity(n + CUBE_BATCH);
-    while out.len() < n {
-        // Every candidate written, the next one over it unless it is kept: no branch on
-        // the coin flip that rejection is.
-        let mut kept = out.len();
-        out.resize(kept + CUBE_BATCH, Vector3::zeros());
-        for p in draws.next_batch() {
-            out[kept] = p * radius;
-            kept += usize::from(p.norm_squared() <= 1.0);
-        }
-        out.truncate(kept);
-    }
-    out.truncate(n);
-    out
+    CubeDraws::new(ChaCha8Rng::seed_from_u64(seed))
+        .first(n, |p| (p * radius, p.norm_squared() <= 1.0))
 }
 
 /// Candidates [`CubeDraws`] makes at a time.
@@ -62,8 +49,9 @@ const CUBE_BATCH: usize = 32;
 /// keep candidates by a count instead of a branch on each coin flip of the rejection: a
 /// `dense` tick's draws took 148 µs against 272 µs one call at a time (`cargo bench --bench
 /// guidance -- tick_samples`, one core, 2026-12-24), of which ChaCha8's block function alone,
-/// for the same bytes, is about 95 µs (a scratch timing). A batch may overrun what the caller
-/// keeps: the stream is dropped with the draws, so that changes no sample.
+/// for the same bytes, is about 95 µs (a scratch test, not kept: `fill_bytes` of 423 kB, the
+/// words a `dense` tick's draws take, 200 times). A batch may overrun what the caller keeps:
+/// the stream is dropped with the draws, so that changes no sample.
 struct CubeDraws {
     rng: ChaCha8Rng,
     words: [u64; 3 * CUBE_BATCH],
@@ -75,6 +63,29 @@ impl CubeDraws {
             rng,
             words: [0; 3 * CUBE_BATCH],
         }
+    }
+
+    /// The first `n` of the candidates' images `map(p).0` whose `map(p).1` holds, in stream
+    /// order. Every image is written and the next one written over it unless it is kept: a
+    /// count, not a branch on the coin flip that each rejection is.
+    fn first(
+        &mut self,
+        n: usize,
+        map: impl Fn(&Vector3<f64>) -> (Vector3<f64>, bool),
+    ) -> Vec<Vector3<f64>> {
+        let mut out = Vec::with_capacity(n + CUBE_BATCH);
+        while out.len() < n {
+            let mut kept = out.len();
+            out.resize(kept + CUBE_BATCH, Vector3::zeros());
+            for p in self.next_batch() {
+                let (v, keep) = map(&p);
+                out[kept] = v;
+                kept += usize::from(keep);
+            }
+            out.truncate(kept);
+        }
+        out.truncate(n);
+        out
     }
 
     /// The next [`CUBE_BATCH`] candidates, in stream order.
@@ -119,21 +130,10 @@ pub fn velocity_local(
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(1);
-    let mut draws = CubeDraws::new(rng);
-    let mut out = Vec::with_capacity(n + CUBE_BATCH);
-    while out.len() < n {
-        // As in `velocity_ball`: each candidate written, kept by a count, not a branch.
-        let mut kept = out.len();
-        out.resize(kept + CUBE_BATCH, Vector3::zeros());
-        for p in draws.next_batch() {
-            let v = center + p * local_radius;
-            out[kept] = v;
-            kept += usize::from((p.norm_squared() <= 1.0) & (v.norm() <= radius));
-        }
-        out.truncate(kept);
-    }
-    out.truncate(n);
-    out
+    CubeDraws::new(rng).first(n, |p| {
+        let v = center + p * local_radius;
+        (v, (p.norm_squared() <= 1.0) & (v.norm() <= radius))
+    })
 }
 
 /// `n` headings equally spaced in (−π, π]: ψ_j = −π + 2π (j + 1)/n \[rad\].
