@@ -1,5 +1,7 @@
-// CCO membership and first flagged interval per velocity sample (paper eqs 59-63 with the
-// soundness bound of src/guidance/cco.rs). CPU twin: CcoTables::time_to_collision.
+// CCO membership and the collision key per velocity sample (paper eqs 59-63 with the
+// soundness bound of src/guidance/cco.rs): k S + j, k the first flagged interval, j the
+// sub-step of t_col inside it (substep), S = ProblemRow.cco.z (1: the grid value). CPU twin:
+// CcoTables::collision_key.
 // An invocation tests up to 16 samples of one problem, as groups of four held in vec4
 // components, against every table row it loads: INVOCATION_SAMPLES in the exhaustive `evaluate`
 // kernel (sampler.wgsl), SAMPLES in the early exit's phase 1 (early.wgsl).
@@ -23,23 +25,47 @@ struct Four {
     vz: vec4<f32>,
     speed: vec4<f32>,
     m_prev: vec4<f32>,    // margin |g0 v + d| - rho+ at the previous grid point [m]
-    first: vec4<u32>,     // first flagged interval so far (n_steps: none)
+    first: vec4<u32>,     // smallest collision key so far (no_key: none)
 };
 
-// Samples s, s + stride, s + 2 stride, s + 3 stride.
-fn load_four(s: u32, stride: u32, n_steps: u32) -> Four {
-    return four(velocity[s], velocity[s + stride], velocity[s + 2u * stride], velocity[s + 3u * stride], n_steps);
+// The collision key of "outside the CCO" for problem pr: n_steps S, above every key.
+fn no_key(pr: ProblemRow) -> u32 {
+    return pr.counts.z * pr.cco.z;
 }
 
-// Four samples (v, |v|) before their test.
-fn four(a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: vec4<f32>, n_steps: u32) -> Four {
+// The intervals (k < limit) that can still lower a collision key `key` of a problem with S =
+// `subs`: those before its interval, and its interval too unless its sub-step is 0.
+fn key_limit(key: u32, subs: u32) -> u32 {
+    return key / subs + select(0u, 1u, key % subs != 0u);
+}
+
+// The sub-step j in [0, S - 1] at which the sound bound may first reach the obstacle in a
+// flagged interval (margin m_prev at its start, reach L_k Delta): floor(S m_prev / reach),
+// capped, 0 when m_prev <= 0 or S = 1. CPU twin: guidance::cco::substep (f64).
+fn substep(m_prev: vec4<f32>, reach: vec4<f32>, subs: u32) -> vec4<u32> {
+    let s = f32(subs);
+    let top = vec4<u32>(subs - 1u);
+    // The division only where 0 < m_prev < reach (so reach > 0 there).
+    let safe = select(vec4<f32>(1.0), reach, m_prev < reach);
+    let j = min(vec4<u32>(max(s * m_prev / safe, vec4<f32>(0.0))), top);
+    let capped = select(j, top, m_prev >= reach);
+    return select(capped, vec4<u32>(0u), m_prev <= vec4<f32>(0.0) | vec4<bool>(subs <= 1u));
+}
+
+// Samples s, s + stride, s + 2 stride, s + 3 stride.
+fn load_four(s: u32, stride: u32, none: u32) -> Four {
+    return four(velocity[s], velocity[s + stride], velocity[s + 2u * stride], velocity[s + 3u * stride], none);
+}
+
+// Four samples (v, |v|) before their test (`none`: the problem's no_key).
+fn four(a: vec4<f32>, b: vec4<f32>, c: vec4<f32>, d: vec4<f32>, none: u32) -> Four {
     return Four(
         vec4<f32>(a.x, b.x, c.x, d.x),
         vec4<f32>(a.y, b.y, c.y, d.y),
         vec4<f32>(a.z, b.z, c.z, d.z),
         vec4<f32>(a.w, b.w, c.w, d.w),
         vec4<f32>(0.0),
-        vec4<u32>(n_steps),
+        vec4<u32>(none),
     );
 }
 
@@ -51,22 +77,23 @@ fn margin(f: Four, g0: f32, row: ObstacleRow) -> vec4<f32> {
     return sqrt(px * px + py * py + pz * pz) - row.offset_radius.w;
 }
 
-// The sound interval test of interval k (grid points k-1, k) for the four samples; each
-// grid point's margin is computed once and carried to the next interval. (The CPU twin first
-// rules out intervals with both margins above L_k Delta without a square root; such an
-// interval cannot pass the test below, so the decision is the same.)
-fn test_interval(f: Four, g: vec4<f32>, row: ObstacleRow, step: f32, k: u32) -> Four {
+// The sound interval test of interval k (grid points k-1, k) for the four samples, keeping
+// the smaller collision key; each grid point's margin is computed once and carried to the
+// next interval. (The CPU twin first rules out intervals with both margins above L_k Delta
+// without a square root; such an interval cannot pass the test below, so the decision is the
+// same.)
+fn test_interval(f: Four, g: vec4<f32>, row: ObstacleRow, step: f32, k: u32, subs: u32) -> Four {
     var out = f;
     let m = margin(f, g.x, row);
     let reach = (row.slope.x + g.y * f.speed) * step;
     let flagged = 0.5 * (f.m_prev + m) - 0.5 * reach <= vec4<f32>(0.0);
-    let kk = vec4<u32>(k);
-    out.first = select(f.first, kk, flagged & (kk < f.first));
+    let key = vec4<u32>(k * subs) + substep(f.m_prev, reach, subs);
+    out.first = select(f.first, min(f.first, key), flagged);
     out.m_prev = m;
     return out;
 }
 
-// The largest first flagged interval of four samples.
+// The largest collision key of four samples.
 fn latest(a: vec4<u32>) -> u32 {
     return max(max(a.x, a.y), max(a.z, a.w));
 }
@@ -82,7 +109,7 @@ struct Groups {
     d: Four,
 };
 
-// The largest first flagged interval of the first `n` groups.
+// The largest collision key of the first `n` groups.
 fn latest_of(g: ptr<function, Groups>, n: u32) -> u32 {
     var l = latest((*g).a.first);
     if (n > 1u) {
@@ -97,11 +124,12 @@ fn latest_of(g: ptr<function, Groups>, n: u32) -> u32 {
     return l;
 }
 
-// The smallest margin at the current grid point of the first `n` groups' samples whose first
-// flagged interval so far lies past interval k (the others cannot change), +inf if none.
-fn nearest_open(g: ptr<function, Groups>, n: u32, k: u32) -> f32 {
+// The smallest margin at the current grid point of the first `n` groups' samples whose
+// collision key so far interval k can still lower (key > k S; the others cannot change), +inf
+// if none.
+fn nearest_open(g: ptr<function, Groups>, n: u32, k: u32, subs: u32) -> f32 {
     let far = vec4<f32>(BIG);
-    let kk = vec4<u32>(k);
+    let kk = vec4<u32>(k * subs);
     var m = select(far, (*g).a.m_prev, (*g).a.first > kk);
     if (n > 1u) {
         m = min(m, select(far, (*g).b.m_prev, (*g).b.first > kk));
@@ -130,8 +158,9 @@ fn margins_at(g: ptr<function, Groups>, n: u32, gk: vec4<f32>, row: ObstacleRow)
 }
 
 // The CCO test of the first `n` (1 to 4) groups of four samples of problem `pr`, every table row
-// loaded once for all of them; each group's `first` ends as its first flagged intervals
-// (n_steps: outside the CCO). `n` is a constant where it is called, so its branches fold.
+// loaded once for all of them; each group's `first` ends as its collision keys (no_key:
+// outside the CCO). `n` is a constant where it is called, so its branches fold. An obstacle's
+// scan ends where it can no longer lower any key (key_limit of the largest).
 //
 // Per obstacle, before each interval k the test jumps past the intervals that no open sample
 // can flag: with m the smallest margin at grid point k - 1 and C, E the obstacle's skip bound
@@ -142,10 +171,11 @@ fn cco_groups(g: ptr<function, Groups>, n: u32, pr: ProblemRow) {
     let n_obstacles = pr.counts.y;
     let n_steps = pr.counts.z;
     let step = pr.consts.x;
+    let subs = pr.cco.z;
     for (var i = 0u; i < n_obstacles; i = i + 1u) {
         let start = obstacle_start[pr.samples.w + i];
-        // Past the last sample's first flagged interval nothing can change.
-        var limit = latest_of(g, n);
+        // Past the intervals that can lower the largest key nothing can change.
+        var limit = key_limit(latest_of(g, n), subs);
         if (start >= limit) {
             continue;
         }
@@ -158,7 +188,7 @@ fn cco_groups(g: ptr<function, Groups>, n: u32, pr: ProblemRow) {
             // The first interval from k on that an open sample may flag. (The scan reads E_j
             // alone and the row is loaded again below: on lavapipe a loaded row costs a
             // gather per member.)
-            let bound = nearest_open(g, n, k) + c_prev - CCO_SKIP_SLACK;
+            let bound = nearest_open(g, n, k, subs) + c_prev - CCO_SKIP_SLACK;
             var j = k;
             while (j < limit && obstacles[rows + j].slope.z < bound) {
                 j = j + 1u;
@@ -172,18 +202,18 @@ fn cco_groups(g: ptr<function, Groups>, n: u32, pr: ProblemRow) {
             k = j;
             let gk = grid[pr.bases.x + k];
             let row = obstacles[rows + k];
-            (*g).a = test_interval((*g).a, gk, row, step, k);
+            (*g).a = test_interval((*g).a, gk, row, step, k, subs);
             if (n > 1u) {
-                (*g).b = test_interval((*g).b, gk, row, step, k);
+                (*g).b = test_interval((*g).b, gk, row, step, k, subs);
             }
             if (n > 2u) {
-                (*g).c = test_interval((*g).c, gk, row, step, k);
+                (*g).c = test_interval((*g).c, gk, row, step, k, subs);
             }
             if (n > 3u) {
-                (*g).d = test_interval((*g).d, gk, row, step, k);
+                (*g).d = test_interval((*g).d, gk, row, step, k, subs);
             }
             c_prev = row.slope.y;
-            limit = latest_of(g, n);
+            limit = key_limit(latest_of(g, n), subs);
             k = k + 1u;
         }
     }
@@ -191,15 +221,15 @@ fn cco_groups(g: ptr<function, Groups>, n: u32, pr: ProblemRow) {
 
 // The CCO test of samples s0 ... s0 + 15 of problem `pr` (the exhaustive `evaluate` kernel).
 fn cco(s0: u32, pr: ProblemRow) {
-    let n_steps = pr.counts.z;
+    let outside = no_key(pr);
     var g = Groups(
-        load_four(s0, 1u, n_steps),
-        load_four(s0 + 4u, 1u, n_steps),
-        load_four(s0 + 8u, 1u, n_steps),
-        load_four(s0 + 12u, 1u, n_steps),
+        load_four(s0, 1u, outside),
+        load_four(s0 + 4u, 1u, outside),
+        load_four(s0 + 8u, 1u, outside),
+        load_four(s0 + 12u, 1u, outside),
     );
     cco_groups(&g, 4u, pr);
-    let n = vec4<u32>(n_steps);
+    let n = vec4<u32>(outside);
     let none = vec4<u32>(NONE);
     store_four(s0, select(none, g.a.first, g.a.first < n));
     store_four(s0 + 4u, select(none, g.b.first, g.b.first < n));

@@ -16,8 +16,9 @@
 //   returns early nowhere and would test every sample in rank order, where a SIMD group holds
 //   a shell of equal cost scattered around v_pref. The decision is the same either way (the
 //   CCO test gives each sample the same first flagged interval in any grouping).
-// - phase1: the CCO test (unless cco_first ran it; either counts the samples inside per first
-//   flagged interval, hist_slot), and the thrust test of the samples outside the CCO in rank
+// - phase1: the CCO test (unless cco_first ran it; either keeps each sample's collision key k S
+//   + j, cco.wgsl, and counts the samples inside per first flagged interval k, hist_slot), and
+//   the thrust test of the samples outside the CCO in rank
 //   order, stopping at the first feasible heading; a success lowers the problem's BEST1 word
 //   with atomicMin, and invocations and workgroups whose ranks lie past it return at once.
 // - plan_fallback: lists the problems phase 1 left unanswered, turns each one's histogram into
@@ -25,9 +26,9 @@
 //   workgroup counts for its indirect dispatches (0: nothing to do).
 // - fallback_order: each sample inside the CCO of a listed problem takes the next position of
 //   its interval (scratch.z), so that the key order runs by first flagged interval, largest
-//   first.
+//   first (within an interval in any order).
 // - phase2: the fallback (77) of those problems in the key order: the samples inside the CCO
-//   whose key (first flagged interval k, then rank) can still beat BEST2 run the thrust test
+//   whose fallback key (collision key, then rank) can still beat BEST2 run the thrust test
 //   (all of an invocation's samples at once where it holds four or more, fallback_lane); a
 //   success raises BEST2 with atomicMax, and a workgroup whose largest key cannot beat BEST2
 //   returns at once.
@@ -65,7 +66,8 @@ override FOURS: u32 = (SAMPLES + 3u) / 4u;
 const STATE_WORDS: u32 = 8u;
 const ST_BEST1: u32 = 0u;   // smallest rank outside the CCO with a feasible heading (NONE: none),
                             // << early.w | its heading rank when packed
-const ST_BEST2: u32 = 1u;   // largest fallback key (k << rank bits | rank mask - rank; 0: none),
+const ST_BEST2: u32 = 1u;   // largest fallback key (collision key << rank bits | rank mask - rank;
+                            // 0: none),
                             // << early.w | its heading rank when packed
 const ST_PAIRS: u32 = 2u;   // pairs whose thrust test began (low word, high word)
 const ST_STEPS: u32 = 4u;   // pair-steps evaluated (low word, high word)
@@ -101,7 +103,7 @@ const CACHE_STEPS: u32 = 128u;
 // words from its grid row, hist_slot): counts after phase 1, then (plan_fallback) the first
 // position of each interval in the fallback's key order, raised as fallback_order fills it.
 @group(0) @binding(12) var<storage, read_write> state: array<atomic<u32>>;
-// Per batch sample: (first flagged interval k, NONE outside; first feasible heading rank; the
+// Per batch sample: (collision key k S + j, NONE outside; first feasible heading rank; the
 // fallback's key order: the rank at this position of the problem's inside samples, by k
 // descending; unused).
 @group(0) @binding(13) var<storage, read_write> scratch: array<vec4<u32>>;
@@ -116,11 +118,11 @@ fn rank_mask(bits: u32) -> u32 {
     return select(0xffffffffu, (1u << bits) - 1u, bits < 32u);
 }
 
-// The fallback key of a sample inside the CCO: a larger first flagged interval first (t_col of
-// (77)), then the lower rank (the lower cost, ties by index), as guidance::solver::select.
-fn fallback_key(k: u32, rank: u32, bits: u32) -> u32 {
+// The fallback key of a sample inside the CCO: a larger collision key first (t_col of (77)),
+// then the lower rank (the lower cost, ties by index), as guidance::solver::select.
+fn fallback_key(key: u32, rank: u32, bits: u32) -> u32 {
     let m = rank_mask(bits);
-    return (k << bits) | (m - rank);
+    return (key << bits) | (m - rank);
 }
 
 // The rank in a BEST1 word (NONE: none yet).
@@ -146,13 +148,13 @@ fn hist_slot(pr: ProblemRow, k: u32) -> u32 {
     return params.n_problems * STATE_WORDS + pr.bases.x + k;
 }
 
-// Records sample s's first flagged interval (n_steps or more: outside the CCO), counting the
-// samples inside per interval.
-fn keep_interval(pr: ProblemRow, s: u32, k: u32) {
-    let inside = k < pr.counts.z;
-    scratch[s].x = select(NONE, k, inside);
+// Records sample s's collision key (no_key: outside the CCO), counting the samples inside per
+// first flagged interval.
+fn keep_interval(pr: ProblemRow, s: u32, key: u32) {
+    let inside = key < no_key(pr);
+    scratch[s].x = select(NONE, key, inside);
     if (inside) {
-        atomicAdd(&state[hist_slot(pr, k)], 1u);
+        atomicAdd(&state[hist_slot(pr, key / pr.cco.z)], 1u);
     }
 }
 
@@ -172,13 +174,13 @@ fn bits4(b: vec4<bool>) -> u32 {
 // Whether sample s (rank `rank`) can still change the answer of `phase`: phase 1, outside the
 // CCO and ranked before BEST1; phase 2, inside with a key that can still beat BEST2.
 fn open_now(phase: u32, p: u32, pr: ProblemRow, s: u32, rank: u32) -> bool {
-    let k = scratch[s].x;
+    let key = scratch[s].x;
     if (phase == 1u) {
-        return k == NONE && rank < best1_rank(pr, atomicLoad(&state[p * STATE_WORDS + ST_BEST1]));
+        return key == NONE && rank < best1_rank(pr, atomicLoad(&state[p * STATE_WORDS + ST_BEST1]));
     }
     // Packed, the key beats BEST2's iff key << bits > BEST2 (BEST2's heading bits sit below).
-    return k != NONE
-        && best_word(pr, fallback_key(k, rank, pr.early.z), 0u)
+    return key != NONE
+        && best_word(pr, fallback_key(key, rank, pr.early.z), 0u)
             > atomicLoad(&state[p * STATE_WORDS + ST_BEST2]);
 }
 
@@ -558,10 +560,10 @@ fn problem_at(x: u32, lists: bool) -> u32 {
 fn lane_four(pr: ProblemRow, r0: u32, n: u32, q: u32) -> Four {
     let i = min(vec4<u32>(4u * q) + vec4<u32>(0u, 1u, 2u, 3u), vec4<u32>(n - 1u));
     let s = vec4<u32>(pr.samples.x + r0) + i * WORKGROUP;
-    return four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], pr.counts.z);
+    return four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], no_key(pr));
 }
 
-// Keeps the first flagged intervals of group q of the lane's samples (NONE: outside the CCO).
+// Keeps the collision keys of group q of the lane's samples (NONE: outside the CCO).
 fn keep_four(pr: ProblemRow, r0: u32, n: u32, q: u32, first: vec4<u32>) {
     for (var c = 0u; c < 4u; c = c + 1u) {
         let i = 4u * q + c;
@@ -587,11 +589,10 @@ fn listed_four(pr: ProblemRow, r0: u32, q: u32) -> Four {
         listed_rank(r0, 4u * q + 2u),
         listed_rank(r0, 4u * q + 3u),
     );
-    return four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], pr.counts.z);
+    return four(velocity[s.x], velocity[s.y], velocity[s.z], velocity[s.w], no_key(pr));
 }
 
-// Keeps the first flagged intervals of group q of rows r0 ... of a CCO-first list (padding
-// rows aside).
+// Keeps the collision keys of group q of rows r0 ... of a CCO-first list (padding rows aside).
 fn keep_listed(pr: ProblemRow, r0: u32, q: u32, first: vec4<u32>) {
     for (var c = 0u; c < 4u; c = c + 1u) {
         let i = 4u * q + c;
@@ -756,9 +757,9 @@ fn fallback_order(
     let n = lane_samples(pr, r0);
     for (var i = 0u; i < n; i = i + 1u) {
         let rank = r0 + i * WORKGROUP;
-        let k = scratch[pr.samples.x + rank].x;
-        if (k != NONE) {
-            let at = atomicAdd(&state[hist_slot(pr, k)], 1u);
+        let key = scratch[pr.samples.x + rank].x;
+        if (key != NONE) {
+            let at = atomicAdd(&state[hist_slot(pr, key / pr.cco.z)], 1u);
             scratch[pr.samples.x + at].z = rank;
         }
     }
@@ -785,10 +786,12 @@ fn phase2(
     if (base >= inside) {
         return;
     }
-    // A workgroup whose first position (the largest k it holds) cannot beat BEST2 even at rank
-    // 0 returns at once: nor can any of its samples.
-    let k_first = scratch[pr.samples.x + rank_at(2u, pr, base)].x;
-    let most = best_word(pr, fallback_key(k_first, 0u, pr.early.z), 0u);
+    // A workgroup whose first position (the largest interval k it holds) cannot beat BEST2 even
+    // with the interval's largest collision key at rank 0 returns at once: nor can any of its
+    // samples.
+    let subs = pr.cco.z;
+    let k_first = scratch[pr.samples.x + rank_at(2u, pr, base)].x / subs;
+    let most = best_word(pr, fallback_key(k_first * subs + subs - 1u, 0u, pr.early.z), 0u);
     if (most <= atomicLoad(&state[p * STATE_WORDS + ST_BEST2])) {
         return;
     }

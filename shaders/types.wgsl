@@ -25,7 +25,8 @@ struct ProblemRow {
     early: vec4<u32>,    // early exit: first phase-1 workgroup, its workgroups, rank bits,
                          // heading bits packed into BEST1/BEST2 (or HEADING_UNPACKED, early.wgsl)
     cco: vec4<u32>,      // early exit: first row of its CCO-first list, its rows (0: phase 1
-                         // runs the CCO test), unused, unused
+                         // runs the CCO test); t_col's sub-steps S per interval (1: the grid
+                         // value, cco.wgsl), unused
 };
 
 // ProblemRow.samples.z: no thrust test (every pair feasible), the thrust test, or the thrust
@@ -83,8 +84,8 @@ fn invocation(gid: vec3<u32>, groups: vec3<u32>) -> u32 {
 // (ProblemRow.cco), ranks in a spatial order (NONE: padding).
 @group(0) @binding(2) var<storage, read> sample_problem: array<u32>;
 @group(0) @binding(3) var<storage, read> velocity: array<vec4<f32>>;      // (v, |v|)
-// Every result, read back in one copy: [0] survivor entries, [RESULTS_HEAD + s] the first
-// flagged interval of sample s (NONE: outside), [RESULTS_HEAD + n + s] NONE minus the first
+// Every result, read back in one copy: [0] survivor entries, [RESULTS_HEAD + s] the collision
+// key k S + j of sample s (cco.wgsl; NONE: outside), [RESULTS_HEAD + n + s] NONE minus the first
 // feasible heading rank (0: none; a maximum, so that the buffer starts cleared to zero),
 // [RESULTS_HEAD + 2n + p] the feasible pairs of problem p, then two words per problem: the
 // pair-steps of its survivors past grid step 0 (low, high; step 0 is every pair's).

@@ -1,6 +1,6 @@
 //! The batch layout of the sampler: one problem's per-tick tables in f32 ([`GpuInput`]), what the
-//! exhaustive kernels return for it ([`GpuOutput`]: two u32 per velocity sample, the first
-//! flagged interval and the first feasible heading rank, a pair count and the pair-steps), what
+//! exhaustive kernels return for it ([`GpuOutput`]: two u32 per velocity sample, the collision
+//! key and the first feasible heading rank, a pair count and the pair-steps), what
 //! the early exit returns ([`EarlyAnswer`]: a few words), and a batch of problems laid out in the
 //! shared arrays the kernels bind ([`Packed`]: each problem's row, sizes and offsets, computed
 //! into buffers kept between ticks).
@@ -78,14 +78,17 @@ pub struct GpuInput<'a> {
     /// kernel), instead of in phase 1 in rank order. Worth it where the tick is expected to end
     /// in the fallback, which tests every sample; the answer is the same either way.
     pub cco_first: bool,
+    /// Sub-steps S per grid interval of the collision key k·S + j
+    /// ([`crate::guidance::Fallback::substeps`]; 1: the grid value).
+    pub substeps: u32,
 }
 
 /// What the exhaustive kernels return for one problem.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GpuOutput {
-    /// Per velocity sample: the first flagged interval k, [`NONE`](super::layout::NONE) outside
-    /// the CCO.
-    pub first_interval: Vec<u32>,
+    /// Per velocity sample: the collision key k·S + j ([`crate::guidance::cco::CcoTables::collision_key`]),
+    /// [`NONE`](super::layout::NONE) outside the CCO.
+    pub collision_key: Vec<u32>,
     /// Per velocity sample: the smallest feasible heading rank, [`NONE`](super::layout::NONE) if
     /// none.
     pub first_heading_rank: Vec<u32>,
@@ -107,15 +110,16 @@ pub enum EarlyChoice {
         /// Its first feasible heading rank.
         heading_rank: u32,
     },
-    /// Every sample with a feasible heading is inside: the one with the largest first flagged
-    /// interval, ties to the lower rank.
+    /// Every sample with a feasible heading is inside: the one with the largest collision key,
+    /// ties to the lower rank.
     MaxTimeToCollision {
         /// Its rank.
         rank: u32,
         /// Its first feasible heading rank.
         heading_rank: u32,
-        /// Its first flagged interval k (t_col = (k − 1) Δ).
-        interval: u32,
+        /// Its collision key k·S + j (t_col = Δ (key − S)/S,
+        /// [`crate::guidance::cco::t_col_seconds`]).
+        key: u32,
     },
     /// No pair is feasible.
     NoFeasibleSample,
@@ -159,7 +163,7 @@ impl EarlyAnswer {
             EarlyChoice::MaxTimeToCollision {
                 rank: mask - (key & mask),
                 heading_rank,
-                interval: if rank_bits >= 32 { 0 } else { key >> rank_bits },
+                key: if rank_bits >= 32 { 0 } else { key >> rank_bits },
             }
         } else {
             EarlyChoice::NoFeasibleSample
@@ -304,28 +308,38 @@ pub fn rank_bits(n_v: usize) -> u32 {
     }
 }
 
-/// Whether the fallback key `k << rank_bits | (mask − rank)` of a problem with `n_v` samples and
-/// `n_steps` grid points fits in 32 bits (the largest k is K = n_steps − 1). The limits: ranks
-/// take ⌈log2 n_v⌉ bits and k the rest, so 1 010 samples (10 bits) leave 22 bits for K, 65 537
-/// (17 bits) leave 15 (K ≤ 32 767, past the grid's 10 000 steps), and the library's
-/// 2²⁰ + 1 samples (21 bits) leave 11 (K ≤ 2 047).
+/// The largest collision key k·S + j of a problem with `n_steps` grid points and `substeps` S
+/// (k ≤ K = n_steps − 1, j ≤ S − 1).
+fn largest_key(n_steps: usize, substeps: u32) -> u64 {
+    (n_steps as u64 * u64::from(substeps.max(1))).saturating_sub(1)
+}
+
+/// Whether the fallback key `key << rank_bits | (mask − rank)` of a problem with `n_v` samples,
+/// `n_steps` grid points and `substeps` S fits in 32 bits. The limits: ranks take ⌈log2 n_v⌉
+/// bits and the collision key the rest. With the grid value (S = 1), 1 010 samples (10 bits)
+/// leave 22 bits for K, 65 537 (17 bits) leave 15; the continuous t_col (S = 2⁸) takes 8 of
+/// them, so the paper's grid (K = 100, 7 bits) takes 65 537 samples (17 bits: 32 in all), the
+/// product's (K = 50) 131 073, and a finer grid or more samples go to the CPU.
 #[must_use]
-pub fn key_fits(n_v: usize, n_steps: usize) -> bool {
+pub fn key_fits(n_v: usize, n_steps: usize, substeps: u32) -> bool {
     let bits = rank_bits(n_v);
-    bits < 32 && ((n_steps.saturating_sub(1) as u64) >> (32 - bits)) == 0
+    bits < 32 && (largest_key(n_steps, substeps) >> (32 - bits)) == 0
 }
 
 /// Heading bits packed below the rank in BEST1 and below the fallback key in BEST2 for a
-/// problem of `n_v` samples, `n_h` headings and `n_steps` grid points, when both words fit in 32
-/// bits (then the `finish` kernel has nothing to do for it); else [`HEADING_UNPACKED`]. BEST1 is
-/// rank << h | heading (below 2^(rank bits + h) < NONE), BEST2 is k << (rank bits + h) |
-/// (mask − rank) << h | heading: the paper's grid (K = 100, 7 bits) with 65 536 samples (16
-/// bits) leaves 9 heading bits (512 headings).
+/// problem of `n_v` samples, `n_h` headings, `n_steps` grid points and `substeps` S, when both
+/// words fit in 32 bits (then the `finish` kernel has nothing to do for it); else
+/// [`HEADING_UNPACKED`]. BEST1 is rank << h | heading (below 2^(rank bits + h) < NONE), BEST2 is
+/// key << (rank bits + h) | (mask − rank) << h | heading: with the grid value (S = 1), the
+/// paper's grid (K = 100, 7 bits) with 65 536 samples (16 bits) leaves 9 heading bits (512
+/// headings); with the continuous t_col (8 bits more) the product's `default` samples (1 010,
+/// 10 bits) on its grid (K = 50, 6 bits) leave 8 (256 headings), the `dense` ones (14 bits)
+/// leave 4, fewer than their 64 headings take.
 #[must_use]
-pub fn heading_bits(n_v: usize, n_h: usize, n_steps: usize) -> u32 {
+pub fn heading_bits(n_v: usize, n_h: usize, n_steps: usize, substeps: u32) -> u32 {
     let h = rank_bits(n_h);
     let used = rank_bits(n_v) + h;
-    if used < 32 && ((n_steps.saturating_sub(1) as u64) >> (32 - used)) == 0 {
+    if used < 32 && (largest_key(n_steps, substeps) >> (32 - used)) == 0 {
         h
     } else {
         HEADING_UNPACKED
@@ -382,10 +396,11 @@ impl Packed {
                     n_v.next_multiple_of(INVOCATION_SAMPLES)
                 }
                 Path::Early(shape) => {
-                    if !key_fits(n_v, n_steps) {
+                    if !key_fits(n_v, n_steps, inp.substeps) {
                         return Err(GpuError::Unsupported(format!(
-                            "problem {p}: the fallback key packs the first flagged interval (up to K = {}) with the rank of {n_v} samples ({} bits) in 32 bits, which does not fit; fewer samples or a coarser grid fit",
+                            "problem {p}: the fallback key packs the collision key (up to K = {} intervals of {} sub-steps) with the rank of {n_v} samples ({} bits) in 32 bits, which does not fit; fewer samples, a coarser grid or `fallback: \"grid\"` fit",
                             n_steps - 1,
+                            inp.substeps,
                             rank_bits(n_v)
                         )));
                     }
@@ -394,7 +409,7 @@ impl Packed {
                         self.groups,
                         index(groups, "workgroups")?,
                         rank_bits(n_v),
-                        heading_bits(n_v, n_h, n_steps),
+                        heading_bits(n_v, n_h, n_steps, inp.substeps),
                     ];
                     self.groups = index(self.groups as usize + groups, "workgroups")?;
                     let listed = if inp.cco_first {
@@ -438,7 +453,8 @@ impl Packed {
                 consts: [inp.step, inp.gravity, inp.mass, 0.0],
                 inertia: inp.inertia,
                 early,
-                cco,
+                // Every path's CCO test keeps collision keys of S sub-steps.
+                cco: [cco[0], cco[1], inp.substeps.max(1), 0],
             });
             r.velocity += padded;
             r.grid += n_steps;
@@ -497,6 +513,7 @@ mod tests {
             rotors: &[],
             thrust: ThrustTest::Skip,
             cco_first,
+            substeps: 256,
         };
         let shape = Shape {
             kind: ShapeKind::CpuDriver,
@@ -511,7 +528,12 @@ mod tests {
         let lists: Vec<[u32; 4]> = packed.problems.iter().map(|r| r.cco).collect();
         assert_eq!(
             lists,
-            [[0, 0, 0, 0], [0, 32, 0, 0], [32, 0, 0, 0], [32, 32, 0, 0]]
+            [
+                [0, 0, 256, 0],
+                [0, 32, 256, 0],
+                [32, 0, 256, 0],
+                [32, 32, 256, 0]
+            ]
         );
         for p in [1, 3] {
             let mut ranks = packed.order[p].clone();

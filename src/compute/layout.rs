@@ -55,9 +55,11 @@ pub struct ProblemRow {
     /// The early exit's (first phase-1 workgroup, phase-1 workgroups, rank bits of the fallback
     /// key, heading bits packed below BEST1's rank and BEST2's key or [`HEADING_UNPACKED`]).
     pub early: [u32; 4],
-    /// The early exit's CCO-first list: (its first row, its rows — 0 when phase 1 runs the
-    /// problem's CCO test —, unused, unused). Its rows are the problem's ranks in a spatial
-    /// order, padded with [`NONE`] to a multiple of the shape's samples per invocation.
+    /// The CCO test's words: the early exit's CCO-first list (its first row, its rows — 0 when
+    /// phase 1 runs the problem's CCO test), then the sub-steps S of the collision key k·S + j
+    /// on every path (1: the grid value; `guidance::cco`), unused. The list's rows are the
+    /// problem's ranks in a spatial order, padded with [`NONE`] to a multiple of the shape's
+    /// samples per invocation.
     pub cco: [u32; 4],
 }
 
@@ -83,7 +85,7 @@ pub const STATE_WORDS: usize = 8;
 pub struct EarlyState {
     /// The smallest rank outside the CCO with a feasible heading ([`NONE`]: none).
     pub best1: u32,
-    /// The largest fallback key `k << rank_bits | (rank mask − rank)` (0: none).
+    /// The largest fallback key `collision key << rank_bits | (rank mask − rank)` (0: none).
     pub best2: u32,
     /// Pairs whose thrust test began (low, high word).
     pub pairs: [u32; 2],

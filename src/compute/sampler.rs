@@ -1049,7 +1049,7 @@ impl GpuSampler {
         let b = &self.packed;
         let n_s = b.rows.velocity;
         let n_p = b.problems.len();
-        let (first_interval, rest) = words[RESULTS_HEAD as usize..].split_at(n_s);
+        let (collision_key, rest) = words[RESULTS_HEAD as usize..].split_at(n_s);
         let (first_heading, rest) = rest.split_at(n_s);
         let (feasible, steps) = rest.split_at(n_p);
         inputs
@@ -1068,7 +1068,7 @@ impl GpuSampler {
                 };
                 let thrust = inp.thrust == super::batch::ThrustTest::Run;
                 GpuOutput {
-                    first_interval: unsort(first_interval, |k| k),
+                    collision_key: unsort(collision_key, |k| k),
                     // Stored as NONE − rank (a maximum over the feasible ranks; 0: none).
                     first_heading_rank: if inp.thrust.has_tables() {
                         unsort(first_heading, |w| NONE - w)

@@ -30,7 +30,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tracing::warn;
 
-use super::cco::Obstacle;
+use super::cco::{Obstacle, t_col_seconds};
 use super::params::{GuidanceParams, Mode};
 use super::prediction::Affine;
 use super::samples::{heading_order, headings, velocity_ball};
@@ -384,6 +384,7 @@ impl GpuScratch {
                 ThrustTest::Run
             },
             cco_first: self.cco_first_now(),
+            substeps: g.cco.substeps(),
         }
     }
 
@@ -521,11 +522,11 @@ impl Guidance {
     /// The solution of an exhaustive GPU tick from its per-sample results.
     fn gpu_finish_all(&self, p: &Problem, started: Instant, out: &GpuOutput) -> Solution {
         let gs = &self.gpu;
-        let step = self.tables.grid.step;
+        let (step, subs) = (self.tables.grid.step, self.cco.substeps());
         let t_col: Vec<Option<f64>> = out
-            .first_interval
+            .collision_key
             .iter()
-            .map(|&k| (k != NONE).then(|| f64::from(k - 1) * step))
+            .map(|&key| (key != NONE).then(|| t_col_seconds(key, step, subs)))
             .collect();
         let first: Vec<Option<usize>> = out
             .first_heading_rank
@@ -559,11 +560,15 @@ impl Guidance {
             EarlyChoice::MaxTimeToCollision {
                 rank,
                 heading_rank,
-                interval,
+                key,
             } => Some((
                 sample(rank),
                 gs.order_h[heading_rank as usize],
-                Some(f64::from(interval - 1) * self.tables.grid.step),
+                Some(t_col_seconds(
+                    key,
+                    self.tables.grid.step,
+                    self.cco.substeps(),
+                )),
             )),
             EarlyChoice::NoFeasibleSample => None,
         };

@@ -27,8 +27,27 @@
 //! collision when that lower bound is ≤ 0. No collision can hide between grid points. The
 //! first interval starts at δ_0 = 0 with `m_0 = ‖r̄(t₀) − r_i‖ − ρ_bi − ε^r`.
 //!
-//! t_col(v) is reported as δ_{k−1} of the first flagged interval: a lower bound on the first
-//! instant of membership (the fallback (77) maximizes it).
+//! # Time to collision
+//!
+//! t_col(v), which the fallback (77) maximizes, is a lower bound on the first instant of
+//! membership, resolved inside the first flagged interval I_k (`fallback: "continuous"`, the
+//! default). On I_k the margin is at least `m_{k−1} − L_k (δ − δ_{k−1})`, so no membership
+//! comes before `δ_{k−1} + max(m_{k−1}, 0)/L_k`, the earliest time the sound bound lets the
+//! margin reach zero. t_col takes that time for each obstacle whose first flagged interval is
+//! I_k, the smallest of them, rounded **down** to one of S = [`TCOL_SUBSTEPS`](super::params::TCOL_SUBSTEPS) sub-steps of
+//! the interval:
+//!
+//! ```text
+//! t_col = Δ (k − 1 + j/S),   j = min(⌊S m_{k−1} / (L_k Δ)⌋, S − 1)   (j = 0 when m_{k−1} ≤ 0)
+//! ```
+//!
+//! It is **sound** (never later than the first membership, nor than a finer grid's first
+//! point inside, `tests/it/guidance_select.rs`) and **monotone** in the grid's rule: it lies
+//! in [δ_{k−1}, δ_k), so ordering by it refines ordering by the first flagged interval, and the
+//! GPU's fallback key (k·S + j, then the rank) keeps its interval histogram and its skips.
+//! `fallback: "grid"` (S = 1) reports δ_{k−1}, the paper's grid value: whole sets of
+//! candidates then tie and "ties: lower cost" flies toward v_pref, at full speed exactly while
+//! an obstacle closes.
 
 use nalgebra::Vector3;
 
@@ -68,6 +87,8 @@ pub struct CcoTables {
     start: Vec<usize>,
     /// The largest sample speed of the tick [m/s] (bounds ‖v‖ in the GPU's skip bound).
     speed_max: f64,
+    /// Sub-steps S of a grid interval that t_col resolves ([`TCOL_SUBSTEPS`](super::params::TCOL_SUBSTEPS), or 1: the grid).
+    substeps: u32,
     /// The obstacles by ascending `start` (ties by index): the scan order of the membership
     /// test. The near ones first flag early and cut every later obstacle's scan short; the
     /// first flagged interval, a minimum over the obstacles, does not depend on the order.
@@ -77,8 +98,9 @@ pub struct CcoTables {
 impl CcoTables {
     /// Builds the tables for `obstacles` seen at the tick, vehicle radius `rho_b` \[m\],
     /// tracking bound `epsilon_r` \[m\] (0 when the mode does not tighten), whether the
-    /// acceleration bounds are used (else â = 0), and the largest sample speed `speed_max` [m/s]
-    /// (which only lets every sample skip the intervals no sample can flag).
+    /// acceleration bounds are used (else â = 0), the largest sample speed `speed_max` [m/s]
+    /// (which only lets every sample skip the intervals no sample can flag) and the sub-steps
+    /// `substeps` of t_col ([`crate::guidance::Fallback::substeps`]).
     #[allow(clippy::too_many_arguments, reason = "the tick's inputs")]
     pub fn build(
         &mut self,
@@ -89,10 +111,12 @@ impl CcoTables {
         epsilon_r: f64,
         use_accel: bool,
         speed_max: f64,
+        substeps: u32,
     ) {
         let k1 = tables.delta.len();
         self.step = tables.step;
         self.speed_max = speed_max;
+        self.substeps = substeps.max(1);
         self.g0.clear();
         self.g0.extend(pred.position.iter().map(|a| a.gain));
         self.g1.clear();
@@ -212,15 +236,29 @@ impl CcoTables {
     }
 
     /// The sound membership test for velocity `v` [m/s]: `Some(t_col)` \[s\] when v ∈ CCO_b^τ
-    /// (t_col the lower bound δ_{k−1} of the first flagged interval), `None` when outside.
+    /// (t_col as the module's doc defines it, from [`Self::collision_key`]), `None` when
+    /// outside. Eq. (60) with the soundness bound; t_col of (77).
     #[must_use]
     pub fn time_to_collision(&self, v: &Vector3<f64>) -> Option<f64> {
+        self.collision_key(v)
+            .map(|key| t_col_seconds(key, self.step, self.substeps))
+    }
+
+    /// Where velocity `v` [m/s] may first meet an obstacle, as the key `k·S + j` (k the first
+    /// flagged interval, 1 … K; j its sub-step, [`substep`]; S the sub-steps): None outside the
+    /// CCO. The key orders as t_col does ([`t_col_seconds`]); the GPU computes the same key
+    /// in f32.
+    #[must_use]
+    pub fn collision_key(&self, v: &Vector3<f64>) -> Option<u32> {
         let speed = v.norm();
         let k1 = self.g0.len();
-        let mut first: Option<usize> = None;
+        let s = self.substeps;
+        let mut best: Option<u32> = None;
         for &i in &self.order {
             let (off, rad, slope) = (&self.offset[i], &self.radius[i], &self.slope[i]);
-            let limit = first.unwrap_or(k1);
+            // Intervals past the best one cannot lower the key; the best one itself can (a
+            // smaller sub-step) unless its sub-step is 0.
+            let limit = best.map_or(k1, |b| (b / s) as usize + usize::from(b % s != 0));
             let start = self.start[i];
             if start >= limit {
                 continue;
@@ -237,13 +275,20 @@ impl CcoTables {
                 }
                 let (m_prev, m) = (d2_prev.sqrt() - rad[k - 1], d2.sqrt() - rad[k]);
                 if 0.5 * (m_prev + m) - 0.5 * reach <= 0.0 {
-                    first = Some(k);
+                    let key = k as u32 * s + substep(m_prev, reach, s);
+                    best = Some(best.map_or(key, |b| b.min(key)));
                     break;
                 }
                 d2_prev = d2;
             }
         }
-        first.map(|k| (k - 1) as f64 * self.step)
+        best
+    }
+
+    /// Sub-steps S of t_col ([`TCOL_SUBSTEPS`](super::params::TCOL_SUBSTEPS), or 1 for the grid value).
+    #[must_use]
+    pub fn substeps(&self) -> u32 {
+        self.substeps
     }
 
     /// The sound test's decisive quantity per interval, without early exit: entry k (k ≥ 1) is
@@ -265,15 +310,83 @@ impl CcoTables {
         q
     }
 
+    /// How near the sub-step of velocity `v`'s t_col lies to a sub-step boundary: over the
+    /// obstacles that flag its first flagged interval k, the smallest distance \[m\] of the
+    /// margin m_{k−1} to a boundary i·L_k Δ/S (i = 1 … S − 1) of [`substep`]; None outside the CCO
+    /// or with the grid value (S = 1). For judging CPU–GPU comparisons, as
+    /// [`Self::interval_margins`].
+    #[must_use]
+    pub fn substep_margin(&self, v: &Vector3<f64>) -> Option<f64> {
+        let key = self.collision_key(v)?;
+        if self.substeps <= 1 {
+            return None;
+        }
+        let k = (key / self.substeps) as usize;
+        let speed = v.norm();
+        let s = f64::from(self.substeps);
+        (0..self.offset.len())
+            .filter_map(|i| {
+                let m = |k: usize| (self.g0[k] * v + self.offset[i][k]).norm() - self.radius[i][k];
+                let reach = (self.slope[i][k] + self.g1[k] * speed) * self.step;
+                let flags = 0.5 * (m(k - 1) + m(k)) - 0.5 * reach <= 0.0;
+                let first = (1..k).all(|l| {
+                    let r = (self.slope[i][l] + self.g1[l] * speed) * self.step;
+                    0.5 * (m(l - 1) + m(l)) - 0.5 * r > 0.0
+                });
+                (flags && first && reach > 0.0).then(|| {
+                    // The boundaries between sub-steps j − 1 and j, j = 1 … S − 1 (at 0 and at
+                    // L_k Δ the sub-step does not change).
+                    let x = m(k - 1) * s / reach;
+                    (x - x.round().clamp(1.0, s - 1.0)).abs() * reach / s
+                })
+            })
+            .min_by(f64::total_cmp)
+    }
+
     /// The plain grid test (membership only at δ_k, k = 1 … K), without the soundness bound;
     /// for measuring how many extra memberships the sound test declares.
     #[must_use]
     pub fn grid_only(&self, v: &Vector3<f64>) -> bool {
-        (0..self.offset.len()).any(|i| {
-            (1..self.g0.len())
-                .any(|k| (self.g0[k] * v + self.offset[i][k]).norm() <= self.radius[i][k])
-        })
+        self.first_grid_membership(v).is_some()
     }
+
+    /// The first grid point δ_k (k = 1 … K) at which the plain point test puts `v` inside, over
+    /// every obstacle \[s\] (no soundness bound): what a finer grid checks t_col against.
+    #[must_use]
+    pub fn first_grid_membership(&self, v: &Vector3<f64>) -> Option<f64> {
+        (1..self.g0.len())
+            .find(|&k| {
+                (0..self.offset.len())
+                    .any(|i| (self.g0[k] * v + self.offset[i][k]).norm() <= self.radius[i][k])
+            })
+            .map(|k| k as f64 * self.step)
+    }
+}
+
+/// The sub-step j ∈ [0, S − 1] of a flagged interval at which the sound bound may first reach
+/// the obstacle: the margin is at least `m_prev − L_k s` at time s into the interval, so none
+/// is reached before `s = m_prev / L_k`; j = ⌊S s/Δ⌋ = ⌊S m_prev/(L_k Δ)⌋ (`reach` = L_k Δ \[m\]),
+/// capped at S − 1, and 0 when `m_prev` ≤ 0 or S = 1. Rounded down, so t_col stays a lower
+/// bound. The GPU's twin is `substep` in `shaders/cco.wgsl` (f32).
+#[must_use]
+pub fn substep(m_prev: f64, reach: f64, substeps: u32) -> u32 {
+    if substeps <= 1 || m_prev <= 0.0 {
+        0
+    } else if m_prev >= reach {
+        substeps - 1
+    } else {
+        // In [0, S): the cast truncates (floor of a nonnegative number).
+        ((f64::from(substeps) * m_prev / reach) as u32).min(substeps - 1)
+    }
+}
+
+/// t_col \[s\] of a collision key `k·S + j` on a grid of step `step` \[s\] with S = `substeps`:
+/// Δ (k − 1 + j/S) = Δ (key − S)/S, strictly increasing in the key (keys are integers below
+/// 2³², so distinct keys stay distinct through the product; the division by S, a power of
+/// two, is exact).
+#[must_use]
+pub fn t_col_seconds(key: u32, step: f64, substeps: u32) -> f64 {
+    step * f64::from(key - substeps) / f64::from(substeps)
 }
 
 #[cfg(test)]

@@ -27,6 +27,6 @@ pub mod solver;
 pub mod thrust;
 
 pub use backend::{Backend, BackendKind, CcoFirst, Evaluator, Used, solve_gpu_batch};
-pub use params::{GuidanceParams, Mode};
+pub use params::{Fallback, GuidanceParams, Mode};
 pub use solver::{EvalJob, GuidanceTables};
 pub use solver::{Guidance, Outcome, OwnedProblem, Problem, Solution, Target, solve_batch};

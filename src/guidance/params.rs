@@ -59,6 +59,49 @@ impl Mode {
     }
 }
 
+/// How the fallback of (77) ranks candidates that are all inside the CCO: by which time to
+/// collision t_col (`params.fallback`, `--fallback`).
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Fallback {
+    /// t_col resolved inside the first flagged grid interval: the earliest time the sound
+    /// bound lets the margin reach zero, on [`TCOL_SUBSTEPS`] sub-steps of the interval
+    /// (`guidance::cco`). The product's default.
+    #[default]
+    Continuous,
+    /// t_col as the start of the first flagged grid interval (a multiple of Δ), ties to the
+    /// lower cost: the rule of the earlier tables, kept for reproducing them.
+    Grid,
+}
+
+/// Sub-steps of a grid interval on which the continuous t_col is resolved (2⁸: Δ/256, 0.2 ms
+/// with Δ = 0.05 s). The GPU's fallback key packs the sub-step beside the interval and the
+/// rank in 32 bits; 8 bits keep the 65 537 samples of the service's largest request (17 rank
+/// bits) on the device with the paper's grid (K = 100, 7 bits).
+pub const TCOL_SUBSTEPS: u32 = 256;
+
+impl Fallback {
+    /// The JSON and command-line name.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Continuous => "continuous",
+            Self::Grid => "grid",
+        }
+    }
+
+    /// Sub-steps per grid interval of this rule's t_col: [`TCOL_SUBSTEPS`], or 1 (the grid).
+    #[must_use]
+    pub fn substeps(self) -> u32 {
+        match self {
+            Self::Continuous => TCOL_SUBSTEPS,
+            Self::Grid => 1,
+        }
+    }
+}
+
 /// Guidance parameters. The names are those of the solve request's `params` (SPEC §5), which
 /// also carries the [`ControlGains`](crate::control::ControlGains) (`h`, `gravity`, `k1`–`k3`): those are the controller's,
 /// and the guidance takes them from the controller parameters it flies with
@@ -84,6 +127,8 @@ pub struct GuidanceParams {
     pub delta_w: [f64; 3],
     /// Gain k of v_pref's magnitude min(speed limit, k·distance) [1/s] (SPEC §4).
     pub k_pref: f64,
+    /// How the fallback of (77) ranks candidates inside the CCO ([`Fallback`]).
+    pub fallback: Fallback,
 }
 
 /// Half-widths of ΔW̄ shipped as the default [rad/s²]: the recommendation of
@@ -123,6 +168,7 @@ impl Default for GuidanceParams {
             f_max: [0.25; 3],
             delta_w: DEFAULT_DELTA_W,
             k_pref: 0.5,
+            fallback: Fallback::Continuous,
         }
     }
 }

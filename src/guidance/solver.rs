@@ -472,6 +472,7 @@ impl Guidance {
             eps_r,
             mode.uses_acceleration_bounds(),
             speed_max,
+            self.tables.params.fallback.substeps(),
         );
         let psi_cmd = p.reference.heading[0];
         self.headings_unwrapped.clear();

@@ -29,7 +29,7 @@ use super::wire::{
 };
 use crate::control::ControlGains;
 use crate::guidance::session::{PendingTick, Session, TickOutput};
-use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode};
+use crate::guidance::{Fallback, Guidance, GuidanceParams, GuidanceTables, Mode};
 use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
 use crate::viz::live::SessionScene;
@@ -41,6 +41,7 @@ use crate::viz::scene::{ObstacleView, SampleCloud, TickFrame};
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct TablesKey {
     mode: Mode,
+    fallback: Fallback,
     h: usize,
     rotors: usize,
     numbers: Vec<u64>,
@@ -67,6 +68,7 @@ impl TablesKey {
             f_max,
             delta_w,
             k_pref,
+            fallback,
         } = params;
         let ControlGains {
             h,
@@ -88,6 +90,7 @@ impl TablesKey {
         numbers.extend_from_slice(vehicle.rotor_max());
         Self {
             mode,
+            fallback: *fallback,
             h: *h,
             rotors: vehicle.rotor_count(),
             numbers: numbers.into_iter().map(f64::to_bits).collect(),

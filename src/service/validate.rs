@@ -138,7 +138,7 @@ pub fn flight_params(
             } else {
                 return Err(RequestError::new(
                     format!("params.{k}"),
-                    "unknown parameter (known: h, tau_p, tau_psi, horizon, epsilon_r, epsilon_v, v_max, gravity, k1, k2, k3, f_max, delta_w, k_pref)",
+                    "unknown parameter (known: h, tau_p, tau_psi, horizon, epsilon_r, epsilon_v, v_max, gravity, k1, k2, k3, f_max, delta_w, k_pref, fallback)",
                 ));
             };
             into[k] = v.clone();

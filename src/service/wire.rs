@@ -219,7 +219,7 @@ pub struct SolveRequest {
     pub previous_target: Option<TargetDto>,
     /// Guidance parameter overrides by name (`h`, `tau_p`, `tau_psi`, `horizon`,
     /// `epsilon_r`, `epsilon_v`, `v_max`, `gravity`, `k1`, `k2`, `k3`, `f_max`, `delta_w`,
-    /// `k_pref`).
+    /// `k_pref`, `fallback`: `"continuous"` or `"grid"`).
     #[serde(default)]
     #[schema(value_type = Option<Object>)]
     pub params: Option<serde_json::Value>,

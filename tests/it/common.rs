@@ -166,6 +166,105 @@ pub const TOL_CCO: f64 = 1e-3;
 /// chain of products, with the same f32 error per operation.
 pub const TOL_THRUST: f64 = 1e-3;
 
+/// The tolerance on the margin m_{k−1} at a boundary of t_col's sub-steps \[m\]
+/// (`CcoTables::substep_margin`): the same f32 margin as [`TOL_CCO`] judges, before the
+/// division by L_k Δ that the interval test does not take; tighter, because the boundaries lie
+/// L_k Δ/256 (about 1–5 mm) apart, and a margin's f32 error stays below 1e-5 m at these scales.
+pub const TOL_SUBSTEP: f64 = 1e-4;
+
+/// The collision key k·S + j of a t_col \[s\] on `g`'s grid (`CcoTables::collision_key`; the
+/// inverse of `cco::t_col_seconds`, which is exact to far better than half a sub-step).
+pub fn collision_key_of(g: &ccoguide::guidance::Guidance, t: Option<f64>) -> Option<u32> {
+    let s = g.cco_tables().substeps();
+    t.map(|t| (t * f64::from(s) / g.grid().step).round() as u32 + s)
+}
+
+/// Whether velocity `v`'s collision key lies near a boundary on `g`'s prepared tick: an
+/// interval margin within [`TOL_CCO`], or its sub-step's margin within [`TOL_SUBSTEP`].
+pub fn near_cco_boundary(g: &ccoguide::guidance::Guidance, v: &Vector3<f64>) -> bool {
+    let t = g.cco_tables();
+    t.interval_margins(v)
+        .iter()
+        .skip(1)
+        .any(|x| x.abs() <= TOL_CCO)
+        || t.substep_margin(v).is_some_and(|x| x <= TOL_SUBSTEP)
+}
+
+/// A random robust problem with every sample inside the CCO: an obstacle touching the vehicle
+/// (every sample flags interval 1 with sub-step 0: t_col ties everywhere, broken by cost).
+pub fn touching(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
+    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
+    p.obstacles = vec![Obstacle {
+        position_r: p.reference.position[0] + Vector3::new(0.3, 0.0, 0.0),
+        velocity_r: Vector3::zeros(),
+        radius: 0.7,
+        accel_bound: 0.0,
+    }];
+    p
+}
+
+/// Obstacles all around, closing in: every sample inside, with first intervals and sub-steps
+/// spread out (the fallback of (77) decides).
+pub fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
+    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
+    let spin = uniform(rng, 0.0, 6.0);
+    p.obstacles = (0..14)
+        .map(|i| {
+            let a = spin + i as f64 * 2.4;
+            let d = Vector3::new(a.cos(), a.sin(), ((i % 3) as f64 - 1.0) * 0.7).normalize();
+            Obstacle {
+                position_r: p.reference.position[0] + d * 8.0,
+                velocity_r: -d * 2.0,
+                radius: 3.0,
+                accel_bound: 1.0,
+            }
+        })
+        .collect();
+    p
+}
+
+/// A robust tick in flight with nothing certifiable, as the fallback of (77) meets it: a
+/// reference cruising at up to 4 m/s (small acceleration and jerk), 14 obstacles all around
+/// and closing in, and the samples of `preset` as a session draws them (uniform, local around
+/// the held target — here the reference velocity — and the bridge toward v_pref), so that the
+/// thrust-feasible candidates crowd around the current velocity.
+pub fn closing_in(
+    rng: &mut ChaCha8Rng,
+    preset: ccoguide::guidance::samples::SamplePreset,
+) -> RandomProblem {
+    let mut p = surrounded(rng, 0, 0);
+    p.reference = ReferenceState::initial(
+        2,
+        p.reference.position[0],
+        vector(rng, 4.0 / 3f64.sqrt()),
+        uniform(rng, -3.0, 3.0),
+        0.0,
+    );
+    p.reference.position[2] = vector(rng, 0.3);
+    p.reference.position[3] = vector(rng, 0.5);
+    for o in &mut p.obstacles {
+        o.position_r = p.reference.position[0] + (o.position_r - p.reference.position[0]) * 1.2;
+    }
+    let params = GuidanceParams::default();
+    let limit = params.speed_limit(Mode::Robust);
+    let hold = ccoguide::guidance::Target {
+        velocity_r: p.reference.position[1],
+        heading: p.reference.heading[0],
+    };
+    let v_pref = ccoguide::guidance::preferred::preferred_velocity(
+        &p.reference.position[0],
+        &p.goal,
+        limit,
+        params.k_pref,
+    );
+    let mut spec = preset.spec();
+    spec.seed = rng.random();
+    let (v, h) = spec.tick_samples(0, limit, &hold, &v_pref, p.desired_heading);
+    p.velocities = v;
+    p.headings = h;
+    p
+}
+
 /// Whether the CPU's slack of one pair lies within the thrust tolerance of its boundary at its
 /// decisive step (the first one below zero, else the smallest), or before it.
 pub fn near_thrust_boundary(m: &[f64]) -> bool {

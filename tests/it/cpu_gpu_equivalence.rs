@@ -4,6 +4,7 @@
 //! Tolerances (the CPU's f64 margin within which the f32 kernels may decide the other way):
 //! - CCO: 1e-3 m on the interval test `(m_{k−1} + m_k)/2 − L_k Δ/2`: positions here are below
 //!   100 m, f32 rounds at 6e-8 relative, and the test takes about 20 roundings (1.2e-4 m);
+//!   1e-4 m on the margin m_{k−1} at a boundary of t_col's sub-steps (`common::TOL_SUBSTEP`);
 //! - thrust: 1e-3 N on a rotor's slack to its tightened bound: rotor forces are sums of terms of
 //!   up to ~30 N (the yaw row scales torque by 1/(4c) ≈ 10), whose f32 roundings and the
 //!   divisions of the attitude derivatives stay below 1e-4 N.
@@ -16,19 +17,20 @@ use crate::common;
 use ccoguide::compute::GpuSampler;
 use ccoguide::control::ControlGains;
 use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::{heading_order, headings, velocity_ball};
+use ccoguide::guidance::samples::{SamplePreset, heading_order, headings, velocity_ball};
 use ccoguide::guidance::thrust::pair_margins;
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Solution};
 use ccoguide::model::vehicle::{PerRotor, Vehicle};
 use common::{RandomProblem, problem, random_problem_with};
 use nalgebra::Vector3;
 
-use common::{TOL_CCO, near_thrust_boundary};
+use common::{TOL_CCO, TOL_SUBSTEP, near_thrust_boundary};
 
 /// Disagreements between the two evaluations of one problem.
 #[derive(Default, Debug)]
 struct Tally {
     cco: usize,
+    substep: usize,
     heading: usize,
     pair_count: usize,
     selection: usize,
@@ -48,8 +50,7 @@ fn compare(
         cpu.evaluation.as_ref().unwrap(),
         gpu.evaluation.as_ref().unwrap(),
     );
-    let step = g.grid().step;
-    let k_of = |t: Option<f64>| t.map_or(usize::MAX, |t| (t / step).round() as usize + 1);
+    let subs = g.cco_tables().substeps();
     let order_h = heading_order(headings, desired);
     let rank = |h: Option<usize>| {
         h.map_or(usize::MAX, |h| {
@@ -59,16 +60,35 @@ fn compare(
     let mut tally = Tally::default();
     let mut near_decisive = false;
     for (s, v) in ec.velocity_samples.iter().enumerate() {
-        let (kc, kg) = (k_of(ec.t_col[s]), k_of(eg.t_col[s]));
+        let key = |t: Option<f64>| common::collision_key_of(g, t).unwrap_or(u32::MAX);
+        let (kc, kg) = (key(ec.t_col[s]), key(eg.t_col[s]));
         if kc != kg {
-            let q = g.cco_tables().interval_margins(v);
-            let k = kc.min(kg);
-            assert!(
-                q[k].abs() <= TOL_CCO,
-                "{what}: sample {s}: CCO interval {kc} (CPU) vs {kg} (GPU), CPU margin {} m",
-                q[k]
-            );
-            tally.cco += 1;
+            let interval = |k: u32| {
+                if k == u32::MAX {
+                    usize::MAX
+                } else {
+                    (k / subs) as usize
+                }
+            };
+            let (ic, ig) = (interval(kc), interval(kg));
+            if ic == ig {
+                // The same interval, another sub-step.
+                let m = g.cco_tables().substep_margin(v);
+                assert!(
+                    m.is_some_and(|m| m <= TOL_SUBSTEP),
+                    "{what}: sample {s}: collision key {kc} (CPU) vs {kg} (GPU), sub-step margin {m:?} m"
+                );
+                tally.substep += 1;
+            } else {
+                let q = g.cco_tables().interval_margins(v);
+                let k = ic.min(ig);
+                assert!(
+                    q[k].abs() <= TOL_CCO,
+                    "{what}: sample {s}: CCO interval {ic} (CPU) vs {ig} (GPU), CPU margin {} m",
+                    q[k]
+                );
+                tally.cco += 1;
+            }
             near_decisive = true;
         }
         let (rc, rg) = (
@@ -157,6 +177,7 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
                 &format!("{mode:?} case {case}"),
             );
             totals.cco += t.cco;
+            totals.substep += t.substep;
             totals.heading += t.heading;
             totals.pair_count += t.pair_count;
             totals.selection += t.selection;
@@ -167,12 +188,99 @@ fn gpu_and_cpu_decide_the_same_on_random_problems() {
         }
     }
     eprintln!(
-        "{problems} problems: near-boundary disagreements: {} CCO flags, {} first headings, {} pair counts, {} selections; {with_feasible_pairs} robust problems with feasible pairs",
-        totals.cco, totals.heading, totals.pair_count, totals.selection
+        "{problems} problems: near-boundary disagreements: {} CCO flags, {} t_col sub-steps, {} first headings, {} pair counts, {} selections; {with_feasible_pairs} robust problems with feasible pairs",
+        totals.cco, totals.substep, totals.heading, totals.pair_count, totals.selection
     );
     // The thrust kernels' survivor pass is exercised: some robust problems have pairs feasible
     // over the whole horizon.
     assert!(with_feasible_pairs >= 10, "{with_feasible_pairs}");
+}
+
+#[test]
+fn gpu_and_cpu_decide_the_same_where_every_sample_is_inside_the_cco() {
+    // Given 60 fallback-heavy problems (a vehicle in flight, 14 obstacles all around and closing
+    // in: nearly every sample inside the CCO, so the fallback of (77) decides; the `default` and
+    // `dense` presets' samples as a session draws them; τ = 2.5 s and 5 s), each solved
+    // exhaustively with the continuous t_col and with the grid value, the CPU and the GPU
+    // agree on every sample's collision key and on the selection, except near a boundary
+    // (counted: at most 1 % of the samples); the continuous t_col leaves far fewer samples
+    // tied at the chosen t_col than the grid value does.
+    use ccoguide::guidance::Fallback;
+    let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
+        return;
+    };
+    let vehicle = Vehicle::quad_x();
+    let mut rng = common::rng(2525);
+    let mut ties = [0usize; 2];
+    let mut fallbacks = [0usize; 2];
+    let (mut samples, mut inside, mut totals) = (0usize, 0usize, Tally::default());
+    for case in 0..60 {
+        // The `default` preset, and every fifth case the `dense` one.
+        let preset = if case % 5 == 4 {
+            SamplePreset::Dense
+        } else {
+            SamplePreset::Default
+        };
+        let p = common::closing_in(&mut rng, preset);
+        for (r, fallback) in [Fallback::Continuous, Fallback::Grid]
+            .into_iter()
+            .enumerate()
+        {
+            // The product's horizon and the paper's, alternately.
+            let horizon = if case % 2 == 0 { 2.5 } else { 5.0 };
+            let params = GuidanceParams {
+                fallback,
+                horizon,
+                ..GuidanceParams::default()
+            };
+            let mut g = common::guidance_with(Mode::Robust, params, &vehicle);
+            let cpu = g.solve(&problem(&p), true);
+            let gpu_sol = g.solve_gpu(&problem(&p), &mut gpu, true).unwrap();
+            let what = format!("case {case} {} τ = {horizon} s", fallback.name());
+            let e = cpu.evaluation.as_ref().unwrap();
+            let t = compare(
+                &mut g,
+                &p.headings,
+                p.desired_heading,
+                &cpu,
+                &gpu_sol,
+                &what,
+            );
+            samples += e.t_col.len();
+            inside += e.in_cco.iter().filter(|&&c| c).count();
+            totals.cco += t.cco;
+            totals.substep += t.substep;
+            totals.selection += t.selection;
+            if let Some(best) = cpu.time_to_collision {
+                fallbacks[r] += 1;
+                // Samples with a feasible heading at the chosen t_col (the chosen one included).
+                ties[r] += e
+                    .t_col
+                    .iter()
+                    .zip(&e.first_feasible_heading)
+                    .filter(|(t, h)| **t == Some(best) && h.is_some())
+                    .count();
+            }
+        }
+    }
+    eprintln!(
+        "{inside} of {samples} samples inside: near-boundary disagreements {} CCO intervals, {} sub-steps, {} selections; fallback ticks (continuous, grid) {fallbacks:?}, samples tied at the chosen t_col {ties:?}",
+        totals.cco, totals.substep, totals.selection
+    );
+    assert!(inside * 10 >= samples * 9, "{inside} of {samples} inside");
+    assert!(fallbacks.iter().all(|&n| n >= 30), "{fallbacks:?}");
+    assert!(
+        (totals.cco + totals.substep) * 100 <= samples,
+        "near-boundary disagreements on more than 1 % of {samples} samples: {totals:?}"
+    );
+    // Ties per fallback tick: the grid value ties whole sets, the continuous one few.
+    let per = |r: usize| ties[r] as f64 / fallbacks[r] as f64;
+    assert!(
+        per(0) * 5.0 < per(1),
+        "ties per tick {} vs {}",
+        per(0),
+        per(1)
+    );
 }
 
 #[test]
@@ -479,6 +587,7 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
         rotors: &rotors,
         thrust: ThrustTest::Run,
         cco_first: false,
+        substeps: 256,
     };
     let batch = vec![input; problems];
     match gpu.evaluate_batch(&batch) {

@@ -5,7 +5,8 @@
 //!
 //! Tolerances (as `cpu_gpu_equivalence`): a selection may differ from the CPU's only where one
 //! of the two chosen samples has a decision within the f32 tolerance of its boundary — a CCO
-//! interval margin within 1e-3 m, or a thrust slack within 1e-3 N at a pair's decisive step,
+//! interval margin within 1e-3 m, the margin at a boundary of its t_col's sub-steps within
+//! 1e-4 m (`common::TOL_SUBSTEP`), or a thrust slack within 1e-3 N at a pair's decisive step,
 //! for the headings up to the chosen ones (the CPU's f64 margins judge). Against the exhaustive
 //! kernels (the same f32 arithmetic: `cco_groups`, `feasible_four`) the same judge applies; a
 //! difference there is counted and printed.
@@ -14,27 +15,27 @@ use crate::common;
 
 use ccoguide::compute::{GpuError, GpuSampler};
 use ccoguide::control::ControlGains;
-use ccoguide::guidance::cco::Obstacle;
-use ccoguide::guidance::samples::heading_order;
+use ccoguide::guidance::samples::{SamplePreset, heading_order};
 use ccoguide::guidance::thrust::pair_margins;
 use ccoguide::guidance::{CcoFirst, Guidance, GuidanceParams, Mode, Outcome, Solution};
 use ccoguide::model::vehicle::{PerRotor, Vehicle};
-use common::{RandomProblem, problem, random_problem_with};
+use common::{
+    RandomProblem, near_cco_boundary, problem, random_problem_with, surrounded, touching,
+};
 use nalgebra::Vector3;
-use rand_chacha::ChaCha8Rng;
 
-use common::{TOL_CCO, near_thrust_boundary};
+use common::near_thrust_boundary;
 
-/// Whether velocity sample `vi` has a decision near its boundary: a CCO interval margin, or a
-/// thrust slack of one of the headings up to heading rank `upto` (all with None).
+/// Whether velocity sample `vi` has a decision near its boundary: a CCO interval margin or
+/// its t_col's sub-step, or a thrust slack of one of the headings up to heading rank `upto`
+/// (all with None).
 fn sample_near(g: &Guidance, p: &RandomProblem, vi: usize, upto: Option<usize>) -> bool {
     let v = if vi < p.velocities.len() {
         p.velocities[vi]
     } else {
         g.preferred_velocity(&p.reference, &p.goal)
     };
-    let q = g.cco_tables().interval_margins(&v);
-    if q.iter().skip(1).any(|x| x.abs() <= TOL_CCO) {
+    if near_cco_boundary(g, &v) {
         return true;
     }
     if !g.mode().checks_thrust() {
@@ -201,38 +202,6 @@ fn the_early_exit_decides_as_the_exhaustive_kernels_and_the_cpu_on_random_proble
     assert!(t.by_outcome.iter().all(|&n| n > 0), "{t:?}");
 }
 
-/// A random robust problem with every sample inside the CCO: an obstacle touching the vehicle
-/// (every sample flags interval 1: t_col ties everywhere, broken by cost).
-fn touching(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
-    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
-    p.obstacles = vec![Obstacle {
-        position_r: p.reference.position[0] + Vector3::new(0.3, 0.0, 0.0),
-        velocity_r: Vector3::zeros(),
-        radius: 0.7,
-        accel_bound: 0.0,
-    }];
-    p
-}
-
-/// Obstacles all around, closing in: every sample inside, with first intervals spread out.
-fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
-    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
-    let spin = common::uniform(rng, 0.0, 6.0);
-    p.obstacles = (0..14)
-        .map(|i| {
-            let a = spin + i as f64 * 2.4;
-            let d = Vector3::new(a.cos(), a.sin(), ((i % 3) as f64 - 1.0) * 0.7).normalize();
-            Obstacle {
-                position_r: p.reference.position[0] + d * 8.0,
-                velocity_r: -d * 2.0,
-                radius: 3.0,
-                accel_bound: 1.0,
-            }
-        })
-        .collect();
-    p
-}
-
 /// Cost ties: every sample repeated, and each one mirrored through v_pref (v_pref ± d have
 /// exactly equal costs), so that the (cost, index) order decides between equals.
 fn with_cost_ties(g: &Guidance, mut p: RandomProblem) -> RandomProblem {
@@ -249,7 +218,8 @@ fn with_cost_ties(g: &Guidance, mut p: RandomProblem) -> RandomProblem {
 
 #[test]
 fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
-    // Given the fallback cases (every sample inside the CCO: t_col ties, spread-out t_col),
+    // Given the fallback cases (every sample inside the CCO: t_col ties, spread-out t_col, a
+    // vehicle in flight closed in from all around with a session's samples),
     // cost ties (duplicates and mirrored samples), no feasible sample (rotor limits no pair
     // meets, and a band so narrow that almost nothing passes), on quad-x and a hexarotor, the
     // early exit decides as the exhaustive kernels and the CPU.
@@ -288,6 +258,10 @@ fn the_early_exit_decides_the_edge_cases_as_the_cpu() {
                         let p = touching(&mut rng, nv, nh);
                         with_cost_ties(&g, p)
                     }),
+                    (
+                        "closing in",
+                        common::closing_in(&mut rng, SamplePreset::Default),
+                    ),
                 ];
                 for (kind, p) in cases {
                     let s = check(
@@ -398,7 +372,8 @@ fn a_batch_mixing_phase_1_phase_2_and_neither_decides_as_its_problems_alone() {
 #[test]
 fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     // Given a problem whose fallback key does not fit 32 bits (2^18 + 1 velocity samples take
-    // 19 rank bits, leaving 13 for the first flagged interval, and a grid of K = 10 000 steps),
+    // 19 rank bits, leaving 13 for the collision key, and a grid of K = 10 000 steps of 256
+    // sub-steps takes 22),
     // the early exit refuses it with a reason naming the key, the `gpu` evaluator answers it on
     // the CPU as the CPU would, and the sampler keeps working.
     let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
@@ -406,10 +381,18 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     };
     use ccoguide::compute::batch::key_fits;
     use ccoguide::guidance::backend::{Backend, BackendKind, Evaluator};
-    assert!(key_fits(65_537, 10_001));
-    assert!(key_fits(1 << 20, 2_048));
-    assert!(!key_fits((1 << 20) + 1, 2_049));
-    assert!(!key_fits((1 << 18) + 1, 10_001));
+    // The grid value (1 sub-step): ranks and intervals share the 32 bits.
+    assert!(key_fits(65_537, 10_001, 1));
+    assert!(key_fits(1 << 20, 2_048, 1));
+    assert!(!key_fits((1 << 20) + 1, 2_049, 1));
+    assert!(!key_fits((1 << 18) + 1, 10_001, 1));
+    // The continuous t_col (256 sub-steps, 8 bits more): the service's largest request (65 537
+    // samples, 17 bits) on the paper's grid (K = 100: 101 × 256 − 1 < 2^15), twice as many on
+    // the product's (K = 50), not past them.
+    assert!(key_fits(65_537, 101, 256));
+    assert!(key_fits(131_073, 51, 256));
+    assert!(!key_fits(65_537, 129, 256));
+    assert!(!key_fits(131_073, 65, 256));
     let params = GuidanceParams {
         horizon: 5.0,
         ..GuidanceParams::default()
@@ -443,7 +426,8 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
 #[test]
 fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_ones() {
     // Given a problem whose heading rank does not fit below the rank and the fallback key (2 049
-    // samples take 12 rank bits, 256 headings 8, a grid of K = 5 000 steps 13: 33 bits) in one
+    // samples take 12 rank bits, 256 headings 8, a grid of K = 4 000 steps of 256 sub-steps 20:
+    // 40 bits) in one
     // batch with a small one that packs: the unpacked one is answered through the `finish`
     // kernel (HEAD1, HEAD2), the packed one from its BEST words, each as it is alone and as the
     // CPU chooses (near a boundary aside).
@@ -452,10 +436,14 @@ fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_
     let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
         return;
     };
-    assert_eq!(heading_bits(9_225, 73, 101), 7);
-    assert_eq!(heading_bits(65_536, 512, 101), 9);
-    assert_eq!(heading_bits(65_536, 513, 101), HEADING_UNPACKED);
-    assert_eq!(heading_bits(1, 1, 1), 0);
+    assert_eq!(heading_bits(9_225, 73, 101, 1), 7);
+    assert_eq!(heading_bits(65_536, 512, 101, 1), 9);
+    assert_eq!(heading_bits(65_536, 513, 101, 1), HEADING_UNPACKED);
+    assert_eq!(heading_bits(1, 1, 1, 1), 0);
+    // The continuous t_col's 8 sub-step bits: the `default` preset (1 010 samples, 59
+    // headings) on the product's grid (K = 50) packs, the `dense` one (9 226, 64) does not.
+    assert_eq!(heading_bits(1_010, 59, 51, 256), 6);
+    assert_eq!(heading_bits(9_226, 64, 51, 256), HEADING_UNPACKED);
     let params = GuidanceParams {
         horizon: 5.0,
         ..GuidanceParams::default()
@@ -466,11 +454,12 @@ fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_
         params,
         &ControlGains::default(),
         &vehicle,
-        0.001,
+        0.00125,
     )
     .unwrap();
-    assert_eq!(wide.grid().delta.len(), 5_001);
-    assert_eq!(heading_bits(2_049, 256, 5_001), HEADING_UNPACKED);
+    assert_eq!(wide.grid().delta.len(), 4_001);
+    assert!(ccoguide::compute::batch::key_fits(2_049, 4_001, 256));
+    assert_eq!(heading_bits(2_049, 256, 4_001, 256), HEADING_UNPACKED);
     let mut guidance = vec![wide, common::default_guidance(Mode::Robust, &vehicle)];
     let mut rng = common::rng(4242);
     let mut problems = Vec::new();

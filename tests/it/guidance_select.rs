@@ -128,6 +128,47 @@ fn selection_equals_a_plain_sequential_algorithm_1_in_every_mode() {
 }
 
 #[test]
+fn where_nothing_can_be_certified_every_path_picks_the_same_fallback() {
+    // Given 80 fallback-heavy problems (a vehicle in flight with obstacles closing in from all
+    // around, the `default` and `dense` presets' samples as a session draws them), with the
+    // continuous t_col and with the grid value: the early-exit solver, the exhaustive solver
+    // and a plain transcription of Algorithm 1 choose the same pair (exact: the same f64
+    // primitives), and most ticks end in the fallback of (77).
+    use ccoguide::guidance::Fallback;
+    use ccoguide::guidance::samples::SamplePreset;
+    let vehicle = Vehicle::quad_x();
+    let mut rng = common::rng(5150);
+    let mut fallbacks = [0usize; 2];
+    for case in 0..40 {
+        let preset = if case % 4 == 3 {
+            SamplePreset::Dense
+        } else {
+            SamplePreset::Default
+        };
+        let p = common::closing_in(&mut rng, preset);
+        for (r, fallback) in [Fallback::Continuous, Fallback::Grid]
+            .into_iter()
+            .enumerate()
+        {
+            let params = GuidanceParams {
+                fallback,
+                ..GuidanceParams::default()
+            };
+            let mut g = common::guidance_with(Mode::Robust, params, &vehicle);
+            let early = g.solve(&problem(&p), false);
+            let plain = plain_algorithm_1(&mut g, &p, early.preferred_velocity);
+            let all = g.solve(&problem(&p), true);
+            let what = format!("case {case} {}", fallback.name());
+            assert_eq!(chosen(&early), plain, "{what}: early vs plain");
+            assert_eq!(chosen(&all), plain, "{what}: exhaustive vs plain");
+            fallbacks[r] += usize::from(early.outcome == Outcome::MaxTimeToCollision);
+        }
+    }
+    eprintln!("fallback ticks of 40 (continuous, grid): {fallbacks:?}");
+    assert!(fallbacks.iter().all(|&n| n >= 30), "{fallbacks:?}");
+}
+
+#[test]
 fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
     // Given 40 random problems per mode of 200 000 pairs or more (where the early-exit scan runs
     // over every core, in chunks), with 0–24 obstacles so that every outcome occurs, the
@@ -166,56 +207,78 @@ fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
 #[test]
 fn sound_grid_never_misses_a_membership_that_a_50x_finer_grid_finds() {
     // Given random problems (the paper's horizon τ = 5 s), the default grid (Δ = 0.05 s) with
-    // the soundness bound declares
-    // membership wherever a grid 50× finer (Δ = 1 ms, plain point test) finds it; the sound
-    // test's extra memberships (flagged only by the bound) are counted and reported.
+    // the soundness bound declares membership wherever a grid 50× finer (Δ = 1 ms, plain point
+    // test) finds it, and its continuous t_col is never later than the fine grid's first point
+    // inside (tolerance 1e-9 s: f64 rounding of a product of the step); the sound test's extra
+    // memberships (flagged only by the bound) are counted and reported. The continuous t_col
+    // lies in the grid value's interval [t_grid, t_grid + Δ) (monotone: ordering by it refines
+    // ordering by the first flagged interval), and differs from the grid value for most samples.
+    use ccoguide::guidance::Fallback;
     let vehicle = Vehicle::quad_x();
     let mut rng = common::rng(7);
     let (mut total, mut extra, mut fine_members) = (0usize, 0usize, 0usize);
+    let (mut inside, mut resolved, mut slack_sum) = (0usize, 0usize, 0.0f64);
+    let guidance = |mode, fallback, step| {
+        let params = GuidanceParams {
+            fallback,
+            ..GuidanceParams::paper()
+        };
+        Guidance::new(mode, params, &ControlGains::default(), &vehicle, step).unwrap()
+    };
     for mode in Mode::ALL {
-        let mut coarse = Guidance::new(
-            mode,
-            GuidanceParams::paper(),
-            &ControlGains::default(),
-            &vehicle,
-            0.05,
-        )
-        .unwrap();
-        let mut fine = Guidance::new(
-            mode,
-            GuidanceParams::paper(),
-            &ControlGains::default(),
-            &vehicle,
-            0.001,
-        )
-        .unwrap();
+        let mut coarse = guidance(mode, Fallback::Continuous, 0.05);
+        let mut grid = guidance(mode, Fallback::Grid, 0.05);
+        let mut fine = guidance(mode, Fallback::Continuous, 0.001);
         for _ in 0..60 {
             let p = random_problem(&mut rng, mode);
             coarse.solve(&problem(&p), false);
+            grid.solve(&problem(&p), false);
             fine.solve(&problem(&p), false);
             for v in &p.velocities {
                 let sound = coarse.cco_tables().time_to_collision(v);
-                let f = fine.cco_tables().grid_only(v);
+                let first_fine = fine.cco_tables().first_grid_membership(v);
                 assert!(
-                    !f || sound.is_some(),
+                    first_fine.is_none() || sound.is_some(),
                     "the fine grid found a membership the sound grid missed at v = {v:?}"
                 );
+                if let (Some(t), Some(tf)) = (sound, first_fine) {
+                    assert!(
+                        t <= tf + 1e-9,
+                        "t_col {t} s after the fine grid's first membership {tf} s at v = {v:?}"
+                    );
+                    slack_sum += tf - t;
+                }
+                let t_grid = grid.cco_tables().time_to_collision(v);
+                assert_eq!(sound.is_some(), t_grid.is_some(), "membership at v = {v:?}");
+                if let (Some(t), Some(tg)) = (sound, t_grid) {
+                    assert!(
+                        tg <= t && t < tg + 0.05,
+                        "continuous t_col {t} s outside the grid value's interval from {tg} s"
+                    );
+                    inside += 1;
+                    resolved += usize::from(t > tg);
+                }
                 total += 1;
-                fine_members += usize::from(f);
-                extra += usize::from(sound.is_some() && !f);
+                fine_members += usize::from(first_fine.is_some());
+                extra += usize::from(sound.is_some() && first_fine.is_none());
             }
         }
     }
     let fraction = extra as f64 / total as f64;
     eprintln!(
-        "sound test: {fine_members} of {total} samples in the CCO on the fine grid; {extra} extra ({:.2}%)",
-        100.0 * fraction
+        "sound test: {fine_members} of {total} samples in the CCO on the fine grid; {extra} extra ({:.2}%); continuous t_col past the grid value for {resolved} of {inside}, on average {:.3} s before the fine grid's first membership",
+        100.0 * fraction,
+        slack_sum / fine_members as f64
     );
     assert!(
         fine_members > total / 10,
         "the problems must put samples in the CCO"
     );
     assert!(fraction < 0.05, "extra memberships {fraction}");
+    assert!(
+        resolved * 2 > inside,
+        "{resolved} of {inside} resolved inside the interval"
+    );
 }
 
 fn at_rest() -> ReferenceState {
