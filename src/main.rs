@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use tracing::info;
 
+use ccoguide::guidance::Fallback;
 use ccoguide::guidance::backend::{BackendKind, Evaluator};
 use ccoguide::guidance::samples::SamplePreset;
 use ccoguide::model::vehicle::{PRESETS, Vehicle};
@@ -102,6 +103,12 @@ enum Command {
         /// (one value for both).
         #[arg(long)]
         params: Option<String>,
+        /// How the fallback of (77) ranks candidates when every one is inside the CCO:
+        /// `continuous` (the default: t_col resolved inside its grid interval) or `grid` (the
+        /// grid value, ties to the lower cost: the earlier tables' rule). Over --params and the
+        /// scenario file's `fallback`.
+        #[arg(long, value_enum)]
+        fallback: Option<Fallback>,
         /// The run as an MCAP file for Foxglove (default: run.mcap in --out; `none`: none).
         #[arg(long)]
         mcap: Option<String>,
@@ -188,6 +195,10 @@ enum Command {
         /// scenario's bounds.
         #[arg(long)]
         params: Option<String>,
+        /// The fallback's t_col, as for `sim`: `continuous` (default) or `grid` (the earlier
+        /// tables' rule, for reproducing them).
+        #[arg(long, value_enum)]
+        fallback: Option<Fallback>,
         /// Which runs are written as MCAP files for Foxglove (mcap/<mode>-seed<S>.mcap in
         /// --out): the runs that collided or failed, all, or none.
         #[arg(long, value_enum, default_value = "collided")]
@@ -394,7 +405,27 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
 /// request's `params`), inline or in a file, over the scenario's bounds and the defaults
 /// (validated, the field named on error). `h`, `gravity` and `k1`–`k3` set the simulated
 /// controller's, which the guidance assumes too.
+/// `--fallback`, when given, sets `fallback` over both.
 fn load_params(
+    spec: Option<&str>,
+    fallback: Option<Fallback>,
+    scenario: &ScenarioSpec,
+) -> Result<
+    (
+        ccoguide::guidance::GuidanceParams,
+        ccoguide::control::ControlGains,
+    ),
+    String,
+> {
+    let (mut params, gains) = load_overrides(spec, scenario)?;
+    if let Some(f) = fallback {
+        params.fallback = f;
+    }
+    Ok((params, gains))
+}
+
+/// The `--params` overrides (inline or a file) over the scenario's own.
+fn load_overrides(
     spec: Option<&str>,
     scenario: &ScenarioSpec,
 ) -> Result<
@@ -517,6 +548,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             duration,
             record_every,
             params,
+            fallback,
             mcap,
             mcap_cloud,
         } => {
@@ -524,7 +556,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             let mut config = SimConfig::from_scenario(&spec, seed, mode)
                 .map_err(|e| Failure::Input(format!("scenario {scenario}: {e}")))?;
             (config.guidance, config.control.gains) =
-                load_params(params.as_deref(), &spec).map_err(input)?;
+                load_params(params.as_deref(), fallback, &spec).map_err(input)?;
             config.backend = backend;
             config.samples = run_samples(samples, seed, sample_seed);
             config.transport = match (in_process, service) {
@@ -605,6 +637,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             seed,
             threads,
             params,
+            fallback,
             mcap,
             out,
         } => {
@@ -629,7 +662,8 @@ fn execute(command: Command) -> Result<(), Failure> {
             let mut cfgs = Vec::with_capacity(names.len());
             for name in &names {
                 let spec = load_scenario(name)?;
-                let (params, gains) = load_params(params.as_deref(), &spec).map_err(input)?;
+                let (params, gains) =
+                    load_params(params.as_deref(), fallback, &spec).map_err(input)?;
                 // A suite keeps each scenario's recordings apart: mcap/<scenario>/.
                 let mcap_dir = if is_suite {
                     out.join("mcap").join(&spec.name)

@@ -22,8 +22,8 @@ use super::sensing::SensingSpec;
 use crate::control::attitude::AttitudeController;
 use crate::control::{ControlGains, ControlParams};
 use crate::error::ParamError;
-use crate::guidance::GuidanceParams;
 use crate::guidance::params::DEFAULT_DELTA_W;
+use crate::guidance::{Fallback, GuidanceParams};
 use crate::model::disturbance::{Disturbance, NoDisturbance, Sinusoidal};
 use crate::model::vehicle::Vehicle;
 use crate::service::validate::RequestError;
@@ -431,6 +431,10 @@ pub struct ScenarioSpec {
     /// What the controller and guidance assume (default: the product's bounds).
     #[serde(default)]
     pub bounds: BoundsSpec,
+    /// How the guidance's fallback of (77) ranks candidates inside the CCO: `continuous`
+    /// (default) or `grid` (the earlier tables' rule); `--params` and `--fallback` override it.
+    #[serde(default)]
+    pub fallback: Fallback,
     /// Obstacles (default: none).
     #[serde(default)]
     pub obstacles: ObstaclesSpec,
@@ -726,6 +730,7 @@ impl ScenarioSpec {
             "epsilon_r": b.epsilon_r,
             "epsilon_v": b.epsilon_v,
             "k1": b.k1,
+            "fallback": self.fallback,
         });
         if let Some(o) = overrides {
             let serde_json::Value::Object(o) = o else {

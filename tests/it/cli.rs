@@ -324,6 +324,11 @@ fn bad_requests_exit_2_naming_the_field() {
             "\"time_step\": 0.07",
             "samples.time_step",
         ),
+        (
+            "\"backend\": \"auto\"",
+            "\"backend\": \"auto\", \"params\": {\"fallback\": \"nearest\"}",
+            "params.fallback",
+        ),
     ];
     for (from, to, field) in cases {
         let req = REQUEST.replacen(from, to, 1);
@@ -340,6 +345,119 @@ fn bad_requests_exit_2_naming_the_field() {
         assert!(line.contains(field), "{to}: {line}");
         assert_eq!(err.lines().filter(|l| l.starts_with("error:")).count(), 1);
     }
+}
+
+/// A robust solve request with nothing certifiable: six obstacles closing in on a vehicle at
+/// rest from ±x, ±y, ±z, with `params.fallback` = `fallback`.
+fn closing_in_request(fallback: &str) -> String {
+    let obstacles: Vec<String> = [
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ]
+    .iter()
+    .map(|d| {
+        format!(
+            r#"{{"position": [{}, {}, {}], "velocity": [{}, {}, {}], "radius": 1.5, "accel_bound": 1.0}}"#,
+            4.0 * d[0],
+            4.0 * d[1],
+            4.0 * d[2],
+            -2.0 * d[0],
+            -2.0 * d[1],
+            -2.0 * d[2]
+        )
+    })
+    .collect();
+    format!(
+        r#"{{"mode": "robust", "vehicle": "quad-x",
+ "reference": {{"position": [[0,0,0],[0,0,0],[0,0,0],[0,0,0]], "heading": [0, 0]}},
+ "desired": {{"position": [20, 20, 10], "heading": 0.0}},
+ "obstacles": [{}],
+ "samples": {{"velocity": 200, "heading": 20, "seed": 7, "time_step": 0.05}},
+ "backend": "cpu", "params": {{"fallback": "{fallback}"}}}}"#,
+        obstacles.join(", ")
+    )
+}
+
+#[test]
+fn the_fallback_rule_is_chosen_by_params_and_the_grid_one_flies_toward_the_goal() {
+    // Given a vehicle at rest with obstacles closing in symmetrically from six sides (every
+    // sample inside the CCO): `params.fallback: "continuous"` (the default) answers with a t_col
+    // inside a grid interval and the sample that meets the obstacles last (holding still);
+    // `"grid"` answers with the interval's start (a multiple of Δ = 0.05 s, tolerance 1e-12 s)
+    // and, ties going to the lower cost, a target toward the goal.
+    let answer = |fallback: &str| -> serde_json::Value {
+        let out = solve(&closing_in_request(fallback));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let (cont, grid) = (answer("continuous"), answer("grid"));
+    for r in [&cont, &grid] {
+        assert_eq!(r["outcome"], "max_time_to_collision", "{r}");
+    }
+    let t = |r: &serde_json::Value| r["time_to_collision"].as_f64().unwrap();
+    let speed = |r: &serde_json::Value| {
+        let v: Vec<f64> = serde_json::from_value(r["target_velocity"].clone()).unwrap();
+        v.iter().map(|x| x * x).sum::<f64>().sqrt()
+    };
+    let k = t(&grid) / 0.05;
+    assert!((k - k.round()).abs() < 1e-12, "grid t_col {}", t(&grid));
+    assert!(
+        t(&cont) > t(&grid) && t(&cont) < t(&grid) + 0.05,
+        "{} vs {}",
+        t(&cont),
+        t(&grid)
+    );
+    // The continuous rule holds still in the symmetric trap; the grid rule's tie-break moves
+    // toward the goal (20, 20, 10).
+    assert!(
+        speed(&cont) < speed(&grid),
+        "{} vs {}",
+        speed(&cont),
+        speed(&grid)
+    );
+    let v: Vec<f64> = serde_json::from_value(grid["target_velocity"].clone()).unwrap();
+    assert!(v[0] > 0.0 && v[1] > 0.0 && v[2] > 0.0, "{v:?}");
+}
+
+#[test]
+fn the_fallback_flag_and_the_scenario_field_are_checked() {
+    // `--fallback` takes `continuous` or `grid`; anything else exits 2 naming the flag. A
+    // scenario file's `fallback` is checked as the file is read (exit 2, one line naming it).
+    let out = bin()
+        .args(["sim", "--fallback", "nearest", "--out"])
+        .arg(std::env::temp_dir().join("ccoguide-fallback-flag"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--fallback"));
+    let dir = std::env::temp_dir().join(format!("ccoguide-fallback-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.json");
+    let text = String::from_utf8(run_ok(bin().args(["scenario", "paper-mc"])).stdout).unwrap();
+    let bad = text.replace("\"fallback\": \"continuous\"", "\"fallback\": \"nearest\"");
+    assert_ne!(bad, text, "the printed scenario holds its fallback");
+    std::fs::write(&file, bad).unwrap();
+    let out = bin()
+        .args(["sim", "--scenario"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(lines[0].contains("fallback"), "{}", lines[0]);
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// `summary.json` of `ccoguide sim --seed 3 --mode robust` with `extra` flags, timings removed.
