@@ -81,6 +81,7 @@ fn tick(c: &mut Criterion) {
             velocity_samples: &vs,
             heading_samples: &hs,
             previous_target: None,
+            escalation: None,
         };
         let mut g = Guidance::new(
             Mode::Robust,

@@ -35,7 +35,9 @@ use super::params::{GuidanceParams, Mode};
 use super::prediction::Affine;
 use super::samples::{heading_order, headings, velocity_ball};
 pub use super::solver::EvalJob;
-use super::solver::{Evaluation, Guidance, Problem, Solution, Work, solve_batch};
+use super::solver::{
+    Evaluation, Guidance, Problem, Solution, Work, merge_escalated, needs_escalation, solve_batch,
+};
 use crate::compute::layout::{MAX_ROTORS, NONE, ObstacleRow, PredRow, RotorRow};
 use crate::compute::{
     Crossover, CrossoverPoint, EarlyAnswer, EarlyChoice, GpuError, GpuInput, GpuOutput, GpuSampler,
@@ -583,8 +585,64 @@ impl Guidance {
 /// Solves a batch of independent ticks (several vehicles, several Monte Carlo runs) on the GPU:
 /// every tick is prepared on the CPU (in parallel), the early-exit ticks are answered in one
 /// submission and the exhaustive ones (diagnostics) in another, and each is selected as
-/// [`Guidance::solve_gpu`] would. The solutions come in `jobs` order.
+/// [`Guidance::solve_gpu`] would. The ticks whose samples certified nothing and that carry an
+/// escalation are then solved again, together, over their escalated samples
+/// ([`super::solver::escalate`], as on the CPU). The solutions come in `jobs` order.
 pub fn solve_gpu_batch(
+    jobs: &mut [EvalJob<'_>],
+    gpu: &mut GpuSampler,
+) -> Result<Vec<Solution>, GpuError> {
+    let mut out = solve_gpu_batch_once(jobs, gpu)?;
+    let wider: Vec<usize> = (0..jobs.len())
+        .filter(|&i| needs_escalation(&out[i], &jobs[i].problem))
+        .collect();
+    if wider.is_empty() {
+        return Ok(out);
+    }
+    let samples: Vec<Vec<Vector3<f64>>> = wider
+        .iter()
+        .map(|&i| {
+            let p = &jobs[i].problem;
+            let mut v = p.velocity_samples.to_vec();
+            if let Some(e) = &p.escalation {
+                e.draw(&mut v);
+            }
+            v
+        })
+        .collect();
+    let problems: Vec<Problem<'_>> = wider
+        .iter()
+        .zip(&samples)
+        .map(|(&i, v)| Problem {
+            velocity_samples: v,
+            escalation: None,
+            ..jobs[i].problem
+        })
+        .collect();
+    let mut again: Vec<EvalJob<'_>> = Vec::with_capacity(wider.len());
+    let mut rest: &mut [EvalJob<'_>] = jobs;
+    let mut taken = 0;
+    for (&i, problem) in wider.iter().zip(problems) {
+        let (_, tail) = std::mem::take(&mut rest).split_at_mut(i - taken);
+        let (job, tail) = tail.split_first_mut().expect("an index of the batch");
+        again.push(EvalJob {
+            guidance: job.guidance,
+            problem,
+            exhaustive: job.exhaustive,
+        });
+        rest = tail;
+        taken = i + 1;
+    }
+    let solved = solve_gpu_batch_once(&mut again, gpu)?;
+    for (&i, mut s) in wider.iter().zip(solved) {
+        merge_escalated(&mut s, &out[i]);
+        out[i] = s;
+    }
+    Ok(out)
+}
+
+/// [`solve_gpu_batch`] without the escalation.
+fn solve_gpu_batch_once(
     jobs: &mut [EvalJob<'_>],
     gpu: &mut GpuSampler,
 ) -> Result<Vec<Solution>, GpuError> {
@@ -695,6 +753,7 @@ impl SyntheticTick {
             velocity_samples: &self.velocities,
             heading_samples: &self.headings,
             previous_target: None,
+            escalation: None,
         }
     }
 }

@@ -219,6 +219,10 @@ impl SamplePreset {
             seed: 7,
             time_step: 0.05,
             bridge: DEFAULT_BRIDGE,
+            escalate: match self {
+                Self::Default => DEFAULT_ESCALATE,
+                Self::Paper | Self::Dense => 0,
+            },
         }
     }
 }
@@ -244,10 +248,55 @@ pub struct SampleSpec {
     /// Bridge steps (see [`super::samples::bridge_velocities`]): each tick adds the held target
     /// and `bridge` points toward v_pref (and toward ψ̌ for the heading); 0 disables.
     pub bridge: usize,
+    /// Adaptive escalation: a tick whose samples certify nothing (no velocity outside the CCO
+    /// with a feasible heading) draws `escalate` times its uniform and local counts more
+    /// ([`Escalation`]) and is solved again over both sets before it falls back; 0 disables.
+    pub escalate: usize,
 }
 
 /// Default bridge steps: α down to 2^−8 (a step of v_pref − v_hold over 256).
 pub const DEFAULT_BRIDGE: usize = 8;
+
+/// The `default` preset's escalation factor ([`SampleSpec::escalate`]).
+pub const DEFAULT_ESCALATE: usize = 8;
+
+/// The most escalation factor a request may ask for.
+pub const MAX_ESCALATE: usize = 64;
+
+/// What a tick adds to its samples when they certify nothing ([`SampleSpec::escalate`]):
+/// `velocity` more uniform samples in the sample ball and `local` more in the ball of radius
+/// `local_radius` around `center` (the held target, clipped to the sample ball), drawn from
+/// `seed` (the tick's seed on a stream of its own, so the tick's own samples are unchanged).
+/// Drawn only when needed ([`Self::draw`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Escalation {
+    /// Extra uniform samples.
+    pub velocity: usize,
+    /// Extra local samples.
+    pub local: usize,
+    /// The local ball's radius [m/s].
+    pub local_radius: f64,
+    /// The local ball's centre [m/s].
+    pub center: Vector3<f64>,
+    /// The sample ball's radius [m/s].
+    pub speed_limit: f64,
+    /// Seed of the extra samples.
+    pub seed: u64,
+}
+
+impl Escalation {
+    /// Appends the extra samples to `samples`.
+    pub fn draw(&self, samples: &mut Vec<Vector3<f64>>) {
+        samples.extend(velocity_ball(self.velocity, self.speed_limit, self.seed));
+        samples.extend(velocity_local(
+            self.local,
+            &self.center,
+            self.local_radius,
+            self.speed_limit,
+            self.seed,
+        ));
+    }
+}
 
 impl Default for SampleSpec {
     /// The `default` preset.
@@ -292,6 +341,12 @@ impl SampleSpec {
         )?;
         ParamError::check_range("samples.bridge", self.bridge as f64, 0.0, MAX_BRIDGE as f64)?;
         ParamError::check_range(
+            "samples.escalate",
+            self.escalate as f64,
+            0.0,
+            MAX_ESCALATE as f64,
+        )?;
+        ParamError::check_range(
             "samples.local_radius",
             self.local_radius,
             0.0,
@@ -324,7 +379,8 @@ impl SampleSpec {
     /// (drawn from [`tick_seed`], or the list), then `local` samples around the held target
     /// `hold` (drawn from the same seed on another stream), then the bridge from `hold` toward
     /// `v_pref`; headings = the heading set, then the bridge from `hold`'s heading toward
-    /// `desired_heading`. `speed_limit` is the sample ball's radius [m/s].
+    /// `desired_heading`. `speed_limit` is the sample ball's radius [m/s]. The tick's
+    /// escalation is [`Self::tick_escalation`].
     #[must_use]
     pub fn tick_samples(
         &self,
@@ -339,13 +395,7 @@ impl SampleSpec {
             SampleSet::Count(n) => velocity_ball(*n, speed_limit, seed),
             SampleSet::List(v) => v.clone(),
         };
-        // A held target outside the ball (a reference velocity above the limit) centres the
-        // local samples on its projection into the ball.
-        let center = if hold.velocity_r.norm() > speed_limit {
-            hold.velocity_r * (speed_limit / hold.velocity_r.norm())
-        } else {
-            hold.velocity_r
-        };
+        let center = local_center(hold, speed_limit);
         velocity.extend(velocity_local(
             self.local,
             &center,
@@ -367,6 +417,57 @@ impl SampleSpec {
             heading.extend(bridge_headings(hold.heading, desired_heading, self.bridge));
         }
         (velocity, heading)
+    }
+
+    /// What tick `tick` adds when its samples certify nothing (None without escalation):
+    /// `escalate` times the drawn counts — the uniform count (none for an explicit list) and
+    /// the local count — around the same centre as the tick's local samples, from the tick's
+    /// seed on the stream `b"escalate"`.
+    #[must_use]
+    pub fn tick_escalation(
+        &self,
+        tick: u64,
+        speed_limit: f64,
+        hold: &Target,
+    ) -> Option<Escalation> {
+        let uniform = match &self.velocity {
+            SampleSet::Count(n) => *n,
+            SampleSet::List(_) => 0,
+        };
+        if self.escalate == 0 || uniform + self.local == 0 {
+            return None;
+        }
+        Some(Escalation {
+            velocity: self.escalate * uniform,
+            local: self.escalate * self.local,
+            local_radius: self.local_radius,
+            center: local_center(hold, speed_limit),
+            speed_limit,
+            seed: tick_seed(tick_seed(self.seed, tick), u64::from_be_bytes(*b"escalate")),
+        })
+    }
+
+    /// The velocity samples a tick of this spec draws or lists, with its escalation's (the
+    /// bridge and v_pref aside): what the request limits bound.
+    #[must_use]
+    pub fn escalated_velocity_samples(&self) -> usize {
+        let (listed, drawn) = match &self.velocity {
+            SampleSet::Count(n) => (0, *n),
+            SampleSet::List(v) => (v.len(), 0),
+        };
+        listed.saturating_add(
+            (drawn.saturating_add(self.local)).saturating_mul(self.escalate.saturating_add(1)),
+        )
+    }
+}
+
+/// The centre of the local samples: the held target, or its projection into the sample ball
+/// when it lies outside (a reference velocity above the limit).
+fn local_center(hold: &Target, speed_limit: f64) -> Vector3<f64> {
+    if hold.velocity_r.norm() > speed_limit {
+        hold.velocity_r * (speed_limit / hold.velocity_r.norm())
+    } else {
+        hold.velocity_r
     }
 }
 /// Bridge samples (a project extension to Algorithm 1's uniform sets): `from + α (to − from)` for

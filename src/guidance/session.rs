@@ -433,6 +433,9 @@ impl Session {
             velocity_samples,
             heading_samples,
             previous_target: Some(self.target),
+            escalation: self
+                .samples
+                .tick_escalation(self.ticks, self.speed_limit, &self.target),
         };
         let pending = PendingTick {
             t,

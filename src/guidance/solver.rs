@@ -26,7 +26,7 @@ use super::cco::{CcoTables, Obstacle};
 use super::params::{GuidanceParams, Mode};
 use super::prediction::{GridTables, Prediction};
 use super::preferred::{preferred_velocity, unwrap_near};
-use super::samples::{CostOrder, heading_order};
+use super::samples::{CostOrder, Escalation, heading_order};
 use super::thrust::{
     ColumnScratch, HeadingColumns, HeadingStep, ThrustTables, VelocitySteps, heading_steps,
     pair_feasible_counted, step_feasible_columns,
@@ -87,6 +87,8 @@ pub struct Problem<'a> {
     pub heading_samples: &'a [f64],
     /// What the hold fallback holds, when known.
     pub previous_target: Option<Target>,
+    /// What the tick adds to its samples when they certify nothing (adaptive escalation).
+    pub escalation: Option<Escalation>,
 }
 
 /// A tick's problem, owned (a validated request, or a recorded tick to replay on another
@@ -107,6 +109,8 @@ pub struct OwnedProblem {
     pub heading_samples: Vec<f64>,
     /// The held target.
     pub previous_target: Option<Target>,
+    /// The tick's escalation.
+    pub escalation: Option<Escalation>,
 }
 
 impl From<&Problem<'_>> for OwnedProblem {
@@ -120,6 +124,7 @@ impl From<&Problem<'_>> for OwnedProblem {
             velocity_samples: p.velocity_samples.to_vec(),
             heading_samples: p.heading_samples.to_vec(),
             previous_target: p.previous_target,
+            escalation: p.escalation,
         }
     }
 }
@@ -136,6 +141,7 @@ impl OwnedProblem {
             velocity_samples: &self.velocity_samples,
             heading_samples: &self.heading_samples,
             previous_target: self.previous_target,
+            escalation: self.escalation,
         }
     }
 }
@@ -244,6 +250,9 @@ pub struct Solution {
     pub work: Work,
     /// Wall time of the tick \[µs\].
     pub elapsed_us: f64,
+    /// Whether the tick's samples certified nothing and it was solved again with its
+    /// escalation ([`Problem::escalation`]); the answer is the escalated one.
+    pub escalated: bool,
 }
 
 /// What a guidance needs that does not change from tick to tick: mode, parameters, the grid
@@ -505,8 +514,16 @@ impl Guidance {
     }
 
     /// Solves one tick: Algorithm 1 with early exit, or, with `exhaustive`, every pair evaluated
-    /// (the same selection; the per-sample results are returned in `evaluation`).
+    /// (the same selection; the per-sample results are returned in `evaluation`). A tick whose
+    /// samples certify nothing and that carries an escalation is solved again over its samples
+    /// and the escalation's ([`escalate`]).
     pub fn solve(&mut self, p: &Problem, exhaustive: bool) -> Solution {
+        let first = self.solve_once(p, exhaustive);
+        escalate(first, p, |q| self.solve_once(q, exhaustive))
+    }
+
+    /// [`Self::solve`] without the escalation.
+    fn solve_once(&mut self, p: &Problem, exhaustive: bool) -> Solution {
         let started = Instant::now();
         let v_pref = self.prepare(p);
         let order_h = heading_order(p.heading_samples, p.desired_heading);
@@ -594,6 +611,7 @@ impl Guidance {
             evaluation,
             work,
             elapsed_us: started.elapsed().as_secs_f64() * 1e6,
+            escalated: false,
         }
     }
 
@@ -815,6 +833,48 @@ impl Guidance {
             }),
         )
     }
+}
+
+/// Whether `first`, the answer over a tick's own samples, calls for the tick's escalation:
+/// nothing certified (the fallback of (77) or hold) and an escalation to draw.
+#[must_use]
+pub fn needs_escalation(first: &Solution, p: &Problem) -> bool {
+    first.outcome != Outcome::CollisionFree
+        && p.escalation.is_some_and(|e| e.velocity + e.local > 0)
+}
+
+/// Adaptive escalation: when `first` (the answer over `p`'s own samples) certifies nothing,
+/// `solve` answers the problem again over `p`'s samples followed by its escalation's
+/// ([`Escalation::draw`]), and that answer is the tick's (`escalated`, with both solves' work
+/// and time). The escalated set holds the first one, so its fallback t_col is never smaller
+/// and a collision-free sample it finds is taken. Else `first` is the answer.
+pub fn escalate(
+    first: Solution,
+    p: &Problem,
+    solve: impl FnOnce(&Problem) -> Solution,
+) -> Solution {
+    if !needs_escalation(&first, p) {
+        return first;
+    }
+    let mut samples = p.velocity_samples.to_vec();
+    if let Some(e) = &p.escalation {
+        e.draw(&mut samples);
+    }
+    let wider = Problem {
+        velocity_samples: &samples,
+        escalation: None,
+        ..*p
+    };
+    let mut s = solve(&wider);
+    merge_escalated(&mut s, &first);
+    s
+}
+
+/// The escalated answer `s` carries the first solve's work and time too.
+pub(super) fn merge_escalated(s: &mut Solution, first: &Solution) {
+    s.escalated = true;
+    s.work += first.work;
+    s.elapsed_us += first.elapsed_us;
 }
 
 /// A selection: (velocity index, heading index, t_col for `max_time_to_collision`).

@@ -44,6 +44,7 @@ impl From<&SampleSpec> for ResolvedSamplesDto {
             local_radius: spec.local_radius,
             heading: spec.heading.len(),
             bridge: spec.bridge,
+            escalate: spec.escalate,
             seed: spec.seed,
             time_step: spec.time_step,
         }
@@ -69,6 +70,7 @@ impl From<&SampleSpec> for SamplesDto {
             seed: Some(spec.seed),
             time_step: Some(spec.time_step),
             bridge: Some(spec.bridge),
+            escalate: Some(spec.escalate),
         }
     }
 }
@@ -147,6 +149,7 @@ pub fn solve_response(
         backend: used.backend,
         adapter: used.adapter.clone(),
         elapsed_us: sol.elapsed_us,
+        escalated: sol.escalated,
         diagnostics: if diagnostics {
             diagnostics_of(sol, heading_samples)
         } else {
@@ -190,6 +193,7 @@ pub fn tick_response(out: &TickOutput, t: f64, heading_samples: &[f64]) -> TickR
         backend: out.used.backend,
         adapter: out.used.adapter.clone(),
         elapsed_us: sol.elapsed_us,
+        escalated: sol.escalated,
         diagnostics: diagnostics_of(sol, heading_samples),
     }
 }

@@ -308,6 +308,9 @@ fn work(
                         backend: backend.name().to_owned(),
                     })
                     .inc();
+                for r in &results {
+                    metrics.count_answer(&r.solution);
+                }
                 debug!(
                     problems = n,
                     jobs = jobs.len(),

@@ -43,6 +43,13 @@ pub struct ReasonLabel {
     pub reason: String,
 }
 
+/// Labels by outcome.
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+pub struct OutcomeLabel {
+    /// `collision_free`, `max_time_to_collision` or `no_feasible_sample`.
+    pub outcome: String,
+}
+
 /// Labels by backend.
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 pub struct BackendLabel {
@@ -79,6 +86,11 @@ pub struct Metrics {
     pub gpu_fallbacks: Counter,
     /// Sessions dropped after their TTL.
     pub sessions_expired: Counter,
+    /// Problems answered (solves and ticks), by outcome.
+    pub outcomes: Family<OutcomeLabel, Counter>,
+    /// Problems whose samples certified nothing and that were solved again with their
+    /// escalation (`samples.escalate`).
+    pub escalations: Counter,
 }
 
 impl Default for Metrics {
@@ -93,6 +105,8 @@ impl Default for Metrics {
         let rejections = Family::<ReasonLabel, Counter>::default();
         let gpu_fallbacks = Counter::default();
         let sessions_expired = Counter::default();
+        let outcomes = Family::<OutcomeLabel, Counter>::default();
+        let escalations = Counter::default();
         registry.register(
             "requests",
             "Requests answered, by route and status",
@@ -134,6 +148,16 @@ impl Default for Metrics {
             "Sessions dropped after their idle TTL",
             sessions_expired.clone(),
         );
+        registry.register(
+            "outcomes",
+            "Problems answered (solves and ticks), by outcome",
+            outcomes.clone(),
+        );
+        registry.register(
+            "escalations",
+            "Problems whose samples certified nothing and that were solved again with samples.escalate times more",
+            escalations.clone(),
+        );
         Self {
             registry,
             requests,
@@ -145,11 +169,25 @@ impl Default for Metrics {
             rejections,
             gpu_fallbacks,
             sessions_expired,
+            outcomes,
+            escalations,
         }
     }
 }
 
 impl Metrics {
+    /// Counts an answer: its outcome, and whether it was escalated.
+    pub fn count_answer(&self, solution: &crate::guidance::Solution) {
+        self.outcomes
+            .get_or_create(&OutcomeLabel {
+                outcome: solution.outcome.name().to_owned(),
+            })
+            .inc();
+        if solution.escalated {
+            self.escalations.inc();
+        }
+    }
+
     /// Counts a refusal.
     pub fn reject(&self, reason: &str) {
         self.rejections

@@ -219,6 +219,21 @@ pub fn sample_spec(s: &SamplesDto, speed_limit: f64) -> Result<SampleSpec, Reque
             ),
         ));
     }
+    if let Some(e) = s.escalate {
+        spec.escalate = e;
+    }
+    let escalated = spec.escalated_velocity_samples();
+    if escalated > MAX_REQUEST_VELOCITIES {
+        return Err(RequestError::new(
+            "samples.escalate",
+            format!(
+                "a tick that certifies nothing draws {} times its {} uniform + {} local samples again: {escalated} velocity samples, at most {MAX_REQUEST_VELOCITIES} allowed (lower samples.escalate, 0 turns it off)",
+                spec.escalate,
+                spec.velocity.len(),
+                spec.local
+            ),
+        ));
+    }
     let n_h = spec.heading.len();
     if n_h == 0 || n_h > MAX_REQUEST_HEADINGS {
         return Err(RequestError::new(
@@ -230,10 +245,11 @@ pub fn sample_spec(s: &SamplesDto, speed_limit: f64) -> Result<SampleSpec, Reque
     Ok(spec)
 }
 
-/// Pair-steps of a problem with these samples: (velocity samples + local + bridge + v_pref) ×
-/// (headings + bridge) × grid points; the evaluator's work is at most proportional to it.
+/// Pair-steps of a problem with these samples: (velocity samples + local, escalated, + bridge +
+/// v_pref) × (headings + bridge) × grid points; the evaluator's work is at most proportional
+/// to it.
 fn pair_steps(spec: &SampleSpec, grid_steps: usize) -> u64 {
-    let n_v = (spec.velocity.len() + spec.local + spec.bridge + 2) as u64;
+    let n_v = (spec.escalated_velocity_samples() + spec.bridge + 2) as u64;
     let n_h = (spec.heading.len() + spec.bridge + 1) as u64;
     n_v * n_h * (grid_steps as u64 + 1)
 }
@@ -404,6 +420,7 @@ impl SolveRequest {
         );
         let (velocity_samples, heading_samples) =
             samples.tick_samples(0, speed_limit, &hold, &v_pref, desired_heading);
+        let escalation = samples.tick_escalation(0, speed_limit, &hold);
         Ok(Prepared {
             guidance: GuidanceSpec {
                 mode: self.mode,
@@ -419,6 +436,7 @@ impl SolveRequest {
                 velocity_samples,
                 heading_samples,
                 previous_target,
+                escalation,
             },
             samples,
             work,

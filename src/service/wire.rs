@@ -171,6 +171,11 @@ pub struct SamplesDto {
     /// Bridge steps: the held target and this many points toward v_pref and ψ̌ (0: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bridge: Option<usize>,
+    /// Adaptive escalation: a tick whose samples certify nothing (no velocity outside the CCO
+    /// with a feasible heading) draws this many times its uniform and local counts more and
+    /// is solved again over both before it falls back (`default` preset: 8; 0: off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub escalate: Option<usize>,
 }
 
 /// A target (v*, ψ*): what the hold fallback holds, or a session's held target.
@@ -293,6 +298,10 @@ pub struct SolveResponse {
     pub adapter: Option<String>,
     /// Solve time \[µs\].
     pub elapsed_us: f64,
+    /// Whether the request's samples certified nothing and it was solved again with
+    /// `samples.escalate` times more (the answer is the escalated one).
+    #[serde(default)]
+    pub escalated: bool,
     /// Per-sample results with `"diagnostics": true`.
     #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Diagnostics>,
@@ -375,6 +384,8 @@ pub struct ResolvedSamplesDto {
     pub heading: usize,
     /// Bridge steps.
     pub bridge: usize,
+    /// Escalation factor (0: off).
+    pub escalate: usize,
     /// Seed.
     pub seed: u64,
     /// Grid step Δ \[s\].
@@ -494,6 +505,10 @@ pub struct TickResponse {
     pub adapter: Option<String>,
     /// Solve time \[µs\].
     pub elapsed_us: f64,
+    /// Whether the tick's samples certified nothing and it was solved again with
+    /// `samples.escalate` times more (the answer is the escalated one).
+    #[serde(default)]
+    pub escalated: bool,
     /// Per-sample results with `"diagnostics": true` (absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Diagnostics>,

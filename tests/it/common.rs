@@ -227,7 +227,8 @@ pub fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
 /// reference cruising at up to 4 m/s (small acceleration and jerk), 14 obstacles all around
 /// and closing in, and the samples of `preset` as a session draws them (uniform, local around
 /// the held target — here the reference velocity — and the bridge toward v_pref), so that the
-/// thrust-feasible candidates crowd around the current velocity.
+/// thrust-feasible candidates crowd around the current velocity. No escalation (a test sets
+/// `escalation` from the preset's `tick_escalation` where it wants one).
 pub fn closing_in(
     rng: &mut ChaCha8Rng,
     preset: ccoguide::guidance::samples::SamplePreset,
@@ -310,6 +311,7 @@ pub fn unit_vector(rng: &mut ChaCha8Rng) -> Vector3<f64> {
 }
 
 /// A random problem: a reference cruising somewhere, 0–8 obstacles around the path, a goal.
+#[derive(Clone)]
 pub struct RandomProblem {
     pub reference: ReferenceState,
     pub goal: Vector3<f64>,
@@ -317,6 +319,8 @@ pub struct RandomProblem {
     pub obstacles: Vec<Obstacle>,
     pub velocities: Vec<Vector3<f64>>,
     pub headings: Vec<f64>,
+    /// What the tick adds when its samples certify nothing (None: no escalation).
+    pub escalation: Option<ccoguide::guidance::samples::Escalation>,
 }
 
 pub fn random_problem(rng: &mut ChaCha8Rng, mode: Mode) -> RandomProblem {
@@ -357,6 +361,7 @@ pub fn random_problem_with(
         obstacles,
         velocities: velocity_ball(nv, params.speed_limit(mode), uniform(rng, 0.0, 1e6) as u64),
         headings: headings(nh),
+        escalation: None,
     }
 }
 
@@ -369,6 +374,7 @@ pub fn problem(p: &RandomProblem) -> Problem<'_> {
         velocity_samples: &p.velocities,
         heading_samples: &p.headings,
         previous_target: None,
+        escalation: p.escalation,
     }
 }
 

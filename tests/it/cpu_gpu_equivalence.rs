@@ -378,6 +378,7 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
         velocity_samples: &vs,
         heading_samples: &hs,
         previous_target: None,
+        escalation: None,
     };
     let cpu = g.solve(&p, true);
     let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();

@@ -563,3 +563,74 @@ fn the_cco_test_run_first_in_a_spatial_order_decides_exactly_as_in_phase_1() {
     eprintln!("answers before the switch (collision-free, fallback): {switched:?}");
     assert!(switched.iter().all(|&n| n > 10), "{switched:?}");
 }
+
+#[test]
+fn escalating_ticks_decide_on_the_gpu_as_on_the_cpu_alone_and_batched() {
+    // Given 3 batches of 12 robust problems, half of them closed in from all around with the
+    // `default` preset's samples and escalation (8 × 800 uniform + 200 local more when the own
+    // samples certify nothing), half random with a few obstacles and no escalation: in one GPU
+    // batch each problem decides exactly as alone on the GPU (the second, escalated submission
+    // included), and as the CPU decides (escalated alike, and the same pair near a boundary
+    // aside, judged on the escalated sample list).
+    use ccoguide::guidance::Target;
+    let Some(mut gpu) = common::gpu_sampler("the GPU early-exit tests") else {
+        return;
+    };
+    let vehicle = Vehicle::quad_x();
+    let limit = GuidanceParams::default().speed_limit(Mode::Robust);
+    let mut rng = common::rng(6060);
+    let mut escalated = 0;
+    for batch in 0..3 {
+        let mut guidance = Vec::new();
+        let mut problems = Vec::new();
+        for i in 0..12 {
+            guidance.push(common::default_guidance(Mode::Robust, &vehicle));
+            problems.push(if i % 2 == 0 {
+                let mut p = common::closing_in(&mut rng, SamplePreset::Default);
+                let hold = Target {
+                    velocity_r: p.reference.position[1],
+                    heading: p.reference.heading[0],
+                };
+                p.escalation = SamplePreset::Default
+                    .spec()
+                    .tick_escalation(i, limit, &hold);
+                p
+            } else {
+                random_problem_with(&mut rng, Mode::Robust, 900, 40, 3)
+            });
+        }
+        let (alone, batched, cpu) =
+            common::alone_and_batched(&mut guidance, &problems, &mut gpu, false);
+        for (i, (g, p)) in guidance.iter_mut().zip(&problems).enumerate() {
+            let what = format!("batch {batch} problem {i}");
+            assert_eq!(batched[i].chosen, alone[i].chosen, "{what}");
+            assert_eq!(batched[i].outcome, alone[i].outcome, "{what}");
+            assert_eq!(batched[i].escalated, alone[i].escalated, "{what}");
+            assert_eq!(
+                batched[i].escalated, cpu[i].escalated,
+                "{what}: escalated on one side"
+            );
+            escalated += usize::from(cpu[i].escalated);
+            // The judge's margins on the list the answer chose from.
+            let mut q = RandomProblem {
+                escalation: None,
+                ..p.clone()
+            };
+            if cpu[i].escalated {
+                p.escalation.unwrap().draw(&mut q.velocities);
+            }
+            let again = g.solve(&problem(&q), false);
+            assert_eq!(again.chosen, cpu[i].chosen, "{what}: the judge's list");
+            assert!(
+                explained(g, &q, &batched[i], &cpu[i]),
+                "{what}: GPU {:?} {:?} vs CPU {:?} {:?}",
+                batched[i].outcome,
+                batched[i].chosen,
+                cpu[i].outcome,
+                cpu[i].chosen
+            );
+        }
+    }
+    eprintln!("escalated ticks: {escalated} of 36");
+    assert!(escalated >= 12, "{escalated}");
+}

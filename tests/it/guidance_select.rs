@@ -169,6 +169,117 @@ fn where_nothing_can_be_certified_every_path_picks_the_same_fallback() {
 }
 
 #[test]
+fn a_tick_that_certifies_nothing_escalates_and_never_does_worse() {
+    // Given 120 robust problems with an escalation — 60 closed in from all around with the
+    // `default` preset's (8 × its 800 uniform + 200 local samples, drawn from the tick's seed on
+    // a stream of their own), 60 random ones with 30 or 300 uniform samples and 16 times as
+    // many more —: a tick
+    // whose own samples certify nothing is solved again over both sets and says so
+    // (`escalated`, with both solves' work); that answer is exactly the solve of the combined
+    // list without escalation, early exit and exhaustive alike; its fallback t_col is never
+    // smaller than the first solve's; some escalated ticks find a collision-free target the
+    // first set missed; a tick whose own samples certify a target does not escalate.
+    use ccoguide::guidance::samples::{Escalation, SamplePreset};
+    let vehicle = Vehicle::quad_x();
+    let mut g = common::default_guidance(Mode::Robust, &vehicle);
+    let mut rng = common::rng(8080);
+    let limit = GuidanceParams::default().speed_limit(Mode::Robust);
+    let (mut escalated, mut rescued, mut plain) = (0usize, 0usize, 0usize);
+    for case in 0..120 {
+        let mut p = if case % 2 == 0 {
+            let mut p = common::closing_in(&mut rng, SamplePreset::Default);
+            let hold = Target {
+                velocity_r: p.reference.position[1],
+                heading: p.reference.heading[0],
+            };
+            let spec = SamplePreset::Default.spec();
+            p.escalation = spec.tick_escalation(case, limit, &hold);
+            assert_eq!(
+                p.escalation.map(|e| (e.velocity, e.local)),
+                Some((6_400, 1_600))
+            );
+            p
+        } else {
+            // Few samples among many obstacles, or more among few.
+            let (nv, n_obs) = if case % 4 == 1 { (30, 8) } else { (300, 2) };
+            let mut p = common::random_problem_with(&mut rng, Mode::Robust, nv, 16, n_obs);
+            p.escalation = Some(Escalation {
+                velocity: 16 * nv,
+                local: 0,
+                local_radius: 0.5,
+                center: p.reference.position[1],
+                speed_limit: limit,
+                seed: case,
+            });
+            p
+        };
+        let what = format!("case {case}");
+        let first = {
+            let e = p.escalation.take();
+            let s = g.solve(&problem(&p), false);
+            p.escalation = e;
+            s
+        };
+        let early = g.solve(&problem(&p), false);
+        let all = g.solve(&problem(&p), true);
+        assert_eq!(early.chosen, all.chosen, "{what}: early exit vs exhaustive");
+        assert_eq!(early.escalated, all.escalated, "{what}");
+        if first.outcome == Outcome::CollisionFree {
+            assert!(!early.escalated, "{what}: escalated although certified");
+            assert_eq!(early.chosen, first.chosen, "{what}");
+            plain += 1;
+            continue;
+        }
+        assert!(
+            early.escalated,
+            "{what}: certified nothing and did not escalate"
+        );
+        escalated += 1;
+        // The combined list solved directly, without escalation.
+        let mut wider = p.velocities.clone();
+        p.escalation.unwrap().draw(&mut wider);
+        let e = p.escalation.unwrap();
+        assert_eq!(
+            wider.len(),
+            p.velocities.len() + e.velocity + e.local,
+            "{what}"
+        );
+        let direct = g.solve(
+            &Problem {
+                velocity_samples: &wider,
+                escalation: None,
+                ..problem(&p)
+            },
+            false,
+        );
+        assert_eq!(
+            early.chosen, direct.chosen,
+            "{what}: escalated vs the combined list"
+        );
+        assert_eq!(early.outcome, direct.outcome, "{what}");
+        assert_eq!(
+            early.work.pair_steps,
+            direct.work.pair_steps + first.work.pair_steps,
+            "{what}"
+        );
+        match (first.time_to_collision, early.outcome) {
+            (Some(t0), Outcome::MaxTimeToCollision) => {
+                assert!(early.time_to_collision.unwrap() >= t0, "{what}: t_col fell");
+            }
+            (_, Outcome::CollisionFree) => rescued += 1,
+            _ => {}
+        }
+    }
+    eprintln!(
+        "escalated {escalated}, of which collision-free after it {rescued}; certified at once {plain}"
+    );
+    assert!(
+        escalated >= 60 && rescued > 0 && plain > 0,
+        "{escalated} {rescued} {plain}"
+    );
+}
+
+#[test]
 fn the_parallel_early_exit_scan_chooses_as_the_exhaustive_evaluation() {
     // Given 40 random problems per mode of 200 000 pairs or more (where the early-exit scan runs
     // over every core, in chunks), with 0–24 obstacles so that every outcome occurs, the
@@ -324,6 +435,7 @@ fn solve(
         velocity_samples: &vs,
         heading_samples: &hs,
         previous_target: previous,
+        escalation: None,
     };
     (g.solve(&p, true), vs)
 }
@@ -513,6 +625,7 @@ fn impossible_thrust_limits_give_no_feasible_sample_and_hold() {
         velocity_samples: &vs,
         heading_samples: &hs,
         previous_target: None,
+        escalation: None,
     };
     let s = g.solve(&problem, false);
     assert_eq!(s.outcome, Outcome::NoFeasibleSample);

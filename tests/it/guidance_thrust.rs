@@ -96,6 +96,7 @@ fn declared_feasible_pairs_keep_the_rotors_in_f_in_flight() {
             velocity_samples: &samples,
             heading_samples: &headings,
             previous_target: None,
+            escalation: None,
         };
         let s = g.solve(&problem, true);
         let declared = s.evaluation.as_ref().unwrap().first_feasible_heading[0].is_some();

@@ -36,8 +36,9 @@ fn paper_mc_and_track_fly_the_runs_of_the_code_before_scenario_files() {
     // legacy_summaries.json: `ccoguide sim --scenario S --seed N --mode M --in-process
     // [--samples paper --params '{"horizon": 5}']`, every run then drawing its samples from
     // samples.seed 7), the built-in files fly the same runs bit for bit when the sample seed
-    // is fixed at 7 and the fallback ranks by the grid t_col (`fallback: "grid"`, the rule of
-    // that code): every field equal but the timings (f64 compared exactly, through their
+    // is fixed at 7, the fallback ranks by the grid t_col (`fallback: "grid"`, the rule of
+    // that code) and no tick escalates (`samples.escalate = 0`): every field equal but the
+    // timings (f64 compared exactly, through their
     // shortest round-trip representation).
     let legacy: serde_json::Value =
         serde_json::from_str(include_str!("data/legacy_summaries.json")).unwrap();
@@ -50,6 +51,7 @@ fn paper_mc_and_track_fly_the_runs_of_the_code_before_scenario_files() {
         let mut c = SimConfig::new(kind, seed, mode);
         c.record_every = 0;
         c.samples = run_samples(preset, seed, Some(7));
+        c.samples.escalate = 0;
         c.guidance.fallback = ccoguide::guidance::Fallback::Grid;
         if let Some(h) = case["horizon"].as_f64() {
             c.guidance.horizon = h;

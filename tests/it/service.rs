@@ -1228,3 +1228,82 @@ fn sigterm_lets_the_request_in_flight_finish_then_exits_0() {
     let status = child.wait().unwrap();
     assert!(status.success(), "exit status {status}");
 }
+
+#[test]
+fn a_tick_that_certifies_nothing_escalates_and_says_so() {
+    // Given a robust session with the `default` samples (escalation 8) and one with
+    // `samples.escalate: 0`, ticked with obstacles closing in from six sides (every sample
+    // inside the CCO): the first answers `escalated: true` with its fallback, the second
+    // `false`; /metrics counts the escalations and the outcomes; a factor past the request
+    // limit is refused naming samples.escalate.
+    let s = server(cpu_config());
+    let a = agent();
+    let base = s.url();
+    let open = |escalate: Option<u64>| -> (Value, String) {
+        let mut req: Value = serde_json::from_str(&session_request(5)).unwrap();
+        if let Some(e) = escalate {
+            req["samples"]["escalate"] = json!(e);
+        }
+        let c = post(&a, &format!("{base}/v1/sessions"), &req.to_string());
+        assert_eq!(c.status, 201, "{}", c.body);
+        let v = c.json();
+        let id = v["id"].as_str().unwrap().to_owned();
+        (v, id)
+    };
+    let closing = json!({
+        "t": 0.0,
+        "state": {"position": [0,0,0], "velocity": [0,0,0],
+                  "attitude": [1,0,0,0], "angular_velocity": [0,0,0]},
+        "obstacles": [
+            {"id": "px", "position": [4,0,0], "velocity": [-2,0,0], "radius": 1.5},
+            {"id": "nx", "position": [-4,0,0], "velocity": [2,0,0], "radius": 1.5},
+            {"id": "py", "position": [0,4,0], "velocity": [0,-2,0], "radius": 1.5},
+            {"id": "ny", "position": [0,-4,0], "velocity": [0,2,0], "radius": 1.5},
+            {"id": "pz", "position": [0,0,4], "velocity": [0,0,-2], "radius": 1.5},
+            {"id": "nz", "position": [0,0,-4], "velocity": [0,0,2], "radius": 1.5}]
+    });
+    let (created, id) = open(None);
+    assert_eq!(created["samples"]["escalate"], 8);
+    let r = post(
+        &a,
+        &format!("{base}/v1/sessions/{id}/tick"),
+        &closing.to_string(),
+    );
+    assert_eq!(r.status, 200, "{}", r.body);
+    let t = r.json();
+    assert_eq!(t["outcome"], "max_time_to_collision", "{t}");
+    assert_eq!(t["escalated"], true, "{t}");
+    // 800 uniform + 200 local, 8 × more, the bridge (9) and v_pref.
+    assert_eq!(t["counts"]["velocity_samples"], 9 * 1_000 + 9 + 1, "{t}");
+    let (created, id) = open(Some(0));
+    assert_eq!(created["samples"]["escalate"], 0);
+    let r = post(
+        &a,
+        &format!("{base}/v1/sessions/{id}/tick"),
+        &closing.to_string(),
+    );
+    let t = r.json();
+    assert_eq!(t["escalated"], false, "{t}");
+    assert_eq!(t["counts"]["velocity_samples"], 1_000 + 9 + 1, "{t}");
+    let m = get(&a, &format!("{base}/metrics")).body;
+    for line in [
+        "ccoguide_escalations_total 1",
+        "ccoguide_outcomes_total{outcome=\"max_time_to_collision\"} 2",
+    ] {
+        assert!(m.contains(line), "{line} missing in\n{m}");
+    }
+    let mut req: Value = serde_json::from_str(&session_request(5)).unwrap();
+    // (8 000 + 200) × 9 = 73 800 velocity samples past the 65 536 of a request.
+    req["samples"]["velocity"] = json!(8_000);
+    req["samples"]["escalate"] = json!(8);
+    let c = post(&a, &format!("{base}/v1/sessions"), &req.to_string());
+    assert_eq!(c.status, 400, "{}", c.body);
+    assert!(
+        c.json()["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("samples.escalate"),
+        "{}",
+        c.body
+    );
+}
