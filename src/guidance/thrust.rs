@@ -43,6 +43,12 @@ pub struct ThrustTables {
     lower: Vec<f64>,
     /// f_i⁺ − m_i \[N\].
     upper: Vec<f64>,
+    /// The part of m_i from ΔF, |(Γ⁻¹)_{i0} m| ΔF \[N\].
+    margin_force: Vec<f64>,
+    /// The part of m_i from 2K1 + ΔW̄, Σ_c |(Γ⁻¹_{i,1..3} J)_c| (2K1 + ΔW̄)_c \[N\].
+    margin_torque: Vec<f64>,
+    /// ΔF of (66) [m/s²] and 2K1 + ΔW̄ per axis [rad/s²]: the half-widths Δ of ΔU.
+    delta: [f64; 4],
 }
 
 impl ThrustTables {
@@ -67,17 +73,22 @@ impl ThrustTables {
         let mut alloc = Vec::with_capacity(n_r);
         let mut lower = Vec::with_capacity(n_r);
         let mut upper = Vec::with_capacity(n_r);
+        let mut margin_force = Vec::with_capacity(n_r);
+        let mut margin_torque = Vec::with_capacity(n_r);
         for i in 0..n_r {
             let row = [gi[(i, 0)], gi[(i, 1)], gi[(i, 2)], gi[(i, 3)]];
             // Row i of Γ⁻¹ H⁻¹ = (Γ⁻¹_{i0} m, Γ⁻¹_{i,1..3} J).
             let torque_row = Vector3::new(row[1], row[2], row[3]).transpose() * j;
-            let margin = (row[0] * m).abs() * delta[0]
-                + (0..3)
-                    .map(|c| torque_row[c].abs() * delta[c + 1])
-                    .sum::<f64>();
+            let force_part = (row[0] * m).abs() * delta[0];
+            let torque_part = (0..3)
+                .map(|c| torque_row[c].abs() * delta[c + 1])
+                .sum::<f64>();
+            let margin = force_part + torque_part;
             alloc.push(row);
             lower.push(vehicle.rotor_min()[i] + margin);
             upper.push(vehicle.rotor_max()[i] - margin);
+            margin_force.push(force_part);
+            margin_torque.push(torque_part);
         }
         Self {
             mass: m,
@@ -86,6 +97,9 @@ impl ThrustTables {
             alloc,
             lower,
             upper,
+            margin_force,
+            margin_torque,
+            delta,
         }
     }
 
@@ -124,6 +138,65 @@ impl ThrustTables {
     pub fn impossible(&self) -> bool {
         self.lower.iter().zip(&self.upper).any(|(l, u)| l > u)
     }
+
+    /// The first rotor whose tightened band [f_i⁻ + m_i, f_i⁺ − m_i] is empty, with the bounds
+    /// and margins that emptied it (None when every rotor's band holds a thrust): exactly when
+    /// [`Self::impossible`] holds.
+    #[must_use]
+    pub fn empty_band(&self) -> Option<EmptyRotorBand> {
+        let empty: Vec<usize> = (0..self.lower.len())
+            .filter(|&i| self.lower[i] > self.upper[i])
+            .collect();
+        let &i = empty.first()?;
+        let margin = self.margin_force[i] + self.margin_torque[i];
+        Some(EmptyRotorBand {
+            rotor: i + 1,
+            rotors: self.lower.len(),
+            empty_rotors: empty.len(),
+            band_n: [self.lower[i], self.upper[i]],
+            rotor_limits_n: [self.lower[i] - margin, self.upper[i] + margin],
+            margin_n: margin,
+            margin_force_n: self.margin_force[i],
+            margin_torque_n: self.margin_torque[i],
+            delta_f_mps2: self.delta[0],
+            delta_w_radps2: [self.delta[1], self.delta[2], self.delta[3]],
+        })
+    }
+}
+
+/// A rotor whose tightened band is empty: the margin m_i = Σ_j |(Γ⁻¹H⁻¹)_{ij}| Δ_j of U ⊖ ΔU
+/// (module header; ΔF of eq. (66), 2K1 + ΔW̄ of eq. (70)) exceeds half of the rotor's thrust
+/// range, so no (velocity, heading) pair can pass the thrust test (72) and a robust guidance
+/// could only hold its target. Sessions, `sim` and Monte Carlo runs of the robust mode are
+/// refused with it up front (`empty_rotor_band`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error, serde::Serialize)]
+#[error(
+    "rotor {rotor} of {rotors} ({empty_rotors} of {rotors} empty): the tightened band [f⁻ + m, f⁺ − m] = [{:.3}, {:.3}] N is empty, its thrust range [{:.3}, {:.3}] N less a margin m = {:.3} N on each side: {:.3} N from ΔF = {:.3} m/s² (k2·epsilon_r + k3·epsilon_v + ‖f_max‖/mass, eq. (66)) and {:.3} N from 2·k1 + delta_w = [{:.3}, {:.3}, {:.3}] rad/s² (eq. (70)); no target passes the robust thrust test (72): lower those bounds or fly a vehicle with a wider thrust range",
+    .band_n[0], .band_n[1], .rotor_limits_n[0], .rotor_limits_n[1],
+    .margin_n, .margin_force_n, .delta_f_mps2, .margin_torque_n,
+    .delta_w_radps2[0], .delta_w_radps2[1], .delta_w_radps2[2]
+)]
+pub struct EmptyRotorBand {
+    /// The rotor, from 1.
+    pub rotor: usize,
+    /// Rotors n_r.
+    pub rotors: usize,
+    /// Rotors whose band is empty.
+    pub empty_rotors: usize,
+    /// Its tightened band [f⁻ + m, f⁺ − m] \[N\] (lower above upper).
+    pub band_n: [f64; 2],
+    /// Its thrust range F = [f⁻, f⁺] \[N\].
+    pub rotor_limits_n: [f64; 2],
+    /// The margin m = Σ_j |(Γ⁻¹H⁻¹)_{ij}| Δ_j taken off each end of F \[N\].
+    pub margin_n: f64,
+    /// The margin's part from ΔF \[N\].
+    pub margin_force_n: f64,
+    /// The margin's part from 2K1 + ΔW̄ \[N\].
+    pub margin_torque_n: f64,
+    /// ΔF = ‖K2‖ ε^r + ‖K̄3‖ ε^v + ‖f^max‖/m of (66) [m/s²].
+    pub delta_f_mps2: f64,
+    /// 2K1 + ΔW̄ per axis [rad/s²].
+    pub delta_w_radps2: [f64; 3],
 }
 
 /// The heading-independent predicted command at one grid step.
