@@ -364,6 +364,7 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
         408 => m.reject("slow_body"),
         413 => m.reject("payload_too_large"),
         415 => m.reject("unsupported_media_type"),
+        422 => m.reject("empty_rotor_band"),
         _ => {}
     }
     m.requests
@@ -503,7 +504,9 @@ async fn solve_batch(
 /// Starts a session.
 #[utoipa::path(post, path = "/v1/sessions", request_body = CreateSessionRequest,
     responses((status = 201, body = SessionCreated), (status = 400, body = ErrorBody),
-              (status = 401, body = ErrorBody), (status = 503, body = ErrorBody)))]
+              (status = 401, body = ErrorBody),
+              (status = 422, description = "empty_rotor_band: a robust session whose tightened rotor band is empty for some rotor", body = ErrorBody),
+              (status = 503, body = ErrorBody)))]
 async fn create_session(
     State(state): State<AppState>,
     JsonBody(req): JsonBody<CreateSessionRequest>,

@@ -27,12 +27,25 @@ pub enum ClientError {
     /// The in-process transport refused the request.
     #[error("bad request: {0}")]
     Request(#[from] RequestError),
+    /// The in-process transport refused the session: a robust one whose tightened rotor band
+    /// is empty (over HTTP: 422 `empty_rotor_band`).
+    #[error("empty rotor band: {0}")]
+    EmptyRotorBand(crate::guidance::thrust::EmptyRotorBand),
     /// A call out of order (a tick before the session exists).
     #[error("{0}")]
     State(&'static str),
     /// The token file of `CCOGUIDE_TOKEN_FILE` could not be read.
     #[error("{0}")]
     Token(#[from] super::auth::TokenError),
+}
+
+impl From<super::host::OpenError> for ClientError {
+    fn from(e: super::host::OpenError) -> Self {
+        match e {
+            super::host::OpenError::Request(r) => Self::Request(r),
+            super::host::OpenError::EmptyRotorBand(b) => Self::EmptyRotorBand(b),
+        }
+    }
 }
 
 /// One vehicle's guidance over the session API.

@@ -9,6 +9,7 @@
 //! | 408 | `request_timeout` | a body that arrived slower than the minimum rate (the connection is closed) |
 //! | 413 | `payload_too_large` | a body over the size limit (a declared one is refused before any of it is read) |
 //! | 415 | `unsupported_media_type` | a body that is not `application/json` |
+//! | 422 | `empty_rotor_band` | a robust session whose tightened rotor band [f⁻ + m, f⁺ − m] is empty for some rotor (no target could pass the thrust test (72)); the message names the rotor, its band and the margins that emptied it |
 //! | 503 | `overloaded` | the evaluator's queue or the session table is full (`Retry-After` set) |
 //! | 503 | `timeout` | the request took longer than the request timeout |
 //! | 500 | `internal` | a bug (a panic in a handler or in the evaluator); logged, the server goes on |
@@ -32,8 +33,8 @@ pub struct ErrorBody {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct ErrorDetail {
     /// Machine-readable code (`bad_request`, `unauthorized`, `not_found`, `method_not_allowed`,
-    /// `request_timeout`, `payload_too_large`, `unsupported_media_type`, `overloaded`,
-    /// `timeout`, `internal`).
+    /// `request_timeout`, `payload_too_large`, `unsupported_media_type`, `empty_rotor_band`,
+    /// `overloaded`, `timeout`, `internal`).
     pub code: String,
     /// One line for a person; for bad input it names the field (`samples.time_step: ...`).
     pub message: String,
@@ -118,6 +119,17 @@ impl ApiError {
         )
     }
 
+    /// 422: a robust session whose tightened rotor band is empty (`e` names the rotor, the band
+    /// and the bounds).
+    #[must_use]
+    pub fn empty_rotor_band(e: &crate::guidance::thrust::EmptyRotorBand) -> Self {
+        Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "empty_rotor_band",
+            e.to_string(),
+        )
+    }
+
     /// 503 with `Retry-After`: a bounded queue or table is full.
     pub fn overloaded(message: impl Into<String>, retry_after_s: u32) -> Self {
         Self {
@@ -164,6 +176,16 @@ impl ApiError {
 impl From<RequestError> for ApiError {
     fn from(e: RequestError) -> Self {
         Self::bad_request(e.to_string())
+    }
+}
+
+impl From<super::host::OpenError> for ApiError {
+    /// 400 for bad input, 422 for an empty rotor band.
+    fn from(e: super::host::OpenError) -> Self {
+        match e {
+            super::host::OpenError::Request(r) => r.into(),
+            super::host::OpenError::EmptyRotorBand(b) => Self::empty_rotor_band(&b),
+        }
     }
 }
 

@@ -29,6 +29,7 @@ use super::wire::{
 };
 use crate::control::ControlGains;
 use crate::guidance::session::{PendingTick, Session, TickOutput};
+use crate::guidance::thrust::{EmptyRotorBand, ThrustTables};
 use crate::guidance::{Guidance, GuidanceParams, GuidanceTables, Mode};
 use crate::model::plant::PlantState;
 use crate::model::vehicle::Vehicle;
@@ -203,6 +204,18 @@ pub struct SolveJob {
     pub backend: crate::guidance::backend::BackendKind,
 }
 
+/// Why a session could not open.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum OpenError {
+    /// Bad input (400 `bad_request`; the field named).
+    #[error(transparent)]
+    Request(#[from] RequestError),
+    /// A mode with the thrust test whose tightened rotor band is empty for some rotor: no
+    /// target could ever pass it (422 `empty_rotor_band`).
+    #[error(transparent)]
+    EmptyRotorBand(#[from] EmptyRotorBand),
+}
+
 /// The session host: the tables cache and the session lifecycle.
 #[derive(Debug, Default)]
 pub struct SessionHost {
@@ -242,12 +255,20 @@ impl SessionHost {
     }
 
     /// Opens the session `req` asks for (`POST /v1/sessions`): the session and the answer's
-    /// body, whose `id` and `ttl_s` the caller fills in.
+    /// body, whose `id` and `ttl_s` the caller fills in. A session whose mode has the thrust
+    /// test (72) and whose tightened rotor band is empty is refused
+    /// ([`OpenError::EmptyRotorBand`]): it could only ever hold its target.
     pub fn open(
         &self,
         req: &CreateSessionRequest,
-    ) -> Result<(HostedSession, SessionCreated), RequestError> {
+    ) -> Result<(HostedSession, SessionCreated), OpenError> {
         let prepared = req.prepare()?;
+        let g = &prepared.guidance;
+        if g.mode.checks_thrust()
+            && let Some(e) = ThrustTables::new(&g.vehicle, &g.params, &g.gains).empty_band()
+        {
+            return Err(e.into());
+        }
         let tables = self.tables(&prepared.guidance, prepared.samples.time_step)?;
         let session = Session::from_tables(
             tables,
@@ -258,7 +279,8 @@ impl SessionHost {
             &prepared.state,
             prepared.goal_r,
             prepared.desired_heading,
-        )?;
+        )
+        .map_err(RequestError::from)?;
         let created = SessionCreated {
             id: String::new(),
             mode: prepared.guidance.mode,

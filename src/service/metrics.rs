@@ -9,7 +9,7 @@
 //! | `ccoguide_backend_calls_total` | counter | `backend` | backend calls (`cpu`, `gpu`) |
 //! | `ccoguide_queue_depth` | gauge | | jobs waiting for the evaluator |
 //! | `ccoguide_sessions_live` | gauge | | live sessions |
-//! | `ccoguide_rejections_total` | counter | `reason` | `queue_full`, `session_cap`, `bad_request`, `payload_too_large`, `unsupported_media_type`, `timeout`, `internal` |
+//! | `ccoguide_rejections_total` | counter | `reason` | `queue_full`, `session_cap`, `bad_request`, `payload_too_large`, `unsupported_media_type`, `empty_rotor_band`, `timeout`, `internal` |
 //! | `ccoguide_gpu_fallbacks_total` | counter | | backend calls answered on the CPU although a GPU is configured |
 //! | `ccoguide_sessions_expired_total` | counter | | sessions dropped after their TTL |
 

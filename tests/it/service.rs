@@ -321,6 +321,12 @@ fn every_error_status_has_its_json_body() {
         (e.status, e.error_code().as_str()),
         (415, "unsupported_media_type")
     );
+    // 422: a robust session whose tightened rotor band is empty (it takes no slot of the cap).
+    let e = post(&a, &u("/v1/sessions"), &empty_band_session("robust"));
+    assert_eq!(
+        (e.status, e.error_code().as_str()),
+        (422, "empty_rotor_band")
+    );
     // 503 with Retry-After: past the session cap.
     let create = session_request(0);
     assert_eq!(post(&a, &u("/v1/sessions"), &create).status, 201);
@@ -410,6 +416,83 @@ fn tick_request(k: u32, ids: &[&str]) -> Value {
         "desired": {"heading": 0.1},
         "obstacles": obstacles,
     })
+}
+
+/// The session `gusty`'s robust run asks for (quad-x under 3× the paper's bounds: every
+/// rotor's tightened band is empty), in `mode`.
+fn empty_band_session(mode: &str) -> String {
+    use ccoguide::sim::closed_loop::{ClosedLoop, SimConfig, SimMode};
+    use ccoguide::sim::scenario::ScenarioKind;
+    let cl = ClosedLoop::new(&SimConfig::new(ScenarioKind::Gusty, 0, SimMode::Robust)).unwrap();
+    let mut v = serde_json::to_value(cl.session_request().unwrap()).unwrap();
+    v["mode"] = json!(mode);
+    v.to_string()
+}
+
+#[test]
+fn a_robust_session_with_an_empty_rotor_band_is_refused_up_front() {
+    // Given the bounds of `gusty` on quad-x (margins wider than half of F), creating a robust
+    // session answers 422 `empty_rotor_band` with one line naming the rotor, its band and the
+    // margins of ΔF and 2K1 + ΔW̄; the same session without the thrust test opens; and a
+    // stateless solve with those parameters still answers `no_feasible_sample` (hold).
+    let s = server(cpu_config());
+    let a = agent();
+    let base = s.url();
+    let e = post(
+        &a,
+        &format!("{base}/v1/sessions"),
+        &empty_band_session("robust"),
+    );
+    assert_eq!(
+        (e.status, e.error_code().as_str()),
+        (422, "empty_rotor_band"),
+        "{}",
+        e.body
+    );
+    let msg = e.json()["error"]["message"].as_str().unwrap().to_owned();
+    assert_eq!(msg.lines().count(), 1, "{msg}");
+    for want in [
+        "rotor 1 of 4",
+        "tightened band",
+        "ΔF",
+        "delta_w",
+        "epsilon_r",
+        "f_max",
+    ] {
+        assert!(msg.contains(want), "{want:?} not in {msg}");
+    }
+    // The band quoted is empty: its lower end above its upper end.
+    let band: Vec<f64> = msg
+        .split_once("= [")
+        .unwrap()
+        .1
+        .split(']')
+        .next()
+        .unwrap()
+        .split(", ")
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert!(band[0] > band[1], "{band:?}");
+    let c = post(
+        &a,
+        &format!("{base}/v1/sessions"),
+        &empty_band_session("robust-no-thrust"),
+    );
+    assert_eq!(c.status, 201, "{}", c.body);
+    let session: Value = serde_json::from_str(&empty_band_session("robust")).unwrap();
+    let mut solve: Value = serde_json::from_str(GOOD).unwrap();
+    solve["params"] = session["params"].clone();
+    solve["vehicle"] = session["vehicle"].clone();
+    solve["mode"] = json!("robust");
+    let r = post(&a, &format!("{base}/v1/solve"), &solve.to_string());
+    assert_eq!(r.status, 200, "{}", r.body);
+    assert_eq!(r.json()["outcome"], "no_feasible_sample");
+    let m = get(&a, &format!("{base}/metrics")).body;
+    assert!(
+        m.lines()
+            .any(|l| l.starts_with("ccoguide_rejections_total{reason=\"empty_rotor_band\"} 1")),
+        "{m}"
+    );
 }
 
 fn create(a: &ureq::Agent, base: &str, seed: u64) -> String {
