@@ -4,6 +4,7 @@
 pub mod calibrate;
 pub mod closed_loop;
 pub mod cloud_plot;
+pub mod hindsight;
 pub mod mc_plots;
 pub mod montecarlo;
 pub mod output;

@@ -21,6 +21,7 @@ mod guidance_obstacles;
 mod guidance_prediction;
 mod guidance_select;
 mod guidance_thrust;
+mod hindsight;
 mod math_differentiator;
 mod math_filter;
 mod math_so3;
