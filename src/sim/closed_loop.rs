@@ -24,6 +24,7 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use super::hindsight::{CollisionClass, HindsightInput};
 use super::record::{Accumulator, Row, Summary, percentile};
 use super::scenario::{Scenario, ScenarioKind};
 use super::scenario_file::{ScenarioError, ScenarioSpec};
@@ -38,8 +39,8 @@ use crate::guidance::backend::{Backend, BackendKind};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
 use crate::guidance::samples::{SamplePreset, SampleSpec, tick_seed};
-use crate::guidance::{GuidanceParams, Mode, Outcome};
-use crate::math::filter::ReferenceFilters;
+use crate::guidance::{GuidanceParams, Mode, Outcome, Target};
+use crate::math::filter::{ReferenceFilters, ReferenceState};
 use crate::math::so3::{Euler123, rotation_angle};
 use crate::model::disturbance::Disturbance;
 use crate::model::plant::{Plant, PlantState};
@@ -391,6 +392,83 @@ pub enum FailureKind {
     Guidance,
 }
 
+/// A guidance tick as the hindsight classification needs it ([`super::hindsight`]).
+#[derive(Clone, Debug)]
+struct TickAnchor {
+    /// Tick index (its samples' seed).
+    tick: u64,
+    /// Time \[s\].
+    t: f64,
+    /// The reference-filter state at the tick.
+    reference: ReferenceState,
+    /// The target held before the tick.
+    hold: Target,
+    /// ψ̌ at the tick \[rad\].
+    desired_heading: f64,
+}
+
+/// The first contact of a run.
+#[derive(Clone, Debug)]
+struct FirstContact {
+    /// Its time \[s\].
+    t: f64,
+    /// ‖v‖ then [m/s].
+    speed_mps: f64,
+    /// `max_time_to_collision` ticks in the stretch going on then.
+    fallback_ticks: u64,
+    /// Where the hindsight classification starts: the stretch's first tick, or the tick in
+    /// force (None in `direct`).
+    anchor: Option<TickAnchor>,
+}
+
+/// The stretches of `max_time_to_collision` ticks, and the first contact.
+#[derive(Clone, Debug, Default)]
+struct FallbackLog {
+    /// Ticks of the stretch going on (0: the last tick was not a fallback tick).
+    current: u64,
+    /// The longest stretch so far, in ticks.
+    longest: u64,
+    /// The first tick of the stretch going on.
+    stretch_start: Option<TickAnchor>,
+    /// The last tick.
+    last: Option<TickAnchor>,
+    first_contact: Option<FirstContact>,
+}
+
+impl FallbackLog {
+    /// Notes tick `anchor` with `outcome`.
+    fn tick(&mut self, anchor: TickAnchor, outcome: Outcome) {
+        if outcome == Outcome::MaxTimeToCollision {
+            if self.current == 0 {
+                self.stretch_start = Some(anchor.clone());
+            }
+            self.current += 1;
+            self.longest = self.longest.max(self.current);
+        } else {
+            self.current = 0;
+            self.stretch_start = None;
+        }
+        self.last = Some(anchor);
+    }
+
+    /// Notes a contact at `t` \[s\] (the first one only counts) at speed `speed_mps`.
+    fn contact(&mut self, t: f64, speed_mps: f64) {
+        if self.first_contact.is_some() {
+            return;
+        }
+        self.first_contact = Some(FirstContact {
+            t,
+            speed_mps,
+            fallback_ticks: self.current,
+            anchor: if self.current > 0 {
+                self.stretch_start.clone()
+            } else {
+                self.last.clone()
+            },
+        });
+    }
+}
+
 /// One closed-loop run, stepped from outside: one control step at a time, with the guidance
 /// ticks asked for and answered by the caller (over any transport of the session API, or
 /// batched with other runs: `sim::montecarlo` advances many in lockstep).
@@ -448,6 +526,7 @@ pub struct ClosedLoop {
     /// Lowest and highest rotor command since the last tick \[N\].
     rotor_since_tick: Option<[f64; 2]>,
     closest_cloud: Option<ClosestCloud>,
+    fallback: FallbackLog,
 }
 
 /// Distance to the goal that counts as reached \[m\] (`time_to_goal_s`).
@@ -563,6 +642,7 @@ impl ClosedLoop {
             tick_count: 0,
             rotor_since_tick: None,
             closest_cloud: None,
+            fallback: FallbackLog::default(),
             gp,
             gains: config.control.gains.clone(),
             vehicle,
@@ -751,6 +831,20 @@ impl ClosedLoop {
             *row = Vector3::from(*r);
         }
         self.reference.heading.clone_from(&out.reference.heading);
+        let t = self.time();
+        self.fallback.tick(
+            TickAnchor {
+                tick: self.tick_count,
+                t,
+                reference: self.reference.clone(),
+                hold: Target {
+                    velocity_r: self.v_star,
+                    heading: self.psi_star,
+                },
+                desired_heading: self.sc.desired_heading(t),
+            },
+            out.outcome,
+        );
         self.v_star = Vector3::from(out.target_velocity);
         self.psi_star = out.target_heading;
         if out.backend == Backend::Gpu {
@@ -903,6 +997,7 @@ impl ClosedLoop {
                 if !self.inside[i] {
                     self.inside[i] = true;
                     acc.collisions += 1;
+                    self.fallback.contact(t, speed);
                     self.depth[i] = 0.0;
                     if let Some(rec) = &mut self.recording {
                         rec.collision(t, &format!("o{i}"), clearance);
@@ -962,6 +1057,50 @@ impl ClosedLoop {
         true
     }
 
+    /// The hindsight class of the first contact from `anchor` ([`super::hindsight`]); None
+    /// in `direct` (and, logged, if the classification could not be set up).
+    fn classify(&self, anchor: &TickAnchor) -> Option<CollisionClass> {
+        let mode = self.mode.guidance()?;
+        let started = Instant::now();
+        let input = HindsightInput {
+            mode,
+            params: &self.gp,
+            gains: &self.gains,
+            vehicle: &self.vehicle,
+            samples: &self.samples,
+            tick: anchor.tick,
+            t0_s: anchor.t,
+            reference: &anchor.reference,
+            hold: anchor.hold,
+            goal_r: self.sc.goal_r,
+            desired_heading: anchor.desired_heading,
+            obstacles: &self.sc.obstacles,
+        };
+        match super::hindsight::classify(&input) {
+            Ok(h) => {
+                tracing::debug!(
+                    seed = self.seed,
+                    mode = mode.name(),
+                    t0_s = anchor.t,
+                    class = h.class.name(),
+                    samples = h.samples,
+                    reachable = h.reachable,
+                    tolerance_m = h.tolerance_m,
+                    elapsed_s = started.elapsed().as_secs_f64(),
+                    "hindsight classification of the first contact"
+                );
+                Some(h.class)
+            }
+            Err(e) => {
+                tracing::warn!(
+                    seed = self.seed,
+                    "cannot classify the collision by hindsight: {e}"
+                );
+                None
+            }
+        }
+    }
+
     /// Keeps the tick problems a transport recorded (see [`SimConfig::record_ticks`]).
     pub fn set_recorded_ticks(&mut self, ticks: Vec<OwnedProblem>) {
         self.ticks = ticks;
@@ -975,6 +1114,25 @@ impl ClosedLoop {
             if ins {
                 self.acc.collision_depths.push(self.depth[i]);
             }
+        }
+        let period_s = self.steps_per_tick as f64 * self.dt;
+        let contact = self.fallback.first_contact.clone();
+        let collision_class = contact
+            .as_ref()
+            .and_then(|c| c.anchor.as_ref())
+            .and_then(|a| self.classify(a));
+        if let (Some(rec), Some(c), Some(class)) = (&mut self.recording, &contact, collision_class)
+        {
+            rec.note(
+                self.k as f64 / self.rate,
+                format!(
+                    "first contact at t = {:.2} s, speed {:.2} m/s, after {:.2} s of max_time_to_collision ticks: collision_class {class} (hindsight from the tick at t = {:.2} s)",
+                    c.t,
+                    c.speed_mps,
+                    c.fallback_ticks as f64 * period_s,
+                    c.anchor.as_ref().map_or(c.t, |a| a.t),
+                ),
+            );
         }
         let acc = &self.acc;
         let summary = Summary {
@@ -1007,6 +1165,11 @@ impl ClosedLoop {
                 max_time_to_collision: acc.outcomes[1],
                 no_feasible_sample: acc.outcomes[2],
             },
+            fallback_ticks: acc.outcomes[1],
+            longest_fallback_s: self.fallback.longest as f64 * period_s,
+            fallback_before_contact_s: contact.as_ref().map(|c| c.fallback_ticks as f64 * period_s),
+            speed_at_contact_mps: contact.as_ref().map(|c| c.speed_mps),
+            collision_class,
             gpu_ticks: self.gpu_ticks,
             adapter: self.adapter.clone(),
             guidance_p50_us: percentile(&mut self.tick_us.clone(), 0.5),
@@ -1092,4 +1255,58 @@ pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
         return Err(SimError::Recording(e.clone()));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn anchor(tick: u64) -> TickAnchor {
+        TickAnchor {
+            tick,
+            t: tick as f64 * 0.02,
+            reference: ReferenceState {
+                position: vec![Vector3::zeros(); 4],
+                heading: vec![0.0; 2],
+            },
+            hold: Target {
+                velocity_r: Vector3::zeros(),
+                heading: 0.0,
+            },
+            desired_heading: 0.0,
+        }
+    }
+
+    #[test]
+    fn fallback_stretches_and_the_contact_anchor() {
+        // Given ticks free, fallback ×2, hold, fallback ×3: the longest stretch is 3 ticks, and
+        // a contact now anchors at the stretch's first tick (4) with 3 ticks of fallback; a
+        // later contact changes nothing.
+        use Outcome::{CollisionFree as F, MaxTimeToCollision as M, NoFeasibleSample as N};
+        let mut log = FallbackLog::default();
+        for (k, o) in [F, M, M, N, M, M, M].into_iter().enumerate() {
+            log.tick(anchor(k as u64), o);
+        }
+        assert_eq!((log.current, log.longest), (3, 3));
+        log.contact(0.15, 2.0);
+        let c = log.first_contact.clone().unwrap();
+        assert_eq!((c.fallback_ticks, c.anchor.unwrap().tick), (3, 4));
+        assert_eq!((c.t, c.speed_mps), (0.15, 2.0));
+        log.tick(anchor(7), F);
+        log.contact(0.2, 1.0);
+        assert_eq!(log.first_contact.unwrap().t, 0.15);
+        // A contact while the tick in force is not a fallback tick anchors at that tick, with 0.
+        let mut log = FallbackLog::default();
+        for (k, o) in [M, M, F].into_iter().enumerate() {
+            log.tick(anchor(k as u64), o);
+        }
+        log.contact(0.06, 1.0);
+        let c = log.first_contact.unwrap();
+        assert_eq!((c.fallback_ticks, c.anchor.unwrap().tick), (0, 2));
+        assert_eq!(log.longest, 2);
+        // No tick at all (direct): no anchor.
+        let mut log = FallbackLog::default();
+        log.contact(0.0, 0.0);
+        assert!(log.first_contact.unwrap().anchor.is_none());
+    }
 }

@@ -15,7 +15,9 @@
 //!
 //! Rates are over the runs that did not fail; a failed run (a command the controller refused,
 //! a non-finite state, a session or tick the guidance refused) is counted in `failed_runs` and
-//! kept in `runs.csv` with its reason; a mode whose runs all failed has null rates.
+//! kept in `runs.csv` with its reason; a mode whose runs all failed has null rates. A collided
+//! run is classed `avoidable` or `trapped` by hindsight ([`super::hindsight`]); the table
+//! splits CR by the class.
 //! `table.json` lists the modes in the order the user gave them (and records it in
 //! `mode_order`), as `table.md` and the figures do.
 
@@ -27,6 +29,7 @@ use serde::{Deserialize, Serialize};
 use super::closed_loop::{
     ClosedLoop, FailureKind, RunOutput, SimConfig, Transport, run, run_samples,
 };
+use super::hindsight::CollisionClass;
 use super::record::{Summary, percentile};
 use super::runner::run_parallel;
 use super::scenario::ScenarioKind;
@@ -261,6 +264,16 @@ pub struct RunRecord {
     pub scenario: String,
     /// Seed of the run's velocity samples.
     pub sample_seed: u64,
+    /// `max_time_to_collision` ticks (the fallback of eq. (77)).
+    pub fallback_ticks: u64,
+    /// Longest uninterrupted stretch of them \[s\].
+    pub longest_fallback_s: f64,
+    /// With a collision: the stretch of them going on at the first contact \[s\].
+    pub fallback_before_contact_s: Option<f64>,
+    /// With a collision: ‖v‖ at the first contact [m/s].
+    pub speed_at_contact_mps: Option<f64>,
+    /// With a collision: `avoidable` or `trapped` (`sim::hindsight`).
+    pub collision_class: Option<CollisionClass>,
 }
 
 impl RunRecord {
@@ -288,6 +301,11 @@ impl RunRecord {
             gpu_ticks: s.gpu_ticks,
             scenario: s.scenario.clone(),
             sample_seed: s.sample_seed,
+            fallback_ticks: s.fallback_ticks,
+            longest_fallback_s: s.longest_fallback_s,
+            fallback_before_contact_s: s.fallback_before_contact_s,
+            speed_at_contact_mps: s.speed_at_contact_mps,
+            collision_class: s.collision_class,
         }
     }
 }
@@ -329,6 +347,20 @@ pub struct ModeStats {
     pub collision_rate_ci95: Option<[f64; 2]>,
     /// CR counting only collisions deeper than 5 cm.
     pub collision_rate_5cm: Option<f64>,
+    /// Runs whose first collision was `avoidable` by hindsight ÷ completed runs (a target
+    /// within the rotor band cleared the obstacles' true paths: `sim::hindsight`).
+    pub collision_rate_avoidable: Option<f64>,
+    /// 95 % Wilson interval of it.
+    pub collision_rate_avoidable_ci95: Option<[f64; 2]>,
+    /// Runs whose first collision was `trapped` (no such target) ÷ completed runs.
+    pub collision_rate_trapped: Option<f64>,
+    /// 95 % Wilson interval of it.
+    pub collision_rate_trapped_ci95: Option<[f64; 2]>,
+    /// Mean `max_time_to_collision` ticks per completed run.
+    pub fallback_ticks_mean: Option<f64>,
+    /// Median (nearest rank) over the completed runs of their longest stretch of
+    /// `max_time_to_collision` ticks \[s\].
+    pub longest_fallback_s_p50: Option<f64>,
     /// Collisions ÷ runs with collisions (the paper's ACI); null without collisions.
     pub aci: Option<f64>,
     /// Runs whose speed stayed ≤ v_max.
@@ -358,6 +390,16 @@ impl ModeStats {
         let rate = |k: usize| (n > 0).then(|| k as f64 / n as f64);
         let ci = |k: usize| (n > 0).then(|| wilson95(k, n));
         let collided = done.iter().filter(|r| r.collisions > 0).count();
+        let of_class = |c: CollisionClass| {
+            done.iter()
+                .filter(|r| r.collisions > 0 && r.collision_class == Some(c))
+                .count()
+        };
+        let (avoidable, trapped) = (
+            of_class(CollisionClass::Avoidable),
+            of_class(CollisionClass::Trapped),
+        );
+        let mut longest: Vec<f64> = done.iter().map(|r| r.longest_fallback_s).collect();
         let total: u32 = done.iter().map(|r| r.collisions).sum();
         let reached = done
             .iter()
@@ -374,6 +416,13 @@ impl ModeStats {
             collision_rate: rate(collided),
             collision_rate_ci95: ci(collided),
             collision_rate_5cm: rate(done.iter().filter(|r| r.collisions_5cm > 0).count()),
+            collision_rate_avoidable: rate(avoidable),
+            collision_rate_avoidable_ci95: ci(avoidable),
+            collision_rate_trapped: rate(trapped),
+            collision_rate_trapped_ci95: ci(trapped),
+            fallback_ticks_mean: (n > 0)
+                .then(|| done.iter().map(|r| r.fallback_ticks as f64).sum::<f64>() / n as f64),
+            longest_fallback_s_p50: (n > 0).then(|| percentile(&mut longest, 0.5)),
             aci: (collided > 0).then(|| f64::from(total) / collided as f64),
             velocity_ok_rate: rate(done.iter().filter(|r| r.velocity_ok).count()),
             thrust_ok_rate: rate(done.iter().filter(|r| r.thrust_ok).count()),
@@ -726,15 +775,25 @@ fn pct_ci(x: Option<f64>, ci: Option<[f64; 2]>) -> String {
 }
 
 /// The columns one mode's row shares between `table.md` and the suite's.
-pub(super) const ROW_HEADER: &str = "CR [95 % CI] | CR > 5 cm | ACI | speed in V | rotors in F | failed | min clearance [m] | goal reached [95 % CI] | time to goal p50 [s]";
+pub(super) const ROW_HEADER: &str = "CR [95 % CI] | CR avoidable · trapped | CR > 5 cm | ACI | fallback ticks mean · longest p50 [s] | speed in V | rotors in F | failed | min clearance [m] | goal reached [95 % CI] | time to goal p50 [s]";
+
+/// Columns of [`ROW_HEADER`].
+pub(super) const ROW_COLUMNS: usize = 11;
 
 /// One mode's cells under [`ROW_HEADER`].
 pub(super) fn row_cells(m: &ModeStats) -> String {
+    let fallback = match (m.fallback_ticks_mean, m.longest_fallback_s_p50) {
+        (Some(mean), Some(p50)) => format!("{mean:.1} · {p50:.2}"),
+        _ => "—".into(),
+    };
     format!(
-        "{} | {} | {} | {} | {} | {} | {} | {} | {}",
+        "{} | {} · {} | {} | {} | {} | {} | {} | {} | {} | {} | {}",
         pct_ci(m.collision_rate, m.collision_rate_ci95),
+        pct(m.collision_rate_avoidable),
+        pct(m.collision_rate_trapped),
         pct(m.collision_rate_5cm),
         m.aci.map_or("—".into(), |a| format!("{a:.2}")),
+        fallback,
         pct(m.velocity_ok_rate),
         pct(m.thrust_ok_rate),
         m.failed_runs,
@@ -785,7 +844,7 @@ pub fn markdown(t: &Table) -> String {
         t.backend,
     );
     s.push_str(&format!("| mode | {ROW_HEADER} | paper CR | paper ACI |\n"));
-    s.push_str(&format!("|{}\n", " --- |".repeat(12)));
+    s.push_str(&format!("|{}\n", " --- |".repeat(ROW_COLUMNS + 3)));
     for (name, m) in t.modes.iter() {
         let paper = PAPER_TABLE_2.iter().find(|p| p.0 == name);
         s.push_str(&format!(
@@ -797,6 +856,6 @@ pub fn markdown(t: &Table) -> String {
                 .map_or("—".into(), |a| format!("{a:.2}")),
         ));
     }
-    s.push_str("\nRates are over the runs that did not fail (— when every run failed). The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
+    s.push_str("\nRates are over the runs that did not fail (— when every run failed). CR avoidable · trapped splits CR by the hindsight class of each collided run's first contact (avoidable: a target within the rotor band, from the start of the fallback stretch before the contact, clears the obstacles' true paths; trapped: none does). Fallback ticks are `max_time_to_collision` ticks (eq. (77)), the longest stretch of them per run in s. The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
     s
 }

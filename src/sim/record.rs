@@ -169,6 +169,23 @@ pub struct Summary {
     pub guidance_ticks: u64,
     /// How the guidance ticks ended (all zero in `direct`).
     pub outcomes: OutcomeCounts,
+    /// `max_time_to_collision` ticks: the fallback of eq. (77), every candidate inside the CCO
+    /// and the one with the largest time to collision flown.
+    pub fallback_ticks: u64,
+    /// The longest uninterrupted stretch of `max_time_to_collision` ticks \[s\] (ticks × the
+    /// guidance period).
+    pub longest_fallback_s: f64,
+    /// With a collision: the length of the stretch of `max_time_to_collision` ticks going on
+    /// when the first contact began \[s\] (0 when the tick in force then was not one); null
+    /// without a collision.
+    pub fallback_before_contact_s: Option<f64>,
+    /// With a collision: the vehicle's speed ‖v‖ at the first contact [m/s]; null without.
+    pub speed_at_contact_mps: Option<f64>,
+    /// With a collision in a guided mode: `avoidable` or `trapped`, by hindsight
+    /// ([`super::hindsight`]: could a target within the rotor band, from the start of the
+    /// fallback stretch before the first contact, have cleared the obstacles' true paths?);
+    /// null without a collision (and in `direct`).
+    pub collision_class: Option<super::hindsight::CollisionClass>,
     /// Ticks the GPU answered (the others ran on the CPU).
     pub gpu_ticks: u64,
     /// The GPU adapter, when the GPU answered.

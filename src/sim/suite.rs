@@ -19,8 +19,8 @@ use serde::de::{MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::montecarlo::{
-    ModeStats, MonteCarlo, MonteCarloConfig, Progress, ROW_HEADER, RunRecord, Table, answered_by,
-    fly, row_cells, samples_label, seeds_label, table_of, write, write_tables,
+    ModeStats, MonteCarlo, MonteCarloConfig, Progress, ROW_COLUMNS, ROW_HEADER, RunRecord, Table,
+    answered_by, fly, row_cells, samples_label, seeds_label, table_of, write, write_tables,
 };
 use super::scenario_file::ScenarioSpec;
 use crate::error::{ParamError, SimError};
@@ -372,7 +372,7 @@ pub fn suite_markdown(t: &SuiteTable) -> String {
         t.backend,
     );
     s.push_str(&format!("| scenario | τ [s] | mode | {ROW_HEADER} |\n"));
-    s.push_str(&format!("|{}\n", " --- |".repeat(12)));
+    s.push_str(&format!("|{}\n", " --- |".repeat(ROW_COLUMNS + 3)));
     for (name, sc) in t.scenarios.iter() {
         for (mode, m) in sc.modes.iter() {
             s.push_str(&format!(
@@ -382,7 +382,7 @@ pub fn suite_markdown(t: &SuiteTable) -> String {
             ));
         }
     }
-    s.push_str("\nRates are over the runs that did not fail (— when every run failed); intervals are 95 % Wilson intervals. Each scenario's parameters are in table.json (`scenarios.<name>.params`).\n");
+    s.push_str("\nRates are over the runs that did not fail (— when every run failed); intervals are 95 % Wilson intervals. CR avoidable · trapped splits CR by the hindsight class of each collided run's first contact; fallback ticks are `max_time_to_collision` ticks (eq. (77)). Each scenario's parameters are in table.json (`scenarios.<name>.params`).\n");
     s
 }
 

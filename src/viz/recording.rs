@@ -98,6 +98,11 @@ impl RunRecording {
         self.scene.collision(t, obstacle, clearance_m);
     }
 
+    /// Records a line on `/log` at `t` \[s\].
+    pub fn note(&mut self, t: f64, message: String) {
+        self.scene.note(t, message);
+    }
+
     /// Finishes the file.
     pub fn close(mut self) -> Result<Recorded, RecordingError> {
         let started = Instant::now();

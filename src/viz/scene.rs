@@ -17,7 +17,7 @@
 //! | `/guidance/samples` | `foxglove.PointCloud` | ticks with a cloud | each velocity sample at vehicle position + v × [`CLOUD_SCALE`] s, coloured by its [`CloudClass`] (fields x, y, z, red, green, blue, alpha, class) |
 //! | `/telemetry` | `ccoguide.Telemetry` | every tick | speed, rotor thrusts, clearance, outcome, t_col, tick latency, backend |
 //! | `/events/collision` | `ccoguide.CollisionEvent` | each entry into a collision | which obstacle, the depth so far |
-//! | `/log` | `foxglove.Log` | each collision | the same as a warning line |
+//! | `/log` | `foxglove.Log` | each collision; a collided run's end | the same as a warning line; the first contact's hindsight class (`collision_class`) |
 
 use foxglove::messages::{
     ArrowPrimitive, Color, FrameTransform, LinePrimitive, Log, PackedElementField, Point3,
@@ -623,6 +623,20 @@ impl SceneChannels {
                 ..Log::default()
             },
             at,
+        );
+    }
+
+    /// Logs `message` on `/log` at `t` \[s\] (level info).
+    pub fn note(&self, t: f64, message: String) {
+        self.log.log_with_time(
+            &Log {
+                timestamp: stamp(t),
+                level: log::Level::Info as i32,
+                message,
+                name: "ccoguide".to_owned(),
+                ..Log::default()
+            },
+            log_time(t),
         );
     }
 

@@ -1,5 +1,6 @@
 //! The hindsight classification of a collision (`sim::hindsight`): hand-made cases that must be
-//! `avoidable` and `trapped`, the witness checked against an independent prediction.
+//! `avoidable` and `trapped`, the witness checked against an independent prediction, and the
+//! classes as closed loops and the Monte Carlo write them.
 
 use ccoguide::control::{ControlGains, initial_reference};
 use ccoguide::guidance::samples::SampleSpec;
@@ -167,4 +168,160 @@ fn an_obstacle_already_overlapping_or_too_fast_to_leave_is_trapped() {
         classify_at(&s, Mode::OriginalCco, &later).class,
         CollisionClass::Avoidable
     );
+}
+
+#[test]
+fn slow_the_monte_carlo_writes_the_fallback_and_class_columns() {
+    // Given paper-mc seeds 0–2 with the paper's samples and τ = 5 s in robust and original-cco
+    // mode (every robust run and original-cco seed 1 collide), runs.csv carries
+    // fallback_ticks and longest_fallback_s for every run and, for exactly the collided ones,
+    // fallback_before_contact_s, speed_at_contact_mps and collision_class (both classes occur
+    // here); the table's avoidable and trapped rates add up to CR, each with its Wilson
+    // interval; `sim` of a run writes the same fields in its summary; the collided run's MCAP
+    // file says the class on /log; and two shards merge to the whole run's table.json and
+    // runs.csv (timing fields aside), classes included.
+    use ccoguide::sim::closed_loop::run;
+    use ccoguide::sim::montecarlo::{McapRuns, MonteCarloConfig, montecarlo, wilson95, write};
+    use ccoguide::sim::suite::{Merged, Shard, merge};
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("hindsight_mc");
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = MonteCarloConfig {
+        runs: 3,
+        modes: vec![Mode::Robust, Mode::OriginalCco],
+        samples: ccoguide::guidance::samples::SamplePreset::Paper,
+        params: GuidanceParams::paper(),
+        mcap: McapRuns::Collided,
+        mcap_dir: Some(dir.join("mcap")),
+        ..MonteCarloConfig::default()
+    };
+    let mc = montecarlo(&cfg, &|_, _, _| {}).unwrap();
+    write(&dir, &mc).unwrap();
+    let mut rd = csv::Reader::from_path(dir.join("runs.csv")).unwrap();
+    let header: Vec<String> = rd.headers().unwrap().iter().map(str::to_owned).collect();
+    let at = |n: &str| {
+        header
+            .iter()
+            .position(|h| h == n)
+            .unwrap_or_else(|| panic!("runs.csv lacks {n}"))
+    };
+    let mut classes = Vec::new();
+    for rec in rd.records() {
+        let rec = rec.unwrap();
+        let collided = rec[at("collisions")].parse::<u32>().unwrap() > 0;
+        let ticks: u64 = rec[at("fallback_ticks")].parse().unwrap();
+        let longest: f64 = rec[at("longest_fallback_s")].parse().unwrap();
+        // The longest stretch is at most every fallback tick, at 50 Hz.
+        assert!(longest <= ticks as f64 * 0.02 + 1e-9 && (ticks == 0) == (longest == 0.0));
+        for col in [
+            "fallback_before_contact_s",
+            "speed_at_contact_mps",
+            "collision_class",
+        ] {
+            assert_eq!(!rec[at(col)].is_empty(), collided, "{col}: {:?}", &rec);
+        }
+        if collided {
+            let before: f64 = rec[at("fallback_before_contact_s")].parse().unwrap();
+            assert!(before <= longest + 1e-9);
+            assert!(rec[at("speed_at_contact_mps")].parse::<f64>().unwrap() > 0.0);
+            classes.push(rec[at("collision_class")].to_owned());
+        }
+    }
+    assert_eq!(classes.len(), 4, "{classes:?}");
+    assert!(classes.iter().any(|c| c == "avoidable") && classes.iter().any(|c| c == "trapped"));
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
+    for (mode, m) in t["modes"].as_object().unwrap() {
+        let f = |k: &str| m[k].as_f64().unwrap_or_else(|| panic!("{mode}: {k}"));
+        let n = m["completed_runs"].as_u64().unwrap() as usize;
+        let (a, tr) = (f("collision_rate_avoidable"), f("collision_rate_trapped"));
+        assert!((a + tr - f("collision_rate")).abs() < 1e-12, "{mode}");
+        let k = (a * n as f64).round() as usize;
+        assert_eq!(
+            m["collision_rate_avoidable_ci95"],
+            serde_json::json!(wilson95(k, n))
+        );
+        assert!(m["collision_rate_trapped_ci95"].is_array());
+        assert!(f("fallback_ticks_mean") >= 0.0 && f("longest_fallback_s_p50") >= 0.0);
+    }
+    let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert!(md.contains("CR avoidable · trapped"));
+    // Each collided run replayed alone gives the same fields; its summary's counts agree.
+    for (k, r) in mc.runs.iter().enumerate() {
+        let mode = cfg.modes[k / cfg.runs];
+        let s = run(&cfg.sim_config(mode, k % cfg.runs).unwrap())
+            .unwrap()
+            .summary;
+        assert_eq!(s.fallback_ticks, s.outcomes.max_time_to_collision);
+        assert_eq!(
+            (
+                s.fallback_ticks,
+                s.longest_fallback_s,
+                s.fallback_before_contact_s,
+                s.speed_at_contact_mps,
+                s.collision_class
+            ),
+            (
+                r.fallback_ticks,
+                r.longest_fallback_s,
+                r.fallback_before_contact_s,
+                r.speed_at_contact_mps,
+                r.collision_class
+            ),
+            "run {k}"
+        );
+        // The MCAP of a collided run ends with the class on /log.
+        if let Some(class) = r.collision_class {
+            let file = dir.join(format!("mcap/{}-seed{}.mcap", r.mode, r.seed));
+            let topics = crate::viz::read_mcap(&file);
+            let want = format!("collision_class {class}");
+            let logged = topics["/log"]
+                .2
+                .iter()
+                .any(|(_, data)| String::from_utf8_lossy(data).contains(&want));
+            assert!(logged, "{} lacks {want:?} on /log", file.display());
+        }
+    }
+    // Shards 0/2 and 1/2, merged: the whole run's table and runs.
+    let dirs: Vec<std::path::PathBuf> = (0..2)
+        .map(|index| {
+            let shard = Shard { index, count: 2 };
+            let c = MonteCarloConfig {
+                shard: Some(shard),
+                mcap: McapRuns::None,
+                ..cfg.clone()
+            };
+            let d = shard.dir(&dir);
+            write(&d, &montecarlo(&c, &|_, _, _| {}).unwrap()).unwrap();
+            d
+        })
+        .collect();
+    let Merged::One(merged) = merge(&dirs).unwrap() else {
+        panic!("one scenario merges to one table")
+    };
+    let untimed_table = |t: &ccoguide::sim::montecarlo::Table| {
+        let mut v = serde_json::to_value(t).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        for m in v["modes"].as_object_mut().unwrap().values_mut() {
+            m.as_object_mut().unwrap().remove("guidance_p50_us");
+        }
+        v
+    };
+    assert_eq!(untimed_table(&merged.table), untimed_table(&mc.table));
+    let untimed_runs = |runs: &[ccoguide::sim::montecarlo::RunRecord]| -> Vec<_> {
+        runs.iter()
+            .map(|r| {
+                (
+                    r.seed,
+                    r.mode.clone(),
+                    r.collisions,
+                    r.fallback_ticks,
+                    r.longest_fallback_s,
+                    r.fallback_before_contact_s,
+                    r.speed_at_contact_mps,
+                    r.collision_class,
+                )
+            })
+            .collect()
+    };
+    assert_eq!(untimed_runs(&merged.runs), untimed_runs(&mc.runs));
 }

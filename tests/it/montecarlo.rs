@@ -244,6 +244,11 @@ fn a_mode_whose_runs_all_failed_has_null_rates() {
         gpu_ticks: 0,
         scenario: "paper-mc".into(),
         sample_seed: 1,
+        fallback_ticks: 0,
+        longest_fallback_s: 0.0,
+        fallback_before_contact_s: None,
+        speed_at_contact_mps: None,
+        collision_class: None,
     };
     let m = ModeStats::of(&[failed.clone(), RunRecord { seed: 1, ..failed }]);
     assert_eq!((m.completed_runs, m.failed_runs), (0, 2));

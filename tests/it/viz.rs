@@ -148,7 +148,7 @@ fn telemetry(data: &[u8], numbers: &BTreeMap<String, u32>) -> Telemetry {
 }
 
 /// Every message of an MCAP file: topic → (schema name, [(log time, data)]).
-fn read_mcap(path: &Path) -> BTreeMap<String, (String, Vec<u8>, Vec<(u64, Vec<u8>)>)> {
+pub(crate) fn read_mcap(path: &Path) -> BTreeMap<String, (String, Vec<u8>, Vec<(u64, Vec<u8>)>)> {
     let bytes = std::fs::read(path).unwrap();
     let mut topics: BTreeMap<String, (String, Vec<u8>, Vec<(u64, Vec<u8>)>)> = BTreeMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
