@@ -114,6 +114,10 @@ pub enum SimError {
     /// The guidance service refused a request or could not be reached.
     #[error("guidance: {0}")]
     Guidance(String),
+    /// A robust run whose tightened rotor band is empty: no target can pass the thrust test
+    /// (72), so the run is refused before it flies.
+    #[error("empty rotor band: {0}")]
+    EmptyRotorBand(#[from] crate::guidance::thrust::EmptyRotorBand),
     /// Writing an output failed.
     #[error("cannot write {path}: {source}")]
     Io {

@@ -137,7 +137,7 @@ enum Command {
     /// (robust CR 8 % and 9 % with default, 3 % and 5 % with dense, at 8–14 times the tick
     /// cost; a larger epsilon_r narrows the rotor band and makes it worse); disturbances that
     /// leave `ccoguide scenario FILE`'s rotor band without hover (gusty): a vehicle with a
-    /// wider thrust range (the robust guidance holds its target).
+    /// wider thrust range (robust runs with an empty band fail as empty_rotor_band).
     #[command(verbatim_doc_comment, after_help = scenarios_help(), args_conflicts_with_subcommands = true)]
     Montecarlo {
         #[command(subcommand)]
@@ -561,6 +561,7 @@ fn execute(command: Command) -> Result<(), Failure> {
             );
             let result = run(&config).map_err(|e| match e {
                 ccoguide::error::SimError::Param(p) => Failure::Input(p.to_string()),
+                e @ ccoguide::error::SimError::EmptyRotorBand(_) => Failure::Input(e.to_string()),
                 other => Failure::Run(other.to_string()),
             })?;
             if let Some(Ok(r)) = &result.recorded {

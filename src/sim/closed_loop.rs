@@ -39,6 +39,7 @@ use crate::guidance::backend::{Backend, BackendKind};
 use crate::guidance::params::ObstacleTracking;
 use crate::guidance::preferred::{preferred_velocity, unwrap_near};
 use crate::guidance::samples::{SamplePreset, SampleSpec, tick_seed};
+use crate::guidance::thrust::{EmptyRotorBand, ThrustTables};
 use crate::guidance::{GuidanceParams, Mode, Outcome, Target};
 use crate::math::filter::{ReferenceFilters, ReferenceState};
 use crate::math::so3::{Euler123, rotation_angle};
@@ -374,13 +375,14 @@ impl std::fmt::Display for RunFailure {
             FailureKind::Command => "command",
             FailureKind::NonFinite => "non-finite state",
             FailureKind::Guidance => "guidance",
+            FailureKind::EmptyRotorBand => "empty_rotor_band",
         };
         write!(f, "{kind} at t = {:.3} s: {}", self.t, self.message)
     }
 }
 
 /// The kinds of [`RunFailure`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FailureKind {
     /// The controller refused the commanded attitude (a pitch command at the 1-2-3 Euler
@@ -390,6 +392,19 @@ pub enum FailureKind {
     NonFinite,
     /// The guidance service refused a tick or could not be reached.
     Guidance,
+    /// A robust run whose tightened rotor band is empty, refused before it flew
+    /// ([`empty_rotor_band`]).
+    EmptyRotorBand,
+}
+
+/// The tightened rotor band's emptiness for `config`'s run: Some for a mode with the thrust
+/// test (72) whose band [f_i⁻ + m_i, f_i⁺ − m_i] is empty for some rotor (then no target can
+/// pass it and the guidance could only hold: such a run is refused up front, as the service
+/// refuses the session with 422 `empty_rotor_band`).
+#[must_use]
+pub fn empty_rotor_band(config: &SimConfig) -> Option<EmptyRotorBand> {
+    config.mode.guidance().filter(|m| m.checks_thrust())?;
+    ThrustTables::new(&config.vehicle, &config.guidance, &config.control.gains).empty_band()
 }
 
 /// A guidance tick as the hindsight classification needs it ([`super::hindsight`]).
@@ -535,6 +550,19 @@ pub const GOAL_RADIUS: f64 = 0.5;
 impl ClosedLoop {
     /// Sets the loop up at t = 0 (hovering at the scenario's start; SPEC §4 rates).
     pub fn new(config: &SimConfig) -> Result<Self, SimError> {
+        Self::build(config, config.mcap.as_deref())
+    }
+
+    /// A run of `config` refused before it flew because its rotor band is empty (`e`, from
+    /// [`empty_rotor_band`]): failed at t = 0 with kind `empty_rotor_band`, nothing recorded.
+    pub fn refused(config: &SimConfig, e: &EmptyRotorBand) -> Result<Self, SimError> {
+        let mut cl = Self::build(config, None)?;
+        cl.fail(FailureKind::EmptyRotorBand, e.to_string());
+        Ok(cl)
+    }
+
+    /// [`Self::new`], recording into `mcap` when given.
+    fn build(config: &SimConfig, mcap: Option<&std::path::Path>) -> Result<Self, SimError> {
         let sc = config.scenario.clone();
         ParamError::check_range("control_rate_hz", config.control_rate_hz as f64, 1.0, 1e6)?;
         ParamError::check_range(
@@ -632,7 +660,7 @@ impl ClosedLoop {
             ticks: Vec::new(),
             sensor: Sensor::new(&config.sensing, config.seed),
             reports: Vec::new(),
-            recording: match &config.mcap {
+            recording: match mcap {
                 Some(path) => Some(
                     RunRecording::create(path).map_err(|e| SimError::Recording(e.to_string()))?,
                 ),
@@ -1220,8 +1248,13 @@ fn delta_w(
 
 /// Runs one closed loop to the scenario's end, the guidance over `config.transport`. A run that
 /// cannot go on (a command the controller refuses, a non-finite state, a refused tick) stops
-/// there and says why in `summary.failed`; an invalid configuration is an error.
+/// there and says why in `summary.failed`; an invalid configuration is an error, and so is a
+/// robust run whose tightened rotor band is empty ([`SimError::EmptyRotorBand`], before
+/// anything is set up: [`ClosedLoop::refused`] records such a run as failed instead).
 pub fn run(config: &SimConfig) -> Result<RunOutput, SimError> {
+    if let Some(e) = empty_rotor_band(config) {
+        return Err(SimError::EmptyRotorBand(e));
+    }
     let mut cl = ClosedLoop::new(config)?;
     let mut stage = Stage::new(config)?;
     if let (Some(req), Some(client)) = (cl.session_request(), stage.client())

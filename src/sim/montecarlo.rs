@@ -14,10 +14,11 @@
 //!   service's session host (`SessionHost::begin`, one backend call, `SessionHost::finish`).
 //!
 //! Rates are over the runs that did not fail; a failed run (a command the controller refused,
-//! a non-finite state, a session or tick the guidance refused) is counted in `failed_runs` and
-//! kept in `runs.csv` with its reason; a mode whose runs all failed has null rates. A collided
-//! run is classed `avoidable` or `trapped` by hindsight ([`super::hindsight`]); the table
-//! splits CR by the class.
+//! a non-finite state, a session or tick the guidance refused, a robust run refused before it
+//! flew because its tightened rotor band is empty: kind `empty_rotor_band`) is counted in
+//! `failed_runs` and kept in `runs.csv` with its reason and `failure_kind`; a mode whose runs
+//! all failed has null rates. A collided run is classed `avoidable` or `trapped` by hindsight
+//! ([`super::hindsight`]); the table splits CR by the class.
 //! `table.json` lists the modes in the order the user gave them (and records it in
 //! `mode_order`), as `table.md` and the figures do.
 
@@ -27,7 +28,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::closed_loop::{
-    ClosedLoop, FailureKind, RunOutput, SimConfig, Transport, run, run_samples,
+    ClosedLoop, FailureKind, RunOutput, SimConfig, Transport, empty_rotor_band, run, run_samples,
 };
 use super::hindsight::CollisionClass;
 use super::record::{Summary, percentile};
@@ -86,7 +87,8 @@ pub struct MonteCarloConfig {
 /// Which runs of a Monte Carlo are written as MCAP files for Foxglove (`--mcap`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum McapRuns {
-    /// The runs that collided or failed.
+    /// The runs that collided or failed (a run refused before it flew, `empty_rotor_band`,
+    /// has nothing to record).
     #[default]
     Collided,
     /// Every run.
@@ -264,6 +266,9 @@ pub struct RunRecord {
     pub scenario: String,
     /// Seed of the run's velocity samples.
     pub sample_seed: u64,
+    /// What stopped the run early (`command`, `non_finite`, `guidance`, `empty_rotor_band`:
+    /// refused before it flew); empty when it did not stop.
+    pub failure_kind: Option<FailureKind>,
     /// `max_time_to_collision` ticks (the fallback of eq. (77)).
     pub fallback_ticks: u64,
     /// Longest uninterrupted stretch of them \[s\].
@@ -301,6 +306,7 @@ impl RunRecord {
             gpu_ticks: s.gpu_ticks,
             scenario: s.scenario.clone(),
             sample_seed: s.sample_seed,
+            failure_kind: s.failed.as_ref().map(|f| f.kind),
             fallback_ticks: s.fallback_ticks,
             longest_fallback_s: s.longest_fallback_s,
             fallback_before_contact_s: s.fallback_before_contact_s,
@@ -523,12 +529,15 @@ pub(super) fn fly(
                 per_mode * cfg.modes.len(),
                 cfg.threads,
                 |j| {
-                    run(&cfg.sim_config(cfg.modes[j / per_mode], indices[j % per_mode])?).map(
-                        |mut out| {
-                            settle_recording(&mut out, cfg.mcap);
-                            out
-                        },
-                    )
+                    let c = cfg.sim_config(cfg.modes[j / per_mode], indices[j % per_mode])?;
+                    if let Some(e) = empty_rotor_band(&c) {
+                        // Refused before it flew: failed, the others go on.
+                        return Ok(ClosedLoop::refused(&c, &e)?.finish());
+                    }
+                    run(&c).map(|mut out| {
+                        settle_recording(&mut out, cfg.mcap);
+                        out
+                    })
                 },
                 |r, n| {
                     let collided = r.as_ref().is_ok_and(|out| {
@@ -614,7 +623,16 @@ fn lockstep(
     let mut lanes = Vec::with_capacity(indices.len() * cfg.modes.len());
     for &mode in &cfg.modes {
         for &i in &indices {
-            let mut cl = ClosedLoop::new(&cfg.sim_config(mode, i)?)?;
+            let c = cfg.sim_config(mode, i)?;
+            if let Some(e) = empty_rotor_band(&c) {
+                // Refused before it flew, as the CPU runner records it.
+                lanes.push(Lane {
+                    cl: ClosedLoop::refused(&c, &e)?,
+                    session: None,
+                });
+                continue;
+            }
+            let mut cl = ClosedLoop::new(&c)?;
             let req = cl
                 .session_request()
                 .expect("the Monte Carlo flies guided modes");

@@ -777,12 +777,12 @@ impl ScenarioSpec {
             && !band.holds_hover()
         {
             let what = if band.is_empty() {
-                "is empty (the margins exceed half of F's width)"
+                "is empty (the margins exceed half of F's width): robust runs are refused (empty_rotor_band)"
             } else {
-                "does not hold hover"
+                "does not hold hover: the robust guidance will find no feasible pair and hold its target"
             };
             out.push(format!(
-                "the robust thrust test's rotor band (F less the margins of ΔF, 2K1 and ΔW̄: {}, hover {}) {what}: the robust guidance will find no feasible pair and hold its target",
+                "the robust thrust test's rotor band (F less the margins of ΔF, 2K1 and ΔW̄: {}, hover {}) {what}",
                 band.describe_limits(),
                 band.describe_hover()
             ));

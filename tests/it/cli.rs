@@ -760,3 +760,76 @@ fn shards_from_the_environment_merge_and_mismatches_are_refused() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("SLURM_ARRAY_TASK_ID"));
 }
+
+#[test]
+fn an_empty_rotor_band_is_refused_by_sim_and_answered_by_solve() {
+    // Given `gusty` (every rotor's tightened band empty on quad-x), `sim --mode robust` exits 2
+    // with one line naming the rotor and its band, before anything is written; `solve` with
+    // the same parameters answers `no_feasible_sample` (hold), as it always has.
+    let dir = tmp("cli_empty_band");
+    let out = bin()
+        .args(["sim", "--scenario", "gusty", "--mode", "robust", "--out"])
+        .arg(&dir)
+        .env("RUST_LOG", "error")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].starts_with("error: empty rotor band: rotor 1 of 4")
+            && lines[0].contains("tightened band")
+            && lines[0].contains("delta_w"),
+        "{}",
+        lines[0]
+    );
+    assert!(out.stdout.is_empty());
+    assert!(!dir.join("summary.json").exists() && !dir.join("run.mcap").exists());
+    // Without the thrust test the same set-up flies.
+    let out = run_ok(
+        bin()
+            .args([
+                "sim",
+                "--scenario",
+                "gusty",
+                "--mode",
+                "robust-no-thrust",
+                "--duration",
+                "0.2",
+                "--in-process",
+                "--mcap",
+                "none",
+                "--out",
+            ])
+            .arg(&dir),
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(s["failed"], false);
+    // solve: the session's parameters, stateless.
+    use ccoguide::sim::closed_loop::{ClosedLoop, SimConfig, SimMode};
+    let cl = ClosedLoop::new(&SimConfig::new(
+        ccoguide::sim::scenario::ScenarioKind::Gusty,
+        0,
+        SimMode::Robust,
+    ))
+    .unwrap();
+    let session = serde_json::to_value(cl.session_request().unwrap()).unwrap();
+    let request = serde_json::json!({
+        "mode": "robust",
+        "vehicle": session["vehicle"],
+        "params": session["params"],
+        "reference": {"position": [[0,0,0],[0,0,0],[0,0,0],[0,0,0]], "heading": [0, 0]},
+        "desired": {"position": [20, 20, 10], "heading": 0.0},
+        "obstacles": [],
+        "backend": "cpu",
+    });
+    let out = solve(&request.to_string());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["outcome"], "no_feasible_sample");
+}

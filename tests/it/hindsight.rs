@@ -319,6 +319,7 @@ fn slow_the_monte_carlo_writes_the_fallback_and_class_columns() {
                     r.fallback_before_contact_s,
                     r.speed_at_contact_mps,
                     r.collision_class,
+                    r.failure_kind,
                 )
             })
             .collect()

@@ -244,6 +244,7 @@ fn a_mode_whose_runs_all_failed_has_null_rates() {
         gpu_ticks: 0,
         scenario: "paper-mc".into(),
         sample_seed: 1,
+        failure_kind: Some(ccoguide::sim::closed_loop::FailureKind::Command),
         fallback_ticks: 0,
         longest_fallback_s: 0.0,
         fallback_before_contact_s: None,
@@ -344,4 +345,77 @@ fn wilson_intervals_match_their_closed_form() {
         wilson95(100, 100)
     );
     assert_eq!(wilson95(0, 0), [0.0, 1.0]);
+}
+
+#[test]
+fn robust_runs_with_an_empty_rotor_band_fail_as_such_and_the_rest_go_on() {
+    // Given `gusty` (quad-x under 3× the paper's bounds: every rotor's tightened band is
+    // empty) for 1 s, 2 runs in robust and robust-no-thrust mode, on the CPU runner and in GPU
+    // lockstep: each robust run is refused before it flies — failed, kind empty_rotor_band, the
+    // reason naming the rotor, no recording — and counted in failed_runs (null rates), while
+    // the robust-no-thrust runs fly; runs.csv shows the kind.
+    let mut spec = ccoguide::sim::scenario::ScenarioKind::Gusty.spec();
+    spec.duration = 1.0;
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mc_empty_band");
+    let _ = std::fs::remove_dir_all(&dir);
+    let cfg = |backend| MonteCarloConfig {
+        runs: 2,
+        modes: vec![Mode::Robust, Mode::RobustNoThrust],
+        backend,
+        mcap: ccoguide::sim::montecarlo::McapRuns::All,
+        mcap_dir: Some(dir.join("mcap")),
+        ..MonteCarloConfig::for_scenario(spec.clone()).unwrap()
+    };
+    let mut backends = vec![BackendKind::Cpu];
+    if crate::common::gpu_available("the GPU lockstep of refused runs") {
+        backends.push(BackendKind::Gpu);
+    }
+    let mut tables = Vec::new();
+    for backend in backends {
+        let mc = montecarlo(&cfg(backend), &|_, _, _| {}).unwrap();
+        let robust = &mc.table.modes["robust"];
+        assert_eq!((robust.completed_runs, robust.failed_runs), (0, 2));
+        assert_eq!(robust.collision_rate, None);
+        let other = &mc.table.modes["robust-no-thrust"];
+        assert_eq!((other.completed_runs, other.failed_runs), (2, 0));
+        for r in &mc.runs[..2] {
+            assert_eq!(
+                r.failure_kind,
+                Some(ccoguide::sim::closed_loop::FailureKind::EmptyRotorBand)
+            );
+            assert!(
+                r.failed
+                    .starts_with("empty_rotor_band at t = 0.000 s: rotor 1 of 4"),
+                "{}",
+                r.failed
+            );
+            assert_eq!(r.guidance_ticks, 0);
+            assert!(
+                !dir.join(format!("mcap/robust-seed{}.mcap", r.seed))
+                    .exists()
+            );
+        }
+        for r in &mc.runs[2..] {
+            assert!(r.failed.is_empty() && r.failure_kind.is_none());
+            assert!(r.guidance_ticks > 0);
+            assert!(
+                dir.join(format!("mcap/robust-no-thrust-seed{}.mcap", r.seed))
+                    .exists()
+            );
+        }
+        write(&dir, &mc).unwrap();
+        let csv = std::fs::read_to_string(dir.join("runs.csv")).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let kind = header.iter().position(|h| *h == "failure_kind").unwrap();
+        let kinds: Vec<String> = csv::Reader::from_reader(csv.as_bytes())
+            .records()
+            .map(|r| r.unwrap()[kind].to_owned())
+            .collect();
+        assert_eq!(kinds, ["empty_rotor_band", "empty_rotor_band", "", ""]);
+        tables.push(untimed_uncounted_runs(&mc));
+    }
+    // The two runners record the refused runs alike.
+    if let [cpu, gpu] = &tables[..] {
+        assert_eq!(cpu[..2], gpu[..2]);
+    }
 }
