@@ -18,7 +18,9 @@
 //! iteration's manoeuvres are harder than any the recommended test lets through). A last
 //! verification flies every run once more with the recommendation: `consistent` says whether
 //! its maxima stay within it, no run failed, and every run kept the rotor commands in F. Failed
-//! runs are reported per iteration and left out of the maxima.
+//! runs are reported per iteration and left out of the maxima. An iteration whose ΔW̄ empties the
+//! tightened rotor band (no target passes the thrust test, so a robust run is refused) flies
+//! what the robust guidance would do then, hold its start target, in `direct` mode.
 //!
 //! Run i uses the seed SplitMix64(seed, i + 1), so any run replays alone and the result does not
 //! depend on the number of threads.
@@ -36,11 +38,12 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tracing::info;
 
-use super::closed_loop::{SimConfig, SimMode, run};
+use super::closed_loop::{SimConfig, SimMode, empty_rotor_band, run};
 use super::runner::run_parallel;
 use super::scenario::{ScenarioKind, paper_mc_obstacles};
 use super::scenario_file::ScenarioSpec;
 use crate::error::{ParamError, SimError};
+use crate::guidance::Target;
 use crate::guidance::samples::{SampleSet, tick_seed};
 use crate::model::disturbance::SumOfSines;
 
@@ -184,6 +187,18 @@ fn one_run(cfg: &CalibrateConfig, delta_w: [f64; 3], i: usize) -> RunMaxima {
         &Vector3::from(c.control.tau_max),
         5.0,
     ));
+    if empty_rotor_band(&c).is_some() {
+        // A ΔW̄ that empties the rotor band leaves the robust guidance nothing but its hold:
+        // every tick `no_feasible_sample`, the start target (at rest, the start heading) held.
+        // Robust runs with an empty band are refused (`empty_rotor_band`), so such a run flies
+        // that hold directly, its rotors saturated as a robust run's: the controller's own
+        // errors under the disturbance, as the robust loop measured them.
+        c.mode = SimMode::Direct;
+        c.direct_target = Some(Target {
+            velocity_r: Vector3::zeros(),
+            heading: c.scenario.start_psi,
+        });
+    }
     match run(&c) {
         Ok(out) if out.summary.failed.is_none() => {
             let s = out.summary;
@@ -334,4 +349,30 @@ pub fn calibrate(cfg: &CalibrateConfig) -> Result<Calibration, SimError> {
         iterations,
         per_run,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_whose_rotor_band_is_empty_fly_the_hold_instead_of_failing() {
+        // Given `gusty` (quad-x under 3× the paper's bounds: its tightened rotor band is empty,
+        // so a robust run is refused), a calibration's runs fly the hold the robust guidance
+        // would fly (at rest at the start) and none fails; under the disturbance the
+        // controller's own errors are measured (nonzero).
+        let spec = ScenarioKind::Gusty.spec();
+        let c = SimConfig::from_scenario(&spec, 0, SimMode::Robust).unwrap();
+        assert!(empty_rotor_band(&c).is_some());
+        let cal = calibrate(&CalibrateConfig {
+            runs: 2,
+            duration: 1.0,
+            iterations: 1,
+            scenario: spec,
+            ..CalibrateConfig::default()
+        })
+        .unwrap();
+        assert_eq!((cal.failed_runs, cal.verification.failed_runs), (0, 0));
+        assert!(cal.measured.epsilon_r > 0.0 && cal.measured.epsilon_v > 0.0);
+    }
 }
