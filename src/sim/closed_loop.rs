@@ -879,6 +879,7 @@ impl ClosedLoop {
             self.gpu_ticks += 1;
             self.adapter.clone_from(&out.adapter);
         }
+        self.acc.escalated += u64::from(out.escalated);
         match out.outcome {
             Outcome::CollisionFree => self.acc.outcomes[0] += 1,
             Outcome::MaxTimeToCollision => self.acc.outcomes[1] += 1,
@@ -1169,6 +1170,7 @@ impl ClosedLoop {
             sample_seed: self.samples.seed,
             mode: self.mode.name().to_owned(),
             samples: self.samples.preset.name().to_owned(),
+            fallback: self.gp.fallback.name().to_owned(),
             duration_s: self.sc.duration,
             failed: self.failed.clone(),
             collisions: acc.collisions,
@@ -1194,6 +1196,7 @@ impl ClosedLoop {
                 no_feasible_sample: acc.outcomes[2],
             },
             fallback_ticks: acc.outcomes[1],
+            escalated_ticks: acc.escalated,
             longest_fallback_s: self.fallback.longest as f64 * period_s,
             fallback_before_contact_s: contact.as_ref().map(|c| c.fallback_ticks as f64 * period_s),
             speed_at_contact_mps: contact.as_ref().map(|c| c.speed_mps),

@@ -271,6 +271,8 @@ pub struct RunRecord {
     pub failure_kind: Option<FailureKind>,
     /// `max_time_to_collision` ticks (the fallback of eq. (77)).
     pub fallback_ticks: u64,
+    /// Ticks solved again with their escalation (`samples.escalate`).
+    pub escalated_ticks: u64,
     /// Longest uninterrupted stretch of them \[s\].
     pub longest_fallback_s: f64,
     /// With a collision: the stretch of them going on at the first contact \[s\].
@@ -308,6 +310,7 @@ impl RunRecord {
             sample_seed: s.sample_seed,
             failure_kind: s.failed.as_ref().map(|f| f.kind),
             fallback_ticks: s.fallback_ticks,
+            escalated_ticks: s.escalated_ticks,
             longest_fallback_s: s.longest_fallback_s,
             fallback_before_contact_s: s.fallback_before_contact_s,
             speed_at_contact_mps: s.speed_at_contact_mps,
@@ -364,6 +367,8 @@ pub struct ModeStats {
     pub collision_rate_trapped_ci95: Option<[f64; 2]>,
     /// Mean `max_time_to_collision` ticks per completed run.
     pub fallback_ticks_mean: Option<f64>,
+    /// Mean escalated ticks (`samples.escalate`) per completed run.
+    pub escalated_ticks_mean: Option<f64>,
     /// Median (nearest rank) over the completed runs of their longest stretch of
     /// `max_time_to_collision` ticks \[s\].
     pub longest_fallback_s_p50: Option<f64>,
@@ -428,6 +433,8 @@ impl ModeStats {
             collision_rate_trapped_ci95: ci(trapped),
             fallback_ticks_mean: (n > 0)
                 .then(|| done.iter().map(|r| r.fallback_ticks as f64).sum::<f64>() / n as f64),
+            escalated_ticks_mean: (n > 0)
+                .then(|| done.iter().map(|r| r.escalated_ticks as f64).sum::<f64>() / n as f64),
             longest_fallback_s_p50: (n > 0).then(|| percentile(&mut longest, 0.5)),
             aci: (collided > 0).then(|| f64::from(total) / collided as f64),
             velocity_ok_rate: rate(done.iter().filter(|r| r.velocity_ok).count()),

@@ -127,6 +127,8 @@ pub struct Summary {
     pub mode: String,
     /// Sample-set preset of the guidance.
     pub samples: String,
+    /// How the fallback of (77) ranked candidates: `continuous` or `grid`.
+    pub fallback: String,
     /// Simulated duration \[s\].
     pub duration_s: f64,
     /// `false`, or why the run stopped before `duration_s` (the figures cover the steps flown).
@@ -172,6 +174,9 @@ pub struct Summary {
     /// `max_time_to_collision` ticks: the fallback of eq. (77), every candidate inside the CCO
     /// and the one with the largest time to collision flown.
     pub fallback_ticks: u64,
+    /// Ticks whose samples certified nothing and that were solved again with
+    /// `samples.escalate` times more (adaptive escalation).
+    pub escalated_ticks: u64,
     /// The longest uninterrupted stretch of `max_time_to_collision` ticks \[s\] (ticks × the
     /// guidance period).
     pub longest_fallback_s: f64,
@@ -248,6 +253,8 @@ pub struct Accumulator {
     pub collision_depths: Vec<f64>,
     /// Ticks per outcome (collision_free, max_time_to_collision, no_feasible_sample).
     pub outcomes: [u64; 3],
+    /// Ticks solved again with their escalation.
+    pub escalated: u64,
 }
 
 /// `p`-quantile (0…1) of `samples` by the nearest-rank rule; 0 for an empty list.

@@ -429,8 +429,21 @@ fn the_fallback_rule_is_chosen_by_params_and_the_grid_one_flies_toward_the_goal(
 
 #[test]
 fn the_fallback_flag_and_the_scenario_field_are_checked() {
-    // `--fallback` takes `continuous` or `grid`; anything else exits 2 naming the flag. A
-    // scenario file's `fallback` is checked as the file is read (exit 2, one line naming it).
+    // `--fallback` takes `continuous` or `grid` and the summary says which flew (with the
+    // ticks that escalated); anything else exits 2 naming the flag. A scenario file's
+    // `fallback` is checked as the file is read (exit 2, one line naming it).
+    for (flag, want) in [(None, "continuous"), (Some("grid"), "grid")] {
+        let dir = tmp(&format!("cli_fallback_{want}"));
+        let mut cmd = bin();
+        cmd.args(["sim", "--duration", "1", "--mcap", "none", "--out"])
+            .arg(&dir);
+        if let Some(f) = flag {
+            cmd.args(["--fallback", f]);
+        }
+        let summary: serde_json::Value = serde_json::from_slice(&run_ok(&mut cmd).stdout).unwrap();
+        assert_eq!(summary["fallback"], want, "{summary}");
+        assert!(summary["escalated_ticks"].is_u64(), "{summary}");
+    }
     let out = bin()
         .args(["sim", "--fallback", "nearest", "--out"])
         .arg(std::env::temp_dir().join("ccoguide-fallback-flag"))

@@ -246,6 +246,7 @@ fn a_mode_whose_runs_all_failed_has_null_rates() {
         sample_seed: 1,
         failure_kind: Some(ccoguide::sim::closed_loop::FailureKind::Command),
         fallback_ticks: 0,
+        escalated_ticks: 0,
         longest_fallback_s: 0.0,
         fallback_before_contact_s: None,
         speed_at_contact_mps: None,
