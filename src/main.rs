@@ -77,9 +77,17 @@ enum Command {
         /// Use the running service at this URL (e.g. http://127.0.0.1:8080).
         #[arg(long)]
         service: Option<String>,
-        /// Sample sets (SPEC §4): paper, default, dense.
+        /// Sample sets: paper, default, dense.
         #[arg(long, value_enum, default_value = "default")]
         samples: SamplePreset,
+        /// Local velocity samples per tick around the held target, over the preset's.
+        #[arg(long)]
+        local: Option<usize>,
+        /// Adaptive escalation over the preset's: a tick whose samples certify nothing draws
+        /// N times its uniform and local counts more and is solved again before it falls back
+        /// (0: off).
+        #[arg(long)]
+        escalate: Option<usize>,
         /// Sampler backend of the guidance ticks (gpu: every pair on the GPU each tick; a
         /// running --service answers with its own).
         #[arg(long, value_enum, default_value = "cpu")]
@@ -181,6 +189,14 @@ enum Command {
         /// Sample sets: paper, default, dense.
         #[arg(long, value_enum, default_value = "default")]
         samples: SamplePreset,
+        /// Local velocity samples per tick around the held target, over the preset's.
+        #[arg(long)]
+        local: Option<usize>,
+        /// Adaptive escalation over the preset's: a tick whose samples certify nothing draws
+        /// N times its uniform and local counts more and is solved again before it falls back
+        /// (0: off).
+        #[arg(long)]
+        escalate: Option<usize>,
         /// cpu: the runs in parallel over every core; gpu: every live run's tick in one GPU
         /// submission per 64 runs (lockstep).
         #[arg(long, value_enum, default_value = "cpu")]
@@ -542,6 +558,8 @@ fn execute(command: Command) -> Result<(), Failure> {
             in_process,
             service,
             samples,
+            local,
+            escalate,
             backend,
             out,
             vehicle,
@@ -559,6 +577,12 @@ fn execute(command: Command) -> Result<(), Failure> {
                 load_params(params.as_deref(), fallback, &spec).map_err(input)?;
             config.backend = backend;
             config.samples = run_samples(samples, seed, sample_seed);
+            if let Some(n) = local {
+                config.samples.local = n;
+            }
+            if let Some(e) = escalate {
+                config.samples.escalate = e;
+            }
             config.transport = match (in_process, service) {
                 (true, _) => Transport::InProcess,
                 (false, Some(url)) => Transport::Service(url),
@@ -634,6 +658,8 @@ fn execute(command: Command) -> Result<(), Failure> {
             runs,
             modes,
             samples,
+            local,
+            escalate,
             backend,
             seed,
             threads,
@@ -675,6 +701,8 @@ fn execute(command: Command) -> Result<(), Failure> {
                     runs,
                     modes: modes.clone(),
                     samples,
+                    local,
+                    escalate,
                     sample_seed,
                     backend,
                     seed,

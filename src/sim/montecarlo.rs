@@ -39,7 +39,7 @@ use super::suite::{OrderedMap, Shard, code_version, digest};
 use crate::control::ControlGains;
 use crate::error::{ParamError, SimError};
 use crate::guidance::backend::{BackendKind, Evaluator};
-use crate::guidance::samples::SamplePreset;
+use crate::guidance::samples::{SamplePreset, SampleSpec};
 use crate::guidance::{GuidanceParams, Mode};
 use crate::service::client::ClientError;
 use crate::service::dispatch::evaluate;
@@ -59,6 +59,10 @@ pub struct MonteCarloConfig {
     pub modes: Vec<Mode>,
     /// Sample sets.
     pub samples: SamplePreset,
+    /// The preset's local sample count replaced (`--local`).
+    pub local: Option<usize>,
+    /// The preset's escalation factor replaced (`--escalate`).
+    pub escalate: Option<usize>,
     /// The sample seed of every run when fixed (`--sample-seed`); None: run i draws its own,
     /// [`run_sample_seed`](super::closed_loop::run_sample_seed) of its scenario seed S + i.
     pub sample_seed: Option<u64>,
@@ -147,6 +151,8 @@ impl Default for MonteCarloConfig {
             runs: 100,
             modes: Mode::ALL.to_vec(),
             samples: SamplePreset::Default,
+            local: None,
+            escalate: None,
             sample_seed: None,
             backend: BackendKind::Cpu,
             seed: 0,
@@ -189,7 +195,7 @@ impl MonteCarloConfig {
         let mut c = SimConfig::from_scenario(&self.scenario, seed, mode.into())
             .map_err(ParamError::from)?;
         c.record_every = 0;
-        c.samples = run_samples(self.samples, seed, self.sample_seed);
+        c.samples = self.run_samples(seed);
         c.guidance = self.params.clone();
         c.control.gains = self.gains.clone();
         c.backend = BackendKind::Cpu;
@@ -198,6 +204,20 @@ impl MonteCarloConfig {
             c.mcap = Some(dir.join(format!("{}-seed{}.mcap.part", mode.name(), c.seed)));
         }
         Ok(c)
+    }
+
+    /// The sample sets of the run of scenario seed `seed`: the preset's, with `local` and
+    /// `escalate` over it, seeded as [`run_samples`] seeds them.
+    #[must_use]
+    pub fn run_samples(&self, seed: u64) -> SampleSpec {
+        let mut s = run_samples(self.samples, seed, self.sample_seed);
+        if let Some(n) = self.local {
+            s.local = n;
+        }
+        if let Some(e) = self.escalate {
+            s.escalate = e;
+        }
+        s
     }
 
     /// Where the recordings go: `mcap_dir`, unless no run is kept.
@@ -220,6 +240,8 @@ impl MonteCarloConfig {
         }
         self.params.validate()?;
         self.gains.validate()?;
+        self.run_samples(self.seed)
+            .validate(self.params.speed_limit(Mode::Robust))?;
         if let Some(s) = self.shard {
             s.validate()?;
         }
@@ -582,7 +604,7 @@ pub(super) fn table_of(cfg: &MonteCarloConfig, runs: &[RunRecord], wall_s: f64) 
         scenario: cfg.scenario.name.clone(),
         scenario_digest: digest(&cfg.scenario),
         seed: cfg.seed,
-        samples: ResolvedSamplesDto::from(&run_samples(cfg.samples, cfg.seed, cfg.sample_seed)),
+        samples: ResolvedSamplesDto::from(&cfg.run_samples(cfg.seed)),
         sample_seed: cfg.sample_seed,
         horizon_s: cfg.params.horizon,
         params: cfg.params.clone(),
@@ -844,12 +866,17 @@ pub(super) fn seeds_label(runs: usize, seed: u64, shard: Option<Shard>) -> Strin
 /// The sample sets for a title: `` `default` (800 uniform + 200 local, 50 headings, bridge 8) ``.
 pub(super) fn samples_label(s: &ResolvedSamplesDto, fixed: Option<u64>) -> String {
     format!(
-        "samples `{}` ({} uniform + {} local, {} headings, bridge {}; {})",
+        "samples `{}` ({} uniform + {} local, {} headings, bridge {}, escalation {}; {})",
         s.preset,
         s.velocity,
         s.local,
         s.heading,
         s.bridge,
+        if s.escalate == 0 {
+            "off".to_owned()
+        } else {
+            format!("{}×", s.escalate)
+        },
         fixed.map_or("each run's own sample seed".into(), |k| format!(
             "sample seed {k} for every run"
         )),

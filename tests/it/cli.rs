@@ -473,6 +473,53 @@ fn the_fallback_flag_and_the_scenario_field_are_checked() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn local_and_escalate_override_the_preset_and_are_checked() {
+    // `montecarlo --local N --escalate E` flies the preset with those counts (table.json says
+    // so, and the title names the escalation); a factor past the library's 64 exits 2 naming
+    // samples.escalate before anything flies.
+    let dir = tmp("cli_local_escalate");
+    run_ok(
+        bin()
+            .args([
+                "montecarlo",
+                "--runs",
+                "1",
+                "--modes",
+                "robust",
+                "--local",
+                "300",
+                "--escalate",
+                "2",
+                "--mcap",
+                "none",
+                "--out",
+            ])
+            .arg(&dir),
+    );
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
+    assert_eq!(t["samples"]["local"], 300, "{}", t["samples"]);
+    assert_eq!(t["samples"]["escalate"], 2, "{}", t["samples"]);
+    let md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    assert!(
+        md.contains("300 local") && md.contains("escalation 2×"),
+        "{md}"
+    );
+    let out = bin()
+        .args(["montecarlo", "--runs", "1", "--escalate", "100", "--out"])
+        .arg(dir.join("bad"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("error:") && l.contains("samples.escalate")),
+        "{err}"
+    );
+}
+
 /// `summary.json` of `ccoguide sim --seed 3 --mode robust` with `extra` flags, timings removed.
 fn sim_summary(name: &str, extra: &[&str]) -> serde_json::Value {
     let dir = tmp(name);
