@@ -420,8 +420,8 @@ fn load_vehicle(spec: &str) -> Result<Vehicle, String> {
 /// `--params`: a JSON object of guidance parameter and controller gain overrides (the solve
 /// request's `params`), inline or in a file, over the scenario's bounds and the defaults
 /// (validated, the field named on error). `h`, `gravity` and `k1`–`k3` set the simulated
-/// controller's, which the guidance assumes too.
-/// `--fallback`, when given, sets `fallback` over both.
+/// controller's, which the guidance assumes too. `--fallback`, when given, sets `fallback`
+/// over both.
 fn load_params(
     spec: Option<&str>,
     fallback: Option<Fallback>,
@@ -433,40 +433,29 @@ fn load_params(
     ),
     String,
 > {
-    let (mut params, gains) = load_overrides(spec, scenario)?;
+    let (mut params, gains) = match spec {
+        None => scenario
+            .flight_params(None)
+            .map_err(|e| format!("scenario {}: {e}", scenario.name))?,
+        Some(spec) => {
+            let text = if spec.trim_start().starts_with('{') {
+                spec.to_owned()
+            } else {
+                std::fs::read_to_string(spec).map_err(|e| {
+                    format!("--params {spec}: not a JSON object and not readable: {e}")
+                })?
+            };
+            let value: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| format!("--params: {e}"))?;
+            scenario
+                .flight_params(Some(&value))
+                .map_err(|e| format!("--params: {e}"))?
+        }
+    };
     if let Some(f) = fallback {
         params.fallback = f;
     }
     Ok((params, gains))
-}
-
-/// The `--params` overrides (inline or a file) over the scenario's own.
-fn load_overrides(
-    spec: Option<&str>,
-    scenario: &ScenarioSpec,
-) -> Result<
-    (
-        ccoguide::guidance::GuidanceParams,
-        ccoguide::control::ControlGains,
-    ),
-    String,
-> {
-    let Some(spec) = spec else {
-        return scenario
-            .flight_params(None)
-            .map_err(|e| format!("scenario {}: {e}", scenario.name));
-    };
-    let text = if spec.trim_start().starts_with('{') {
-        spec.to_owned()
-    } else {
-        std::fs::read_to_string(spec)
-            .map_err(|e| format!("--params {spec}: not a JSON object and not readable: {e}"))?
-    };
-    let value: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("--params: {e}"))?;
-    scenario
-        .flight_params(Some(&value))
-        .map_err(|e| format!("--params: {e}"))
 }
 
 fn main() -> ExitCode {

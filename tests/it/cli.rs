@@ -21,6 +21,20 @@ fn run_ok(cmd: &mut Command) -> std::process::Output {
     out
 }
 
+/// The one `error:` line of a run that exited 2 (asserting both).
+fn refusal(out: &std::process::Output) -> String {
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    lines[0].to_owned()
+}
+
 #[test]
 fn sim_track_writes_summary_csv_and_figures() {
     let dir = tmp("cli_sim");
@@ -465,11 +479,8 @@ fn the_fallback_flag_and_the_scenario_field_are_checked() {
         .arg(dir.join("out"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
-    assert_eq!(lines.len(), 1, "{err}");
-    assert!(lines[0].contains("fallback"), "{}", lines[0]);
+    let line = refusal(&out);
+    assert!(line.contains("fallback"), "{line}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -694,11 +705,8 @@ fn scenario_prints_the_builtin_that_sim_reads_back() {
             file.to_str().unwrap(),
         ],
     ] {
-        let out = bin().args(&args).output().unwrap();
-        assert_eq!(out.status.code(), Some(2), "{args:?}");
-        let err = String::from_utf8_lossy(&out.stderr);
-        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
-        assert_eq!(lines.len(), 1, "{err}");
+        let line = refusal(&bin().args(&args).output().unwrap());
+        let lines = [line.as_str()];
         let want = if args[0] == "scenario" {
             "no-such-scenario"
         } else {
@@ -951,10 +959,8 @@ fn an_empty_rotor_band_is_refused_by_sim_and_answered_by_solve() {
         .env("RUST_LOG", "error")
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
-    assert_eq!(lines.len(), 1, "{err}");
+    let line = refusal(&out);
+    let lines = [line.as_str()];
     assert!(
         lines[0].starts_with("error: empty rotor band: rotor 1 of 4")
             && lines[0].contains("tightened band")

@@ -190,36 +190,47 @@ pub fn near_cco_boundary(g: &ccoguide::guidance::Guidance, v: &Vector3<f64>) -> 
         || t.substep_margin(v).is_some_and(|x| x <= TOL_SUBSTEP)
 }
 
-/// A random robust problem with every sample inside the CCO: an obstacle touching the vehicle
-/// (every sample flags interval 1 with sub-step 0: t_col ties everywhere, broken by cost).
-pub fn touching(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
-    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
-    p.obstacles = vec![Obstacle {
-        position_r: p.reference.position[0] + Vector3::new(0.3, 0.0, 0.0),
+/// An obstacle touching a vehicle at `at` (every sample inside the CCO from δ = 0).
+pub fn touching_obstacles(at: &Vector3<f64>) -> Vec<Obstacle> {
+    vec![Obstacle {
+        position_r: at + Vector3::new(0.3, 0.0, 0.0),
         velocity_r: Vector3::zeros(),
         radius: 0.7,
         accel_bound: 0.0,
-    }];
-    p
+    }]
 }
 
-/// Obstacles all around, closing in: every sample inside, with first intervals and sub-steps
-/// spread out (the fallback of (77) decides).
-pub fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
-    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
-    let spin = uniform(rng, 0.0, 6.0);
-    p.obstacles = (0..14)
+/// 14 obstacles all around `at`, 8 m away and closing in at 2 m/s (a golden-angle spiral
+/// turned by `spin` rad): an empty free set, with first intervals and sub-steps spread out.
+pub fn surrounding_obstacles(at: &Vector3<f64>, spin: f64) -> Vec<Obstacle> {
+    (0..14)
         .map(|i| {
             let a = spin + i as f64 * 2.4;
             let d = Vector3::new(a.cos(), a.sin(), ((i % 3) as f64 - 1.0) * 0.7).normalize();
             Obstacle {
-                position_r: p.reference.position[0] + d * 8.0,
+                position_r: at + d * 8.0,
                 velocity_r: -d * 2.0,
                 radius: 3.0,
                 accel_bound: 1.0,
             }
         })
-        .collect();
+        .collect()
+}
+
+/// A random robust problem with every sample inside the CCO: an obstacle touching the vehicle
+/// (every sample flags interval 1 with sub-step 0: t_col ties everywhere, broken by cost).
+pub fn touching(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
+    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
+    p.obstacles = touching_obstacles(&p.reference.position[0]);
+    p
+}
+
+/// Obstacles all around, closing in ([`surrounding_obstacles`], turned at random): the
+/// fallback of (77) decides.
+pub fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
+    let mut p = random_problem_with(rng, Mode::Robust, nv, nh, 0);
+    let spin = uniform(rng, 0.0, 6.0);
+    p.obstacles = surrounding_obstacles(&p.reference.position[0], spin);
     p
 }
 

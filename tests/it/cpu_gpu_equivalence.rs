@@ -16,7 +16,6 @@ use crate::common;
 
 use ccoguide::compute::GpuSampler;
 use ccoguide::control::ControlGains;
-use ccoguide::guidance::cco::Obstacle;
 use ccoguide::guidance::samples::{SamplePreset, heading_order, headings, velocity_ball};
 use ccoguide::guidance::thrust::pair_margins;
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Solution};
@@ -293,30 +292,10 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     let params = GuidanceParams::default();
     let mut rng = common::rng(99);
     let touching = |p: &mut RandomProblem| {
-        p.obstacles = vec![Obstacle {
-            position_r: p.reference.position[0] + Vector3::new(0.3, 0.0, 0.0),
-            velocity_r: Vector3::zeros(),
-            radius: 0.7,
-            accel_bound: 0.0,
-        }];
+        p.obstacles = common::touching_obstacles(&p.reference.position[0]);
     };
     let surrounded = |p: &mut RandomProblem| {
-        p.obstacles = (0..14)
-            .map(|i| {
-                let d = Vector3::new(
-                    (i as f64 * 2.4).cos(),
-                    (i as f64 * 2.4).sin(),
-                    ((i % 3) as f64 - 1.0) * 0.7,
-                )
-                .normalize();
-                Obstacle {
-                    position_r: p.reference.position[0] + d * 8.0,
-                    velocity_r: -d * 2.0,
-                    radius: 3.0,
-                    accel_bound: 1.0,
-                }
-            })
-            .collect();
+        p.obstacles = common::surrounding_obstacles(&p.reference.position[0], 0.0);
     };
     let mut narrow = Vehicle::quad_x_params();
     narrow.rotor_min = PerRotor::All(2.4);
