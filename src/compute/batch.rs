@@ -319,7 +319,7 @@ fn largest_key(n_steps: usize, substeps: u32) -> u64 {
 /// bits and the collision key the rest. With the grid value (S = 1), 1 010 samples (10 bits)
 /// leave 22 bits for K, 65 537 (17 bits) leave 15; the continuous t_col (S = 2⁸) takes 8 of
 /// them, so the paper's grid (K = 100, 7 bits) takes 65 537 samples (17 bits: 32 in all), the
-/// product's (K = 50) 131 073, and a finer grid or more samples go to the CPU.
+/// product's (K = 40) 262 144, and a finer grid or more samples go to the CPU.
 #[must_use]
 pub fn key_fits(n_v: usize, n_steps: usize, substeps: u32) -> bool {
     let bits = rank_bits(n_v);
@@ -332,9 +332,9 @@ pub fn key_fits(n_v: usize, n_steps: usize, substeps: u32) -> bool {
 /// [`HEADING_UNPACKED`]. BEST1 is rank << h | heading (below 2^(rank bits + h) < NONE), BEST2 is
 /// key << (rank bits + h) | (mask − rank) << h | heading: with the grid value (S = 1), the
 /// paper's grid (K = 100, 7 bits) with 65 536 samples (16 bits) leaves 9 heading bits (512
-/// headings); with the continuous t_col (8 bits more) the product's `default` samples (1 010,
-/// 10 bits) on its grid (K = 50, 6 bits) leave 8 (256 headings), the `dense` ones (14 bits)
-/// leave 4, fewer than their 64 headings take.
+/// headings); with the continuous t_col (8 bits more) the product's `default` samples (1 210,
+/// 11 bits) on its grid (K = 40: 41 × 256 − 1 takes 14 bits) leave 7 (128 headings), the
+/// `dense` ones (14 bits) leave 4, fewer than their 64 headings take.
 #[must_use]
 pub fn heading_bits(n_v: usize, n_h: usize, n_steps: usize, substeps: u32) -> u32 {
     let h = rank_bits(n_h);

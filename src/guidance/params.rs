@@ -141,17 +141,15 @@ pub const DEFAULT_DELTA_W: [f64; 3] = [3.00, 3.05, 0.64];
 /// paper's Algorithm 1 set-up).
 pub const PAPER_HORIZON: f64 = 5.0;
 
-/// The product's horizon τ \[s\], set from the Monte Carlo (`ccoguide montecarlo --runs 100
-/// --params '{"horizon": T}'`, `paper-mc` seeds 0–99, the `default` samples): τ = 2.5 s, 3.5 s
-/// and 5 s gave robust collision rates of 1 %, 2 % and 2 % (original CCO 27–29 %) with every
-/// run's speed in V and rotor commands in F, and reached the goal in 92 %, 72 % and 39 % of
-/// the runs: with a long horizon and obstacles accelerating at up to 4 m/s² per axis every
-/// sample lies inside the CCO most of the time, and (77) flees rather than approaches.
-/// Re-checked with per-run sample seeds on the scenario suite (`montecarlo --suite`, README
-/// "The scenario suite"): τ = 2.5 s gave robust CR 0–9 % and goal reach 87–100 % where the
-/// rotor band holds hover; τ = 3.5 s lowered no CR it did not already hold at ≤ 5 % and cost
-/// goal reach in every scenario.
-pub const DEFAULT_HORIZON: f64 = 2.5;
+/// The product's horizon τ \[s\], set from the Monte Carlo of the scenario suite (docs/fallback.md,
+/// "Goal reach"). With the grid t_col, τ = 2.5 s was the choice (`paper-mc`: robust CR 1 %,
+/// 2 %, 2 % and goal reach 92 %, 72 %, 39 % at τ = 2.5, 3.5, 5 s): a longer horizon puts
+/// every sample inside the CCO more often, and (77) flees rather than approaches. With the
+/// continuous t_col every robust collision of the suite but one went away at τ = 2.5 s, and
+/// τ = 2 s (with the `default` preset's 400 local samples and escalation) reached the goal in
+/// 97–100 % of each scenario's runs with no collision (`ccoguide montecarlo --suite --runs 100
+/// --modes robust`).
+pub const DEFAULT_HORIZON: f64 = 2.0;
 
 impl Default for GuidanceParams {
     /// Paper Table 1 and SPEC §4: τ_p = 0.15 s, τ_ψ = 0.2 s, ε^r = 0.06 m, ε^v = 0.1 m/s,

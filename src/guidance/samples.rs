@@ -179,9 +179,8 @@ pub enum SamplePreset {
     /// The paper's Algorithm 1 set-up: 800 uniform velocity samples, 50 headings, plus the
     /// bridge (8 steps).
     Paper,
-    /// The product's choice: 800 uniform + 200 local in a 0.5 m/s ball around the held target,
-    /// 50 headings, bridge 8 (measured on 30 `paper-mc` seeds: robust CR 3% against the paper
-    /// set's 80%; the Monte Carlo refines the choice).
+    /// The product's choice: 800 uniform + 400 local in a 0.5 m/s ball around the held target,
+    /// 50 headings, bridge 8, escalation 4× (the scenario suite's Monte Carlo: docs/fallback.md).
     #[default]
     Default,
     /// The GPU's size: 8 192 uniform + 1 024 local (0.5 m/s), 64 headings, bridge 8.
@@ -207,7 +206,7 @@ impl SamplePreset {
     pub fn spec(self) -> SampleSpec {
         let (velocity, local, heading) = match self {
             Self::Paper => (800, 0, 50),
-            Self::Default => (800, 200, 50),
+            Self::Default => (800, 400, 50),
             Self::Dense => (8192, 1024, 64),
         };
         SampleSpec {
@@ -257,8 +256,9 @@ pub struct SampleSpec {
 /// Default bridge steps: α down to 2^−8 (a step of v_pref − v_hold over 256).
 pub const DEFAULT_BRIDGE: usize = 8;
 
-/// The `default` preset's escalation factor ([`SampleSpec::escalate`]).
-pub const DEFAULT_ESCALATE: usize = 8;
+/// The `default` preset's escalation factor ([`SampleSpec::escalate`]): a tick that certifies
+/// nothing looks again among 4 × (800 + 400) more samples (docs/fallback.md, "Goal reach").
+pub const DEFAULT_ESCALATE: usize = 4;
 
 /// The most escalation factor a request may ask for.
 pub const MAX_ESCALATE: usize = 64;

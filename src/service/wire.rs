@@ -141,8 +141,8 @@ impl<'de, T: Deserialize<'de>> Deserialize<'de> for CountOrList<T> {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SamplesDto {
-    /// `paper` (800 uniform, bridge 8), `default` (800 uniform + 200 local in a 0.5 m/s ball,
-    /// bridge 8) or `dense` (8 192 uniform + 1 024 local, 64 headings, bridge 8).
+    /// `paper` (800 uniform, bridge 8), `default` (800 uniform + 400 local in a 0.5 m/s ball,
+    /// bridge 8, escalation 4) or `dense` (8 192 uniform + 1 024 local, 64 headings, bridge 8).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<String>, example = "default")]
     pub preset: Option<SamplePreset>,
@@ -173,7 +173,7 @@ pub struct SamplesDto {
     pub bridge: Option<usize>,
     /// Adaptive escalation: a tick whose samples certify nothing (no velocity outside the CCO
     /// with a feasible heading) draws this many times its uniform and local counts more and
-    /// is solved again over both before it falls back (`default` preset: 8; 0: off).
+    /// is solved again over both before it falls back (`default` preset: 4; 0: off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub escalate: Option<usize>,
 }

@@ -429,14 +429,15 @@ struct FirstContact {
     t: f64,
     /// ‖v‖ then [m/s].
     speed_mps: f64,
-    /// `max_time_to_collision` ticks in the stretch going on then.
+    /// Fallback ticks (certifying nothing) in the stretch going on then.
     fallback_ticks: u64,
     /// Where the hindsight classification starts: the stretch's first tick, or the tick in
     /// force (None in `direct`).
     anchor: Option<TickAnchor>,
 }
 
-/// The stretches of `max_time_to_collision` ticks, and the first contact.
+/// The stretches of fallback ticks — ticks that certified nothing: the fallback of (77),
+/// `max_time_to_collision`, or the hold, `no_feasible_sample` — and the first contact.
 #[derive(Clone, Debug, Default)]
 struct FallbackLog {
     /// Ticks of the stretch going on (0: the last tick was not a fallback tick).
@@ -453,7 +454,7 @@ struct FallbackLog {
 impl FallbackLog {
     /// Notes tick `anchor` with `outcome`.
     fn tick(&mut self, anchor: TickAnchor, outcome: Outcome) {
-        if outcome == Outcome::MaxTimeToCollision {
+        if outcome != Outcome::CollisionFree {
             if self.current == 0 {
                 self.stretch_start = Some(anchor.clone());
             }
@@ -1195,7 +1196,7 @@ impl ClosedLoop {
                 max_time_to_collision: acc.outcomes[1],
                 no_feasible_sample: acc.outcomes[2],
             },
-            fallback_ticks: acc.outcomes[1],
+            fallback_ticks: acc.outcomes[1] + acc.outcomes[2],
             escalated_ticks: acc.escalated,
             longest_fallback_s: self.fallback.longest as f64 * period_s,
             fallback_before_contact_s: contact.as_ref().map(|c| c.fallback_ticks as f64 * period_s),
@@ -1315,18 +1316,19 @@ mod tests {
 
     #[test]
     fn fallback_stretches_and_the_contact_anchor() {
-        // Given ticks free, fallback ×2, hold, fallback ×3: the longest stretch is 3 ticks, and
-        // a contact now anchors at the stretch's first tick (4) with 3 ticks of fallback; a
-        // later contact changes nothing.
+        // Given ticks free, fallback ×2, hold, fallback ×3, free, fallback: a hold certifies
+        // nothing either, so the longest stretch is 6 ticks (1 … 6); a contact now anchors at
+        // the last stretch's first tick (8) with 1 tick of fallback; a later contact changes
+        // nothing.
         use Outcome::{CollisionFree as F, MaxTimeToCollision as M, NoFeasibleSample as N};
         let mut log = FallbackLog::default();
-        for (k, o) in [F, M, M, N, M, M, M].into_iter().enumerate() {
+        for (k, o) in [F, M, M, N, M, M, M, F, M].into_iter().enumerate() {
             log.tick(anchor(k as u64), o);
         }
-        assert_eq!((log.current, log.longest), (3, 3));
+        assert_eq!((log.current, log.longest), (1, 6));
         log.contact(0.15, 2.0);
         let c = log.first_contact.clone().unwrap();
-        assert_eq!((c.fallback_ticks, c.anchor.unwrap().tick), (3, 4));
+        assert_eq!((c.fallback_ticks, c.anchor.unwrap().tick), (1, 8));
         assert_eq!((c.t, c.speed_mps), (0.15, 2.0));
         log.tick(anchor(7), F);
         log.contact(0.2, 1.0);

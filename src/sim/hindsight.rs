@@ -4,7 +4,8 @@
 //! went? `avoidable` if so, `trapped` if not.
 //!
 //! **Definition.** The *anchor* is the guidance tick at t₀ where the uninterrupted stretch of
-//! `max_time_to_collision` ticks (the fallback of eq. (77)) going on at the first contact began;
+//! fallback ticks (ticks that certified nothing: the fallback of eq. (77) or the hold) going on
+//! at the first contact began;
 //! when the tick in force at the contact was not a fallback tick, the anchor is that tick (the
 //! last one before the contact). From the anchor's reference-filter state y(t₀) (the input of
 //! the guidance's prediction, eq. (53)):

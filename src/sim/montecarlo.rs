@@ -291,7 +291,8 @@ pub struct RunRecord {
     /// What stopped the run early (`command`, `non_finite`, `guidance`, `empty_rotor_band`:
     /// refused before it flew); empty when it did not stop.
     pub failure_kind: Option<FailureKind>,
-    /// `max_time_to_collision` ticks (the fallback of eq. (77)).
+    /// Fallback ticks: ticks that certified nothing (`max_time_to_collision`, the fallback of
+    /// eq. (77), and `no_feasible_sample`, the hold).
     pub fallback_ticks: u64,
     /// Ticks solved again with their escalation (`samples.escalate`).
     pub escalated_ticks: u64,
@@ -387,12 +388,12 @@ pub struct ModeStats {
     pub collision_rate_trapped: Option<f64>,
     /// 95 % Wilson interval of it.
     pub collision_rate_trapped_ci95: Option<[f64; 2]>,
-    /// Mean `max_time_to_collision` ticks per completed run.
+    /// Mean fallback ticks (certifying nothing) per completed run.
     pub fallback_ticks_mean: Option<f64>,
     /// Mean escalated ticks (`samples.escalate`) per completed run.
     pub escalated_ticks_mean: Option<f64>,
-    /// Median (nearest rank) over the completed runs of their longest stretch of
-    /// `max_time_to_collision` ticks \[s\].
+    /// Median (nearest rank) over the completed runs of their longest stretch of fallback
+    /// ticks \[s\].
     pub longest_fallback_s_p50: Option<f64>,
     /// Collisions ÷ runs with collisions (the paper's ACI); null without collisions.
     pub aci: Option<f64>,
@@ -863,7 +864,8 @@ pub(super) fn seeds_label(runs: usize, seed: u64, shard: Option<Shard>) -> Strin
     }
 }
 
-/// The sample sets for a title: `` `default` (800 uniform + 200 local, 50 headings, bridge 8) ``.
+/// The sample sets for a title: `` `default` (800 uniform + 400 local, 50 headings, bridge 8,
+/// escalation 4×) ``.
 pub(super) fn samples_label(s: &ResolvedSamplesDto, fixed: Option<u64>) -> String {
     format!(
         "samples `{}` ({} uniform + {} local, {} headings, bridge {}, escalation {}; {})",
@@ -908,6 +910,6 @@ pub fn markdown(t: &Table) -> String {
                 .map_or("—".into(), |a| format!("{a:.2}")),
         ));
     }
-    s.push_str("\nRates are over the runs that did not fail (— when every run failed). CR avoidable · trapped splits CR by the hindsight class of each collided run's first contact (avoidable: a target within the rotor band, from the start of the fallback stretch before the contact, clears the obstacles' true paths; trapped: none does). Fallback ticks are `max_time_to_collision` ticks (eq. (77)), the longest stretch of them per run in s. The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
+    s.push_str("\nRates are over the runs that did not fail (— when every run failed). CR avoidable · trapped splits CR by the hindsight class of each collided run's first contact (avoidable: a target within the rotor band, from the start of the fallback stretch before the contact, clears the obstacles' true paths; trapped: none does). Fallback ticks are the ticks that certified nothing (`max_time_to_collision`, eq. (77), or the hold), the longest stretch of them per run in s. The paper's Table 2 is of its own scenario (robust and original CCO with constraints 100 %/100 % for robust): the figures to match are the ordering and the constraint rates.\n");
     s
 }

@@ -171,16 +171,17 @@ pub struct Summary {
     pub guidance_ticks: u64,
     /// How the guidance ticks ended (all zero in `direct`).
     pub outcomes: OutcomeCounts,
-    /// `max_time_to_collision` ticks: the fallback of eq. (77), every candidate inside the CCO
-    /// and the one with the largest time to collision flown.
+    /// Fallback ticks: ticks that certified nothing — `max_time_to_collision` (the fallback of
+    /// eq. (77): every candidate inside the CCO, the one with the largest time to collision
+    /// flown) and `no_feasible_sample` (the hold).
     pub fallback_ticks: u64,
     /// Ticks whose samples certified nothing and that were solved again with
     /// `samples.escalate` times more (adaptive escalation).
     pub escalated_ticks: u64,
-    /// The longest uninterrupted stretch of `max_time_to_collision` ticks \[s\] (ticks × the
+    /// The longest uninterrupted stretch of fallback ticks \[s\] (ticks × the
     /// guidance period).
     pub longest_fallback_s: f64,
-    /// With a collision: the length of the stretch of `max_time_to_collision` ticks going on
+    /// With a collision: the length of the stretch of fallback ticks going on
     /// when the first contact began \[s\] (0 when the tick in force then was not one); null
     /// without a collision.
     pub fallback_before_contact_s: Option<f64>,

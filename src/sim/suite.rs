@@ -382,7 +382,7 @@ pub fn suite_markdown(t: &SuiteTable) -> String {
             ));
         }
     }
-    s.push_str("\nRates are over the runs that did not fail (— when every run failed); intervals are 95 % Wilson intervals. CR avoidable · trapped splits CR by the hindsight class of each collided run's first contact; fallback ticks are `max_time_to_collision` ticks (eq. (77)). Each scenario's parameters are in table.json (`scenarios.<name>.params`).\n");
+    s.push_str("\nRates are over the runs that did not fail (— when every run failed); intervals are 95 % Wilson intervals. CR avoidable · trapped splits CR by the hindsight class of each collided run's first contact; fallback ticks are the ticks that certified nothing (`max_time_to_collision`, eq. (77), or the hold). Each scenario's parameters are in table.json (`scenarios.<name>.params`).\n");
     s
 }
 

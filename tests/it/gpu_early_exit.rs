@@ -387,10 +387,11 @@ fn a_fallback_key_past_32_bits_is_refused_and_answered_on_the_cpu() {
     assert!(!key_fits((1 << 20) + 1, 2_049, 1));
     assert!(!key_fits((1 << 18) + 1, 10_001, 1));
     // The continuous t_col (256 sub-steps, 8 bits more): the service's largest request (65 537
-    // samples, 17 bits) on the paper's grid (K = 100: 101 × 256 − 1 < 2^15), twice as many on
-    // the product's (K = 50), not past them.
+    // samples, 17 bits) on the paper's grid (K = 100: 101 × 256 − 1 < 2^15), twice as many
+    // with K = 50, four times as many on the product's grid (K = 40), not past them.
     assert!(key_fits(65_537, 101, 256));
     assert!(key_fits(131_073, 51, 256));
+    assert!(key_fits(262_144, 41, 256) && !key_fits(262_145, 41, 256));
     assert!(!key_fits(65_537, 129, 256));
     assert!(!key_fits(131_073, 65, 256));
     let params = GuidanceParams {
@@ -440,10 +441,10 @@ fn headings_too_wide_to_pack_are_answered_through_finish_in_a_batch_with_packed_
     assert_eq!(heading_bits(65_536, 512, 101, 1), 9);
     assert_eq!(heading_bits(65_536, 513, 101, 1), HEADING_UNPACKED);
     assert_eq!(heading_bits(1, 1, 1, 1), 0);
-    // The continuous t_col's 8 sub-step bits: the `default` preset (1 010 samples, 59
-    // headings) on the product's grid (K = 50) packs, the `dense` one (9 226, 64) does not.
-    assert_eq!(heading_bits(1_010, 59, 51, 256), 6);
-    assert_eq!(heading_bits(9_226, 64, 51, 256), HEADING_UNPACKED);
+    // The continuous t_col's 8 sub-step bits: the `default` preset (1 210 samples, 59
+    // headings) on the product's grid (K = 40) packs, the `dense` one (9 226, 64) does not.
+    assert_eq!(heading_bits(1_210, 59, 41, 256), 6);
+    assert_eq!(heading_bits(9_226, 64, 41, 256), HEADING_UNPACKED);
     let params = GuidanceParams {
         horizon: 5.0,
         ..GuidanceParams::default()
@@ -567,7 +568,7 @@ fn the_cco_test_run_first_in_a_spatial_order_decides_exactly_as_in_phase_1() {
 #[test]
 fn escalating_ticks_decide_on_the_gpu_as_on_the_cpu_alone_and_batched() {
     // Given 3 batches of 12 robust problems, half of them closed in from all around with the
-    // `default` preset's samples and escalation (8 × 800 uniform + 200 local more when the own
+    // `default` preset's samples and escalation (4 × 800 uniform + 400 local more when the own
     // samples certify nothing), half random with a few obstacles and no escalation: in one GPU
     // batch each problem decides exactly as alone on the GPU (the second, escalated submission
     // included), and as the CPU decides (escalated alike, and the same pair near a boundary

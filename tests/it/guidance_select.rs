@@ -196,7 +196,7 @@ fn a_tick_that_certifies_nothing_escalates_and_never_does_worse() {
             p.escalation = spec.tick_escalation(case, limit, &hold);
             assert_eq!(
                 p.escalation.map(|e| (e.velocity, e.local)),
-                Some((6_400, 1_600))
+                Some((3_200, 1_600))
             );
             p
         } else {
@@ -551,8 +551,9 @@ fn head_on_obstacle_puts_v_pref_in_the_cco_and_the_choice_follows_76_or_77() {
 
 #[test]
 fn obstacles_all_around_give_the_largest_time_to_collision() {
-    // Given 14 obstacles closing in from every side, every sample is in the CCO: the outcome is
-    // max_time_to_collision with the largest t_col among samples with a feasible heading.
+    // Given 14 obstacles closing in from every side, every sample is in the CCO over τ = 2.5 s:
+    // the outcome is max_time_to_collision with the largest t_col among samples with a feasible
+    // heading.
     let mut obstacles = Vec::new();
     for d in [
         Vector3::x(),
@@ -579,14 +580,11 @@ fn obstacles_all_around_give_the_largest_time_to_collision() {
         });
     }
     for mode in Mode::ALL {
-        let (s, _) = solve(
-            mode,
-            GuidanceParams::default(),
-            &at_rest(),
-            &obstacles,
-            0.0,
-            None,
-        );
+        let params = GuidanceParams {
+            horizon: 2.5,
+            ..GuidanceParams::default()
+        };
+        let (s, _) = solve(mode, params, &at_rest(), &obstacles, 0.0, None);
         let e = s.evaluation.as_ref().unwrap();
         assert!(e.in_cco.iter().all(|&c| c), "{mode:?}");
         assert_eq!(s.outcome, Outcome::MaxTimeToCollision, "{mode:?}");

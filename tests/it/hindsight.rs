@@ -38,7 +38,9 @@ struct Setup {
 
 /// quad-x hovering at rest at the origin, heading 0 (the reference as a session starts it).
 fn hovering() -> Setup {
-    let (params, gains) = ScenarioKind::PaperMc.spec().flight_params(None).unwrap();
+    let (mut params, gains) = ScenarioKind::PaperMc.spec().flight_params(None).unwrap();
+    // The horizon the hand-made cases were laid out for.
+    params.horizon = 2.5;
     let vehicle = Vehicle::quad_x();
     let x0 = PlantState::at_rest(Vector3::zeros(), 0.0);
     let m = vehicle.mass();
@@ -175,8 +177,10 @@ fn slow_the_monte_carlo_writes_the_fallback_and_class_columns() {
     // Given paper-mc seeds 0–2 with the paper's samples, τ = 5 s and the grid t_col in robust
     // and original-cco mode (every robust run and original-cco seed 1 collide), runs.csv carries
     // fallback_ticks and longest_fallback_s for every run and, for exactly the collided ones,
-    // fallback_before_contact_s, speed_at_contact_mps and collision_class (both classes occur
-    // here); the table's avoidable and trapped rates add up to CR, each with its Wilson
+    // fallback_before_contact_s, speed_at_contact_mps and collision_class (all `avoidable`
+    // here: from the start of their long fallback stretches a clear target existed; the
+    // hand-made cases above cover `trapped`); the table's avoidable and trapped rates add up
+    // to CR, each with its Wilson
     // interval; `sim` of a run writes the same fields in its summary; the collided run's MCAP
     // file says the class on /log; and two shards merge to the whole run's table.json and
     // runs.csv (timing fields aside), classes included.
@@ -231,7 +235,7 @@ fn slow_the_monte_carlo_writes_the_fallback_and_class_columns() {
         }
     }
     assert_eq!(classes.len(), 4, "{classes:?}");
-    assert!(classes.iter().any(|c| c == "avoidable") && classes.iter().any(|c| c == "trapped"));
+    assert!(classes.iter().all(|c| c == "avoidable"), "{classes:?}");
     let t: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("table.json")).unwrap()).unwrap();
     for (mode, m) in t["modes"].as_object().unwrap() {
@@ -255,7 +259,10 @@ fn slow_the_monte_carlo_writes_the_fallback_and_class_columns() {
         let s = run(&cfg.sim_config(mode, k % cfg.runs).unwrap())
             .unwrap()
             .summary;
-        assert_eq!(s.fallback_ticks, s.outcomes.max_time_to_collision);
+        assert_eq!(
+            s.fallback_ticks,
+            s.outcomes.max_time_to_collision + s.outcomes.no_feasible_sample
+        );
         assert_eq!(
             (
                 s.fallback_ticks,

@@ -51,7 +51,12 @@ fn paper_mc_and_track_fly_the_runs_of_the_code_before_scenario_files() {
         let mut c = SimConfig::new(kind, seed, mode);
         c.record_every = 0;
         c.samples = run_samples(preset, seed, Some(7));
+        // That code's `default` preset (200 local samples, no escalation) and horizon (2.5 s).
+        if preset == SamplePreset::Default {
+            c.samples.local = 200;
+        }
         c.samples.escalate = 0;
+        c.guidance.horizon = 2.5;
         c.guidance.fallback = ccoguide::guidance::Fallback::Grid;
         if let Some(h) = case["horizon"].as_f64() {
             c.guidance.horizon = h;

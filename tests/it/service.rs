@@ -511,7 +511,7 @@ fn a_session_lives_ticks_and_ends() {
     let created = c.json();
     let id = created["id"].as_str().unwrap().to_owned();
     assert_eq!(created["samples"]["preset"], "default");
-    assert_eq!(created["samples"]["local"], 200);
+    assert_eq!(created["samples"]["local"], 400);
     assert_eq!(
         created["reference"]["position"].as_array().unwrap().len(),
         4
@@ -1314,7 +1314,7 @@ fn sigterm_lets_the_request_in_flight_finish_then_exits_0() {
 
 #[test]
 fn a_tick_that_certifies_nothing_escalates_and_says_so() {
-    // Given a robust session with the `default` samples (escalation 8) and one with
+    // Given a robust session with the `default` samples (escalation 4) and one with
     // `samples.escalate: 0`, ticked with obstacles closing in from six sides (every sample
     // inside the CCO): the first answers `escalated: true` with its fallback, the second
     // `false`; /metrics counts the escalations and the outcomes; a factor past the request
@@ -1346,7 +1346,7 @@ fn a_tick_that_certifies_nothing_escalates_and_says_so() {
             {"id": "nz", "position": [0,0,-4], "velocity": [0,0,2], "radius": 1.5}]
     });
     let (created, id) = open(None);
-    assert_eq!(created["samples"]["escalate"], 8);
+    assert_eq!(created["samples"]["escalate"], 4);
     let r = post(
         &a,
         &format!("{base}/v1/sessions/{id}/tick"),
@@ -1356,8 +1356,8 @@ fn a_tick_that_certifies_nothing_escalates_and_says_so() {
     let t = r.json();
     assert_eq!(t["outcome"], "max_time_to_collision", "{t}");
     assert_eq!(t["escalated"], true, "{t}");
-    // 800 uniform + 200 local, 8 × more, the bridge (9) and v_pref.
-    assert_eq!(t["counts"]["velocity_samples"], 9 * 1_000 + 9 + 1, "{t}");
+    // 800 uniform + 400 local, 4 × more, the bridge (9) and v_pref.
+    assert_eq!(t["counts"]["velocity_samples"], 5 * 1_200 + 9 + 1, "{t}");
     let (created, id) = open(Some(0));
     assert_eq!(created["samples"]["escalate"], 0);
     let r = post(
@@ -1367,7 +1367,7 @@ fn a_tick_that_certifies_nothing_escalates_and_says_so() {
     );
     let t = r.json();
     assert_eq!(t["escalated"], false, "{t}");
-    assert_eq!(t["counts"]["velocity_samples"], 1_000 + 9 + 1, "{t}");
+    assert_eq!(t["counts"]["velocity_samples"], 1_200 + 9 + 1, "{t}");
     let m = get(&a, &format!("{base}/metrics")).body;
     for line in [
         "ccoguide_escalations_total 1",
@@ -1376,9 +1376,8 @@ fn a_tick_that_certifies_nothing_escalates_and_says_so() {
         assert!(m.contains(line), "{line} missing in\n{m}");
     }
     let mut req: Value = serde_json::from_str(&session_request(5)).unwrap();
-    // (8 000 + 200) × 9 = 73 800 velocity samples past the 65 536 of a request.
-    req["samples"]["velocity"] = json!(8_000);
-    req["samples"]["escalate"] = json!(8);
+    // (15 000 + 400) × 5 = 77 000 velocity samples past the 65 536 of a request.
+    req["samples"]["velocity"] = json!(15_000);
     let c = post(&a, &format!("{base}/v1/sessions"), &req.to_string());
     assert_eq!(c.status, 400, "{}", c.body);
     assert!(
