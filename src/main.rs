@@ -144,15 +144,14 @@ enum Command {
     /// `ccoguide montecarlo merge OUT/shard-* --out DIR` writes what the unsharded run writes
     /// (docs/cluster/ has a Kubernetes manifest and an sbatch script).
     ///
-    /// Which setting for which scenario (100 runs each, README "The scenario suite"): the
-    /// defaults (τ = 2.5 s, `default` samples) for obstacles no faster than the vehicle and
-    /// tracked closely (paper-mc, crowd, head-on, hexa: robust CR 0–5 %); a dozen obstacles and
-    /// a goal that must be reached: --params '{"horizon": 2}' (crowd: goal 96 %, CR 6 %);
-    /// obstacles faster than v_max (fast) or late, noisy reports (noisy): --samples dense
-    /// (robust CR 8 % and 9 % with default, 3 % and 5 % with dense, at 8–14 times the tick
-    /// cost; a larger epsilon_r narrows the rotor band and makes it worse); disturbances that
-    /// leave `ccoguide scenario FILE`'s rotor band without hover (gusty): a vehicle with a
-    /// wider thrust range (robust runs with an empty band fail as empty_rotor_band).
+    /// Which setting for which scenario (100 runs each, docs/fallback.md): the defaults
+    /// (τ = 2 s, `default` samples with escalation 4×, the continuous fallback) kept every
+    /// robust run of paper-mc, crowd, fast, head-on, noisy and hexa clear (CR 0 %) and reached
+    /// the goal in 97–100 % of them; --fallback grid (with --escalate 0 --local 200 --params
+    /// '{"horizon": 2.5}': the earlier tables) only to reproduce earlier figures, not to fly;
+    /// --samples dense where the machine (or a GPU) has the time; disturbances that leave
+    /// `ccoguide scenario FILE`'s rotor band without hover (gusty): a vehicle with a wider
+    /// thrust range (robust runs with an empty band fail as empty_rotor_band).
     #[command(verbatim_doc_comment, after_help = scenarios_help(), args_conflicts_with_subcommands = true)]
     Montecarlo {
         #[command(subcommand)]

@@ -234,6 +234,25 @@ pub fn surrounded(rng: &mut ChaCha8Rng, nv: usize, nh: usize) -> RandomProblem {
     p
 }
 
+/// Case `case` of a fallback-heavy sweep: [`closing_in`] with the `default` preset's samples,
+/// and with the `dense` preset's every `dense_every`-th case; each to be solved with both
+/// fallback rules (`FALLBACKS`).
+pub fn closing_in_case(rng: &mut ChaCha8Rng, case: usize, dense_every: usize) -> RandomProblem {
+    use ccoguide::guidance::samples::SamplePreset;
+    let preset = if case % dense_every == dense_every - 1 {
+        SamplePreset::Dense
+    } else {
+        SamplePreset::Default
+    };
+    closing_in(rng, preset)
+}
+
+/// Both fallback rules, the continuous t_col first.
+pub const FALLBACKS: [ccoguide::guidance::Fallback; 2] = [
+    ccoguide::guidance::Fallback::Continuous,
+    ccoguide::guidance::Fallback::Grid,
+];
+
 /// A robust tick in flight with nothing certifiable, as the fallback of (77) meets it: a
 /// reference cruising at up to 4 m/s (small acceleration and jerk), 14 obstacles all around
 /// and closing in, and the samples of `preset` as a session draws them (uniform, local around

@@ -16,7 +16,7 @@ use crate::common;
 
 use ccoguide::compute::GpuSampler;
 use ccoguide::control::ControlGains;
-use ccoguide::guidance::samples::{SamplePreset, heading_order, headings, velocity_ball};
+use ccoguide::guidance::samples::{heading_order, headings, velocity_ball};
 use ccoguide::guidance::thrust::pair_margins;
 use ccoguide::guidance::{Guidance, GuidanceParams, Mode, Problem, Solution};
 use ccoguide::model::vehicle::{PerRotor, Vehicle};
@@ -204,7 +204,6 @@ fn gpu_and_cpu_decide_the_same_where_every_sample_is_inside_the_cco() {
     // agree on every sample's collision key and on the selection, except near a boundary
     // (counted: at most 1 % of the samples); the continuous t_col leaves far fewer samples
     // tied at the chosen t_col than the grid value does.
-    use ccoguide::guidance::Fallback;
     let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
         return;
     };
@@ -215,16 +214,8 @@ fn gpu_and_cpu_decide_the_same_where_every_sample_is_inside_the_cco() {
     let (mut samples, mut inside, mut totals) = (0usize, 0usize, Tally::default());
     for case in 0..60 {
         // The `default` preset, and every fifth case the `dense` one.
-        let preset = if case % 5 == 4 {
-            SamplePreset::Dense
-        } else {
-            SamplePreset::Default
-        };
-        let p = common::closing_in(&mut rng, preset);
-        for (r, fallback) in [Fallback::Continuous, Fallback::Grid]
-            .into_iter()
-            .enumerate()
-        {
+        let p = common::closing_in_case(&mut rng, case, 5);
+        for (r, fallback) in common::FALLBACKS.into_iter().enumerate() {
             // The product's horizon and the paper's, alternately.
             let horizon = if case % 2 == 0 { 2.5 } else { 5.0 };
             let params = GuidanceParams {
@@ -587,57 +578,71 @@ fn a_table_past_the_adapters_buffer_limit_is_refused_not_a_panic() {
 }
 
 #[test]
-fn slow_dense_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
-    // Given the robust `dense` runs of paper-mc seeds 4 and 8 with τ = 5 s, whose CPU and GPU
-    // Monte Carlo runs ended differently (README, *Monte Carlo*): replaying the CPU run's ticks
-    // on the GPU, the first tick whose selections differ has every per-sample disagreement
-    // within the f32 tolerances above (`compare` asserts it): a boundary case, not a bug.
+fn slow_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
+    // Given robust runs whose CPU and GPU Monte Carlo runs ended differently (README, *Monte
+    // Carlo*) — the `dense` runs of paper-mc seeds 4 and 8 with τ = 5 s and the grid t_col
+    // (sample seed 7), and the product defaults' paper-mc seeds 1, 3 and 14 (continuous t_col,
+    // escalation; docs/fallback.md) —: replaying the CPU run's ticks on the GPU, the first tick
+    // whose selections differ has every per-sample disagreement within the f32 tolerances
+    // above (`compare` asserts it): a boundary case, not a bug.
     let Some(mut gpu) = common::gpu_sampler("the CPU/GPU equivalence") else {
         return;
     };
     use ccoguide::guidance::samples::SamplePreset;
     use ccoguide::sim::montecarlo::MonteCarloConfig;
-    // Those runs drew every tick's samples from sample seed 7 (before each run drew its own).
-    let cfg = MonteCarloConfig {
+    // Those dense runs drew every tick's samples from sample seed 7 (before each run drew its
+    // own), with the grid value (before the continuous t_col).
+    let dense = MonteCarloConfig {
         samples: SamplePreset::Dense,
         sample_seed: Some(7),
-        params: GuidanceParams::paper(),
+        params: GuidanceParams {
+            fallback: ccoguide::guidance::Fallback::Grid,
+            ..GuidanceParams::paper()
+        },
         ..MonteCarloConfig::default()
     };
-    for seed in [4, 8] {
-        let mut c = cfg.sim_config(Mode::Robust, seed).unwrap();
-        c.record_ticks = true;
-        let out = ccoguide::sim::closed_loop::run(&c).unwrap();
-        let mut g = Guidance::new(
-            Mode::Robust,
-            c.guidance.clone(),
-            &c.control.gains,
-            &c.vehicle,
-            0.05,
-        )
-        .unwrap();
-        let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
-            let p = rec.problem();
-            let cpu = g.solve(&p, true);
-            let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();
-            (cpu.chosen != gpu_sol.chosen).then(|| {
-                let t = compare(
-                    &mut g,
-                    &rec.heading_samples,
-                    rec.desired_heading,
-                    &cpu,
-                    &gpu_sol,
-                    &format!("dense seed {seed} tick {i}"),
-                );
-                (i, t, cpu.chosen, gpu_sol.chosen)
-            })
-        });
-        match first {
-            Some((i, t, c, g)) => eprintln!(
-                "dense seed {seed}: first differing tick {i} (t = {:.2} s): CPU chose {c:?}, GPU {g:?}; near-boundary disagreements: {t:?}",
-                i as f64 * 0.02
-            ),
-            None => eprintln!("dense seed {seed}: every tick chose alike"),
+    let cases = [
+        ("dense", dense, vec![4, 8]),
+        ("default", MonteCarloConfig::default(), vec![1, 3, 14]),
+    ];
+    for (name, cfg, seeds) in cases {
+        for seed in seeds {
+            let mut c = cfg.sim_config(Mode::Robust, seed).unwrap();
+            c.record_ticks = true;
+            let out = ccoguide::sim::closed_loop::run(&c).unwrap();
+            let mut g = Guidance::new(
+                Mode::Robust,
+                c.guidance.clone(),
+                &c.control.gains,
+                &c.vehicle,
+                0.05,
+            )
+            .unwrap();
+            let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
+                let p = rec.problem();
+                let cpu = g.solve(&p, true);
+                let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();
+                (cpu.chosen != gpu_sol.chosen).then(|| {
+                    let t = compare(
+                        &mut g,
+                        &rec.heading_samples,
+                        rec.desired_heading,
+                        &cpu,
+                        &gpu_sol,
+                        &format!("{name} seed {seed} tick {i}"),
+                    );
+                    (i, t, cpu.chosen, gpu_sol.chosen)
+                })
+            });
+            match first {
+                Some((i, t, c, g)) => eprintln!(
+                    "{name} seed {seed}: first differing tick {i} (t = {:.2} s): CPU chose {c:?}, GPU {g:?}; near-boundary disagreements: {t:?}",
+                    i as f64 * 0.02
+                ),
+                None => panic!(
+                    "{name} seed {seed}: every replayed tick chose alike, yet the Monte Carlo runs differed"
+                ),
+            }
         }
     }
 }

@@ -134,22 +134,12 @@ fn where_nothing_can_be_certified_every_path_picks_the_same_fallback() {
     // continuous t_col and with the grid value: the early-exit solver, the exhaustive solver
     // and a plain transcription of Algorithm 1 choose the same pair (exact: the same f64
     // primitives), and most ticks end in the fallback of (77).
-    use ccoguide::guidance::Fallback;
-    use ccoguide::guidance::samples::SamplePreset;
     let vehicle = Vehicle::quad_x();
     let mut rng = common::rng(5150);
     let mut fallbacks = [0usize; 2];
     for case in 0..40 {
-        let preset = if case % 4 == 3 {
-            SamplePreset::Dense
-        } else {
-            SamplePreset::Default
-        };
-        let p = common::closing_in(&mut rng, preset);
-        for (r, fallback) in [Fallback::Continuous, Fallback::Grid]
-            .into_iter()
-            .enumerate()
-        {
+        let p = common::closing_in_case(&mut rng, case, 4);
+        for (r, fallback) in common::FALLBACKS.into_iter().enumerate() {
             let params = GuidanceParams {
                 fallback,
                 ..GuidanceParams::default()
@@ -171,7 +161,7 @@ fn where_nothing_can_be_certified_every_path_picks_the_same_fallback() {
 #[test]
 fn a_tick_that_certifies_nothing_escalates_and_never_does_worse() {
     // Given 120 robust problems with an escalation — 60 closed in from all around with the
-    // `default` preset's (8 × its 800 uniform + 200 local samples, drawn from the tick's seed on
+    // `default` preset's (4 × its 800 uniform + 400 local samples, drawn from the tick's seed on
     // a stream of their own), 60 random ones with 30 or 300 uniform samples and 16 times as
     // many more —: a tick
     // whose own samples certify nothing is solved again over both sets and says so
