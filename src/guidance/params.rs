@@ -148,7 +148,8 @@ pub const PAPER_HORIZON: f64 = 5.0;
 /// continuous t_col every robust collision of the suite but one went away at τ = 2.5 s, and
 /// τ = 2 s (with the `default` preset's 400 local samples and escalation) reached the goal in
 /// 97–100 % of each scenario's runs with no collision (`ccoguide montecarlo --suite --runs 100
-/// --modes robust`).
+/// --modes robust`; over 1 000 runs each: CR 0.13 %, goal reach 93.6 % on `crowd` and
+/// 98.0–99.8 % elsewhere).
 pub const DEFAULT_HORIZON: f64 = 2.0;
 
 impl Default for GuidanceParams {
