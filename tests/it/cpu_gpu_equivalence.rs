@@ -356,19 +356,15 @@ fn gpu_and_cpu_agree_on_degenerate_problems() {
     assert_eq!(cpu.counts, gpu_sol.counts);
 }
 
-/// Flies `c` on the CPU with every tick recorded, then solves each tick again, exhaustively, on
-/// the CPU and on the GPU and [`compare`]s them (which panics on a disagreement that is not
-/// near a boundary): the ticks, and those whose selections differed near a boundary.
-pub(crate) fn shadow_run(
+/// Flies `c` on the CPU with every tick recorded, and the guidance that solves its ticks again.
+fn recorded_flight(
     mut c: ccoguide::sim::closed_loop::SimConfig,
-    gpu: &mut GpuSampler,
-    what: &str,
-) -> (usize, usize) {
+) -> (Vec<ccoguide::guidance::OwnedProblem>, Guidance) {
     c.record_every = 0;
     c.record_ticks = true;
     let out = ccoguide::sim::closed_loop::run(&c).unwrap();
     let mode = c.mode.guidance().expect("a guided mode");
-    let mut g = Guidance::new(
+    let g = Guidance::new(
         mode,
         c.guidance.clone(),
         &c.control.gains,
@@ -376,11 +372,33 @@ pub(crate) fn shadow_run(
         c.samples.time_step,
     )
     .unwrap();
+    (out.ticks, g)
+}
+
+/// A recorded tick solved again, exhaustively, on the CPU and on the GPU.
+fn solve_both(
+    g: &mut Guidance,
+    gpu: &mut GpuSampler,
+    rec: &ccoguide::guidance::OwnedProblem,
+) -> (Solution, Solution) {
+    let p = rec.problem();
+    let cpu = g.solve(&p, true);
+    let gpu_sol = g.solve_gpu(&p, gpu, true).unwrap();
+    (cpu, gpu_sol)
+}
+
+/// Flies `c` on the CPU with every tick recorded, then solves each tick again, exhaustively, on
+/// the CPU and on the GPU and [`compare`]s them (which panics on a disagreement that is not
+/// near a boundary): the ticks, and those whose selections differed near a boundary.
+pub(crate) fn shadow_run(
+    c: ccoguide::sim::closed_loop::SimConfig,
+    gpu: &mut GpuSampler,
+    what: &str,
+) -> (usize, usize) {
+    let (ticks, mut g) = recorded_flight(c);
     let mut near = 0;
-    for (i, rec) in out.ticks.iter().enumerate() {
-        let p = rec.problem();
-        let cpu = g.solve(&p, true);
-        let gpu_sol = g.solve_gpu(&p, gpu, true).unwrap();
+    for (i, rec) in ticks.iter().enumerate() {
+        let (cpu, gpu_sol) = solve_both(&mut g, gpu, rec);
         let t = compare(
             &mut g,
             &rec.heading_samples,
@@ -391,7 +409,7 @@ pub(crate) fn shadow_run(
         );
         near += usize::from(t.selection > 0);
     }
-    (out.ticks.len(), near)
+    (ticks.len(), near)
 }
 
 #[test]
@@ -607,21 +625,9 @@ fn slow_monte_carlo_runs_that_differ_first_differ_at_a_boundary() {
     ];
     for (name, cfg, seeds) in cases {
         for seed in seeds {
-            let mut c = cfg.sim_config(Mode::Robust, seed).unwrap();
-            c.record_ticks = true;
-            let out = ccoguide::sim::closed_loop::run(&c).unwrap();
-            let mut g = Guidance::new(
-                Mode::Robust,
-                c.guidance.clone(),
-                &c.control.gains,
-                &c.vehicle,
-                0.05,
-            )
-            .unwrap();
-            let first = out.ticks.iter().enumerate().find_map(|(i, rec)| {
-                let p = rec.problem();
-                let cpu = g.solve(&p, true);
-                let gpu_sol = g.solve_gpu(&p, &mut gpu, true).unwrap();
+            let (ticks, mut g) = recorded_flight(cfg.sim_config(Mode::Robust, seed).unwrap());
+            let first = ticks.iter().enumerate().find_map(|(i, rec)| {
+                let (cpu, gpu_sol) = solve_both(&mut g, &mut gpu, rec);
                 (cpu.chosen != gpu_sol.chosen).then(|| {
                     let t = compare(
                         &mut g,
